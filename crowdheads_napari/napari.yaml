@@ -1,0 +1,4 @@
+name: crowdheads
+display_name: crowdheads
+contributions:
+  commands: []
