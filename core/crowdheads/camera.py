@@ -100,6 +100,9 @@ class Camera:
                 raise ValueError(f"camera {self.id!r}: {name} has non-finite entries")
         if abs(np.linalg.det(self.R) - 1.0) > 1e-6:
             raise ValueError(f"camera {self.id!r}: R is not a rotation (det = {np.linalg.det(self.R):.6g})")
+        dev = np.abs(self.R @ self.R.T - np.eye(3)).max()
+        if dev > 1e-6:
+            raise ValueError(f"camera {self.id!r}: R is not a rotation (|R R^T - I| = {dev:.3g})")
 
     @property
     def P(self) -> np.ndarray:

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from . import camera as cm
+from .errors import UserError
 from .io import atomic_write_json
 
 __all__ = ["CameraGeometry", "Rig", "RigFileError", "rig_from_cameras", "load_rig", "save_rig",
@@ -47,7 +48,7 @@ FORMAT = "crowdheads-calibration"
 VERSION = 1
 
 
-class RigFileError(ValueError):
+class RigFileError(UserError, ValueError):
     """A calibration or cameras file is missing, malformed or inconsistent."""
 
 
@@ -173,7 +174,16 @@ def _camera(d, cid, path) -> cm.Camera:
     t = _matrix(d, "t", (3,), where, path)
     if abs(np.linalg.det(R) - 1) > 1e-4 or not np.allclose(R @ R.T, np.eye(3), atol=1e-4):
         raise RigFileError(f"{path}: {where}.R is not a rotation matrix (det {np.linalg.det(R):.4g})")
-    return cm.Camera(K, R, t, int(d.get("width", 0)), int(d.get("height", 0)), cid)
+    size = []
+    for key in ("width", "height"):
+        n = d.get(key, 0)
+        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+            raise RigFileError(f"{path}: {where}.{key} is {n!r}, expected an integer >= 0 (pixels)")
+        size.append(n)
+    try:
+        return cm.Camera(K, R, t, size[0], size[1], cid)
+    except ValueError as e:
+        raise RigFileError(f"{path}: {where}: {e}") from None
 
 
 def load_rig(path) -> Rig:
@@ -199,6 +209,11 @@ def load_rig(path) -> Rig:
             raise RigFileError(f"{path}: cameras.{cid}.alpha is {a!r}, expected a finite non-zero number")
         geo[cid] = CameraGeometry(cam, v, l, float(a))
     neigh = d.get("neighbours", {})
+    if not isinstance(neigh, dict):
+        raise RigFileError(f"{path}: field 'neighbours' must be an object keyed by camera id")
+    diag = d.get("diagnostics", {})
+    if not isinstance(diag, dict):
+        raise RigFileError(f"{path}: field 'diagnostics' must be an object")
     F, H0 = {}, {}
     for j in cams:
         if j == ref:
@@ -207,7 +222,7 @@ def load_rig(path) -> Rig:
             raise RigFileError(f"{path}: field 'neighbours' has no entry for camera {j!r}")
         F[j] = _matrix(neigh[j], "F", (3, 3), f"neighbours.{j}", path)
         H0[j] = _matrix(neigh[j], "H0", (3, 3), f"neighbours.{j}", path)
-    return Rig(ref, geo, F, H0, str(d.get("source", "known")), dict(d.get("diagnostics", {})))
+    return Rig(ref, geo, F, H0, str(d.get("source", "known")), dict(diag))
 
 
 def save_rig(rig: Rig, path) -> Path:

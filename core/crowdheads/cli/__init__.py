@@ -16,7 +16,8 @@ from .. import __version__
 from ..errors import UserError
 
 # subcommand modules, in the order --help lists them
-COMMANDS = ["synth", "validate", "calibrate"]
+COMMANDS = ["synth", "validate", "calibrate", "detect", "evaluate", "sweep", "import_wildtrack",
+            "export_wildtrack", "gui"]
 
 
 def _user_errors() -> tuple:

@@ -1,0 +1,466 @@
+"""Scene and camera geometry from the videos alone (paper section 2).
+
+One module per step, each a function from plain data to plain data:
+
+=====================  ==========================================================
+:mod:`.matches`        SIFT matches accumulated over synchronized frames, triples
+:mod:`.fundamental`    ``F_ij`` by MAGSAC++ and its inlier set ``S_ij``
+:mod:`.pose`           ``E = K_j^T F K_i``, SVD, cheirality, laser scale
+:mod:`.bundle`         common scale from triple matches, bundle adjustment
+:mod:`.vanishing`      ``v`` and ``l`` per view from LSD segments (Manhattan)
+:mod:`.ground`         camera-height labels, robust EM, ``H_ij^0``
+:mod:`.alpha`          Eq. (1) votes and LMedS for ``alpha``
+:mod:`.world`          world frame (z up, ground z = 0) from poses and ground
+=====================  ==========================================================
+
+:func:`calibrate_from_video` runs them on a scene and returns a
+:class:`crowdheads.rig.Rig` (``source="video"``) with a diagnostics block;
+:func:`calibrate_from_images` is the same on frames already in memory.
+
+The rig's ``v, l`` come from the vanishing points, ``H0`` from the ground cluster, ``alpha``
+from the votes (the paper's path, independent of ``K, R, t``); ``K, R, t`` are the bundle
+adjusted poses in the world frame of :mod:`.world`; ``F`` is computed from those poses
+(``F = K_j^-T [t]_x R K_i^-1``, the refined version of the MAGSAC estimate).  The
+diagnostics compare both paths (``alpha`` from the metric cameras, ``H0`` from the metric
+ground plane).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Callable, Iterable
+
+import numpy as np
+
+from .. import camera as cm
+from ..errors import UserError
+from ..rig import CameraGeometry, Rig
+from .alpha import alpha_votes, lmeds_alpha, refine_alphas
+from .bundle import bundle_adjust, propagate_scale
+from .fundamental import estimate_fundamental, sampson_distance
+from .ground import below_horizon, camera_height_labels, fit_ground_homography, identify_ground
+from .matches import Tracks, accumulate_matches, to_gray
+from .pose import relative_pose, triangulate_pair
+from .vanishing import (VanishingGeometry, detect_segments, manual_vanishing, static_background,
+                        vanishing_geometry)
+from .world import world_cameras, world_frame
+
+__all__ = ["CalibrationOptions", "calibrate_from_images", "calibrate_from_video", "select_frames"]
+
+WORLD_RULE = ("z up = reference camera's K^-1 v; ground z = 0 at the median height of the ground "
+              "cluster points; origin = ground point below the reference camera centre; x = the "
+              "reference camera's x axis projected on the ground; y = z cross x")
+
+
+@dataclass(frozen=True)
+class CalibrationOptions:
+    """Parameters of the calibration from video (defaults used by ``crowdheads calibrate``).
+
+    Attributes
+    ----------
+    max_frames : int
+        At most this many frames of the scene's range are matched (evenly spaced).
+    max_features : int
+        SIFT features per image and frame.
+    ratio : float
+        Lowe's ratio test.
+    f_threshold : float
+        Inlier threshold of ``F`` (pixels).
+    ba_loss : str
+        ``"soft_l1"`` or ``"huber"`` (scale ``ba_f_scale`` pixels).
+    ba_max_points : int
+        Tracks in the bundle adjustment (all triples first).
+    sigma_baseline : float
+        Laser distance standard deviation, metres (weight of the baseline priors).
+    background_frames : int
+        Frames in the temporal median used for the line segments.
+    segment_min_length : float
+        Shortest LSD segment used, pixels.
+    vp_threshold_px : float
+        Segment / vanishing point consistency threshold, pixels.
+    h0_threshold : float
+        RANSAC threshold of the ground homography, pixels.
+    em_components : int
+        Gaussian components of the ground clustering.
+    max_votes : int
+        Non-ground matches solving Eq. (1), per pair.
+    min_vote_height : float
+        Matches lower than this (m) above the ground do not vote for alpha.
+    seed : int
+        Seed of every random choice (reproducible results).
+    """
+
+    max_frames: int = 30
+    max_features: int = 2000
+    ratio: float = 0.8
+    f_threshold: float = 1.0
+    ba_loss: str = "soft_l1"
+    ba_f_scale: float = 1.0
+    ba_max_points: int = 4000
+    sigma_baseline: float = 0.01
+    background_frames: int = 15
+    segment_min_length: float = 25.0
+    vp_threshold_px: float = 1.0
+    h0_threshold: float = 1.5
+    em_components: int = 3
+    max_votes: int = 1500
+    min_vote_height: float = 0.3
+    seed: int = 0
+
+
+def select_frames(indices, max_frames: int) -> list[int]:
+    """At most ``max_frames`` evenly spaced items of ``indices`` (first and last kept)."""
+    idx = list(indices)
+    if len(idx) <= max_frames:
+        return idx
+    pos = np.unique(np.round(np.linspace(0, len(idx) - 1, max_frames)).astype(int))
+    return [idx[p] for p in pos]
+
+
+def _clean(o):
+    """JSON-ready copy (numpy scalars/arrays -> Python; NaN -> None)."""
+    if isinstance(o, dict):
+        return {str(k): _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _clean(o.tolist())
+    if isinstance(o, (np.bool_, bool)):
+        return bool(o)
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (float, np.floating)):
+        return float(o) if np.isfinite(o) else None
+    return o
+
+
+def _angle(a, b) -> float:
+    a = np.asarray(a, float) / np.linalg.norm(a)
+    b = np.asarray(b, float) / np.linalg.norm(b)
+    return float(np.degrees(np.arccos(np.clip(a @ b, -1.0, 1.0))))
+
+
+def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: dict,
+                          ids: list | None = None, sizes: dict | None = None,
+                          manual: dict | None = None, options: CalibrationOptions | None = None,
+                          progress: Callable | None = None, n_frames: int | None = None,
+                          diagnostics: dict | None = None) -> Rig:
+    """Infer the rig from synchronized frames (paper section 2).
+
+    Parameters
+    ----------
+    frames : iterable of (int, dict of str -> image)
+        ``(frame_index, {camera_id: (H, W, 3) uint8 RGB})``, already undistorted.
+    reference : str
+        Reference camera id.
+    K : dict of str -> (3, 3)
+        Intrinsics per camera.
+    baselines : dict of str -> float
+        Laser distances reference -> neighbour, metres.
+    ids : list of str, optional
+        Camera order (default: the order of ``K``).
+    sizes : dict of str -> (width, height), optional
+        Image sizes (default: from the first frame).
+    manual : dict of str -> dict, optional
+        Per camera ``{"vertical_vp": [x, y] or [x, y, w], "horizon": [a, b, c]}`` given by
+        hand (either or both); those cameras skip the segment-based estimate.
+    options : CalibrationOptions
+    progress : callable, optional
+        ``progress(step: str, fraction: float)``.
+    n_frames : int, optional
+        Number of frames in ``frames`` (for progress).
+    diagnostics : dict, optional
+        Extra entries for the diagnostics block.
+
+    Returns
+    -------
+    Rig
+        ``source="video"``; cameras in ``ids`` order.
+
+    Raises
+    ------
+    UserError
+        Too few matches, no vanishing point, missing baseline, degenerate geometry.
+    """
+    opt = options or CalibrationOptions()
+    ids = list(ids) if ids is not None else list(K)
+    if reference not in ids:
+        raise UserError(f"calibration: reference camera {reference!r} is not one of {ids}")
+    nbs = [c for c in ids if c != reference]
+    if not nbs:
+        raise UserError("calibration: at least one camera besides the reference is needed")
+    for j in nbs:
+        if not baselines.get(j):
+            raise UserError(f"calibration: camera {j!r} has no `baseline`: give the laser-measured "
+                            f"distance from camera {j!r} to the reference camera {reference!r} "
+                            f"(metres) in its [[camera]] table")
+    manual = manual or {}
+    prog = progress or (lambda step, frac: None)
+    T = {}
+    diag = {"method": "video", "reference": reference}
+    warnings: list[str] = []
+
+    # -- step 1: matches over the frames (keep a few gray frames for the background)
+    t0 = time.perf_counter()
+    keep_every = max(1, int(np.ceil((n_frames or opt.max_frames) / max(opt.background_frames, 1))))
+    bg_frames = {c: [] for c in ids}
+    seen_sizes = {}
+    used = []
+
+    def wrapped():
+        for k, (fi, views) in enumerate(frames):
+            used.append(int(fi))
+            for c in ids:
+                if c not in views:
+                    raise UserError(f"calibration: frame {fi} has no image for camera {c!r}")
+                seen_sizes.setdefault(c, (views[c].shape[1], views[c].shape[0]))
+            if k % keep_every == 0 and len(bg_frames[ids[0]]) < opt.background_frames:
+                for c in ids:
+                    bg_frames[c].append(to_gray(views[c]))
+            yield fi, views
+
+    tracks = accumulate_matches(wrapped(), reference, ids, opt.max_features, opt.ratio,
+                                progress=lambda f: prog("matches", f), n_total=n_frames)
+    sizes = dict(sizes or seen_sizes)
+    T["matches"] = time.perf_counter() - t0
+    if tracks.n_frames == 0:
+        raise UserError("calibration: no frames to match (check the [frames] range of the scene file)")
+    diag["frames_used"] = used
+    diag["matches"] = {j: tracks.n_pair(j) for j in nbs}
+
+    # -- step 2: F and its inliers
+    t0 = time.perf_counter()
+    Fest, inl = {}, {}
+    for j in nbs:
+        xi, xj, rows = tracks.pair(j)
+        est = estimate_fundamental(xi, xj, opt.f_threshold, pair=f"{reference}-{j}")
+        Fest[j] = est
+        m = np.zeros(len(tracks), bool)
+        m[rows[est.inliers]] = True
+        inl[j] = m
+    T["fundamental"] = time.perf_counter() - t0
+    diag["inliers"] = {j: Fest[j].n_inliers for j in nbs}
+    diag["fundamental"] = {j: {"sampson_rms_px": Fest[j].sampson_rms,
+                               "homography_fraction": Fest[j].homography_fraction} for j in nbs}
+    prog("fundamental", 1.0)
+
+    # -- step 3: relative poses
+    t0 = time.perf_counter()
+    poses = {}
+    for j in nbs:
+        r = np.flatnonzero(inl[j])
+        poses[j] = relative_pose(Fest[j].F, K[reference], K[j], tracks.x[reference][r], tracks.x[j][r],
+                                 pair=f"{reference}-{j}")
+    T["pose"] = time.perf_counter() - t0
+    diag["pose"] = {j: {"parallax_deg": poses[j].parallax_deg, "in_front": poses[j].n_front,
+                        "used": poses[j].n_used} for j in nbs}
+    prog("pose", 1.0)
+
+    # -- step 4: common scale + bundle adjustment
+    t0 = time.perf_counter()
+    metric, srep = propagate_scale(tracks, inl, K, poses, baselines)
+    ba = bundle_adjust(tracks, inl, K, metric, baselines, loss=opt.ba_loss, f_scale=opt.ba_f_scale,
+                       sigma_baseline=opt.sigma_baseline, max_points=opt.ba_max_points, seed=opt.seed)
+    T["bundle"] = time.perf_counter() - t0
+    n_tri = int(np.sum(sum(inl[j].astype(int) for j in nbs) >= 2))
+    diag["triple_matches"] = n_tri
+    diag["scale"] = {j: {"source": srep.source[j], "n_triples": srep.n_triples[j],
+                         "propagated_over_laser": srep.laser_ratio[j]} for j in nbs}
+    diag["bundle"] = {"rms_before_px": ba.rms_before, "rms_after_px": ba.rms_after,
+                      "median_after_px": ba.median_after, "points": ba.n_points,
+                      "observations": ba.n_observations, "points_in_3_views": ba.n_triples,
+                      "evaluations": ba.nfev, "loss": opt.ba_loss}
+    for j in nbs:
+        r = srep.laser_ratio[j]
+        if np.isfinite(r) and abs(r - 1) > 0.02:
+            warnings.append(f"camera {j!r}: the scale propagated by triple matches gives a baseline "
+                            f"{100 * (r - 1):+.1f}% from the laser distance {baselines[j]:g} m; check "
+                            f"that measurement")
+    prog("bundle", 1.0)
+
+    # F from the refined poses; S_ij keeps the matches consistent with it
+    Fba = {}
+    for j in nbs:
+        R, t = ba.poses[j]
+        tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
+        F = np.linalg.inv(K[j]).T @ tx @ R @ np.linalg.inv(K[reference])
+        Fba[j] = F / np.linalg.norm(F)
+        xi, xj = tracks.x[reference], tracks.x[j]
+        ok = tracks.has(j)
+        d = np.full(len(tracks), np.inf)
+        d[ok] = sampson_distance(Fba[j], xi[ok], xj[ok])
+        inl[j] = inl[j] & (d < 2 * opt.f_threshold)
+
+    # -- step 5: vanishing points and lines
+    t0 = time.perf_counter()
+    vg: dict[str, VanishingGeometry] = {}
+    for c in ids:
+        m = manual.get(c) or {}
+        if m.get("vertical_vp") is not None or m.get("horizon") is not None:
+            vg[c] = manual_vanishing(K[c], m.get("vertical_vp"), m.get("horizon"))
+            continue
+        bg = static_background(bg_frames[c])
+        segs = detect_segments(bg, opt.segment_min_length)
+        vg[c] = vanishing_geometry(segs, K[c], opt.vp_threshold_px, camera=c, seed=opt.seed)
+    T["vanishing"] = time.perf_counter() - t0
+    up_ref = vg[reference].up
+    diag["vanishing"] = {}
+    for c in ids:
+        g = vg[c]
+        e = {"source": g.source}
+        if g.n_segments is not None:
+            e["segments"] = {"vertical": int(g.n_segments[0]), "horizontal_1": int(g.n_segments[1]),
+                             "horizontal_2": int(g.n_segments[2])}
+            e["residual_px"] = {"vertical": g.residual_px[0], "horizontal_1": g.residual_px[1],
+                                "horizontal_2": g.residual_px[2]}
+        if c != reference:
+            # up of view c brought to the reference frame by the BA rotation
+            e["up_vs_reference_deg"] = _angle(ba.poses[c][0].T @ g.up, up_ref)
+        diag["vanishing"][c] = e
+    prog("vanishing", 1.0)
+
+    # -- step 6: ground identification and H0
+    t0 = time.perf_counter()
+    ground, H0, gpts = {}, {}, []
+    for j in nbs:
+        R, t = ba.poses[j]
+        rows = np.flatnonzero(inl[j])
+        xi, xj = tracks.x[reference][rows], tracks.x[j][rows]
+        below = below_horizon(xi, vg[reference].l, 2.0) & below_horizon(xj, vg[j].l, 2.0)
+        lab = np.full(rows.size, np.nan)
+        lab[below] = camera_height_labels(xi[below], xj[below], Fba[j], vg[reference].v, vg[reference].l,
+                                          vg[j].v, K[reference], K[j], R, t)
+        gc = identify_ground(lab, opt.em_components, pair=f"{reference}-{j}")
+        H, hin = fit_ground_homography(xi[gc.mask], xj[gc.mask], opt.h0_threshold, pair=f"{reference}-{j}")
+        H0[j] = H
+        gmask = np.zeros(len(tracks), bool)
+        gmask[rows[gc.mask]] = True
+        ground[j] = (gc, gmask, hin)
+        gi = rows[gc.mask][hin]
+        gpts.append(triangulate_pair(K[reference], K[j], R, t, tracks.x[reference][gi], tracks.x[j][gi]))
+    T["ground"] = time.perf_counter() - t0
+    diag["ground"] = {}
+    for j in nbs:
+        gc, gmask, hin = ground[j]
+        rows = np.flatnonzero(gmask)
+        e = np.linalg.norm(cm.apply_homography(H0[j], tracks.x[reference][rows]) - tracks.x[j][rows], axis=1)
+        diag["ground"][j] = {"cluster_size": gc.size, "labelled": int(np.isfinite(gc.labels).sum()),
+                             "camera_height_m": gc.camera_height, "sigma_m": gc.sigma,
+                             "h0_inliers": int(hin.sum()), "h0_rms_px": float(np.sqrt(np.mean(e[hin] ** 2)))}
+    prog("ground", 1.0)
+
+    # -- step 7: alpha votes, LMedS, joint refinement
+    t0 = time.perf_counter()
+    lm, pairs = {}, []
+    gi_, li_ = vg[reference].v, vg[reference].l
+    for j in nbs:
+        R, t = ba.poses[j]
+        rows = np.flatnonzero(inl[j] & ~ground[j][1])
+        vt = alpha_votes(tracks.x[reference][rows], tracks.x[j][rows], H0[j], Fba[j], gi_, li_,
+                         vg[j].v, vg[j].l, K[reference], K[j], R, t, opt.min_vote_height,
+                         max_votes=opt.max_votes, seed=opt.seed)
+        est = lmeds_alpha(vt, H0[j], gi_, li_, vg[j].v, vg[j].l, seed=opt.seed, pair=f"{reference}-{j}")
+        lm[j] = est
+        pairs.append((j, vt, est.inliers, H0[j], vg[j].v, vg[j].l))
+    a_i0 = float(np.median([lm[j].alpha_i for j in nbs]))
+    a_i, a_j, rms_alpha = refine_alphas(pairs, gi_, li_, a_i0, {j: lm[j].alpha_j for j in nbs})
+    alphas = {reference: a_i, **a_j}
+    T["alpha"] = time.perf_counter() - t0
+    prog("alpha", 1.0)
+
+    # -- world frame and cameras
+    t0 = time.perf_counter()
+    wf = world_frame(up_ref, np.vstack(gpts))
+    cams = world_cameras(wf, K, ba.poses, reference, sizes)
+    T["world"] = time.perf_counter() - t0
+    geo = {c: CameraGeometry(cams[c], vg[c].v, vg[c].l, alphas[c]) for c in ids}
+    Fout = {j: cm.fundamental_matrix(cams[reference], cams[j]) for j in nbs}
+
+    diag["alpha"] = {j: {"votes": lm[j].n_votes, "lmeds_residual_px": lm[j].median_residual_px,
+                         "lmeds_sigma_px": lm[j].sigma_px, "inliers": int(lm[j].inliers.sum()),
+                         "lmeds_alpha_reference": lm[j].alpha_i, "lmeds_alpha": lm[j].alpha_j}
+                     for j in nbs}
+    diag["alpha"]["refined_rms_px"] = rms_alpha
+    diag["alpha"]["from_metric_cameras"] = {c: cm.homology_alpha(cams[c], vg[c].v, vg[c].l) for c in ids}
+    diag["h0_vs_metric_ground_px"] = {}
+    for j in nbs:
+        Hm = cm.plane_homography(cams[reference], cams[j], 0.0)
+        rows = np.flatnonzero(ground[j][1])
+        xr = tracks.x[reference][rows]
+        diag["h0_vs_metric_ground_px"][j] = float(np.median(np.linalg.norm(
+            cm.apply_homography(H0[j], xr) - cm.apply_homography(Hm, xr), axis=1)))
+    diag["world"] = {"rule": WORLD_RULE, "reference_camera_height_m": wf.camera_height,
+                     "ground_normal_vs_vertical_deg": wf.ground_normal_angle_deg}
+    ref_c = cams[reference].center
+    diag["baselines"] = {j: {"cameras_m": float(np.linalg.norm(cams[j].center - ref_c)),
+                             "laser_m": float(baselines[j])} for j in nbs}
+    diag["F_source"] = "bundle-adjusted poses"
+    diag["time_s"] = T
+    diag["time_s"]["total"] = float(sum(T.values()))
+    diag["warnings"] = warnings
+    if diagnostics:
+        diag.update(diagnostics)
+    return Rig(reference, geo, Fout, H0, "video", _clean(diag))
+
+
+def _manual_from_spec(spec) -> dict:
+    out = {}
+    for name in ("vertical_vp", "horizon"):
+        val = getattr(spec, name, None)
+        if val is not None:
+            out[name] = np.asarray(val, float)
+    return out
+
+
+def calibrate_from_video(scene, progress: Callable | None = None,
+                         options: CalibrationOptions | None = None, manual: dict | None = None,
+                         **overrides) -> Rig:
+    """Infer the rig of a scene from its videos (paper section 2).
+
+    Parameters
+    ----------
+    scene : crowdheads.config.Scene
+    progress : callable, optional
+        ``progress(step: str, fraction: float)``.
+    options : CalibrationOptions, optional
+        Keyword ``overrides`` replace single fields (e.g. ``max_frames=20``).
+    manual : dict, optional
+        Per camera id ``{"vertical_vp": [x, y], "horizon": [a, b, c]}``; by default taken
+        from the scene's camera fields ``vertical_vp`` / ``horizon`` when they exist.
+
+    Returns
+    -------
+    Rig
+        ``source="video"``, diagnostics filled (see :func:`calibrate_from_images`).
+    """
+    from ..frames import open_rig
+
+    opt = options or CalibrationOptions()
+    if overrides:
+        opt = replace(opt, **overrides)
+    for c in scene.neighbours:
+        if not c.baseline:
+            raise UserError(f"{scene.path}: field camera {c.id!r}.baseline: missing; give the "
+                            f"laser-measured distance to the reference camera {scene.reference!r}, metres")
+    sources = open_rig(scene)
+    n = min(len(s) for s in sources.values())
+    sel = select_frames(scene.frame_indices(n), opt.max_frames)
+    if manual is None:
+        manual = {c.id: _manual_from_spec(c) for c in scene.cameras}
+
+    def frames():
+        for i in sel:
+            yield i, {cid: src.read(i) for cid, src in sources.items()}
+
+    try:
+        rig = calibrate_from_images(
+            frames(), scene.reference, {c.id: np.asarray(c.K) for c in scene.cameras},
+            {c.id: c.baseline for c in scene.neighbours}, ids=list(scene.camera_ids),
+            sizes={cid: s.size for cid, s in sources.items()}, manual=manual, options=opt,
+            progress=progress, n_frames=len(sel),
+            diagnostics={"scene_file": str(scene.path)})
+    finally:
+        for s in sources.values():
+            s.close()
+    return rig

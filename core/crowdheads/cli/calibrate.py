@@ -1,0 +1,167 @@
+"""``crowdheads calibrate scene.toml [--known cameras.json] [-o calibration.json]``.
+
+Writes ``calibration.json`` (:mod:`crowdheads.rig`).  Two methods:
+
+* ``--known cameras.json``: the geometry is given (the format of the synthetic
+  ``gt/cameras.json``, :func:`crowdheads.rig.load_cameras_json`); ``v, l, alpha, F, H0``
+  are derived from the cameras (:func:`calibrate_known`);
+* without ``--known``: inference from the videos (paper section 2), *not implemented yet*
+  (:func:`calibrate_from_video` raises a :class:`UserError`).
+
+The output defaults to the scene's ``calibration`` field, else ``calibration.json`` next
+to the scene file.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import UserError
+
+__all__ = ["add_parser", "run", "calibrate_known", "calibrate_from_video", "K_TOLERANCE"]
+
+K_TOLERANCE = 0.01  # relative difference of K (to fx) above which a warning is printed
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "calibrate", help="write calibration.json (from known cameras, or inferred from video)",
+        description="Write the rig geometry file calibration.json for a scene.  With --known, "
+                    "from known cameras (cameras.json); without it, inferred from the videos "
+                    "(not implemented yet).")
+    p.add_argument("scene", help="scene file (.toml)")
+    p.add_argument("--known", metavar="CAMERAS_JSON",
+                   help="known cameras (format of the synthetic gt/cameras.json)")
+    p.add_argument("-o", "--output", metavar="CALIBRATION_JSON",
+                   help="output file (default: the scene's calibration field, else "
+                        "calibration.json next to the scene file)")
+    p.set_defaults(func=run)
+
+
+def _k_difference(K_file: np.ndarray, K_scene: np.ndarray) -> float:
+    """Largest difference of fx, skew, cx, fy, cy relative to the scene's focal length."""
+    d = np.abs(np.asarray(K_file)[:2] - np.asarray(K_scene)[:2])
+    return float(d.max() / max(K_scene[0, 0], K_scene[1, 1]))
+
+
+def calibrate_known(scene, cameras_file) -> tuple:
+    """Rig from known cameras.
+
+    Parameters
+    ----------
+    scene : crowdheads.config.Scene
+        Loaded with ``check_frames=True`` so that the image sizes can be compared.
+    cameras_file : path
+        A ``cameras.json``; it must contain every camera id of the scene (extra cameras
+        are ignored with a warning).  Its ``K`` is used (the frames are undistorted with the
+        scene's K, so both should agree: a difference above ``K_TOLERANCE`` of the focal
+        length gives a warning).
+
+    Returns
+    -------
+    rig : crowdheads.rig.Rig
+        ``source="known"``, reference = the scene's, cameras in scene order; diagnostics
+        ``{"method": "known", "cameras_file", "scene_file", "baselines": {id: {"cameras_m",
+        "laser_m"}}, "warnings"}``.
+    warnings : list of str
+
+    Raises
+    ------
+    UserError
+        Missing camera ids or image sizes that differ from the frames.
+    crowdheads.rig.RigFileError
+        A malformed ``cameras.json``.
+    """
+    from ..camera import Camera
+    from ..rig import load_cameras_json, rig_from_cameras
+
+    cameras_file = Path(cameras_file)
+    cams, ref_file = load_cameras_json(cameras_file)
+    missing = [c.id for c in scene.cameras if c.id not in cams]
+    if missing:
+        raise UserError(f"{cameras_file}: no camera {', '.join(map(repr, missing))} (the scene "
+                        f"{scene.path} has cameras {', '.join(scene.camera_ids)}; the file has "
+                        f"{', '.join(cams)})")
+    warnings = []
+    extra = [cid for cid in cams if cid not in scene.camera_ids]
+    if extra:
+        warnings.append(f"{cameras_file}: cameras {', '.join(extra)} are not in the scene; ignored")
+    if ref_file is not None and ref_file != scene.reference:
+        warnings.append(f"{cameras_file}: names reference {ref_file!r}; the scene's reference "
+                        f"{scene.reference!r} is used")
+    chosen = {}
+    for c in scene.cameras:
+        cam = cams[c.id]
+        if c.size is not None:
+            if cam.width and cam.height and (cam.width, cam.height) != tuple(c.size):
+                raise UserError(f"{cameras_file}: cameras.{c.id} is {cam.width}x{cam.height} but "
+                                f"the frames of camera {c.id!r} in {scene.path} are "
+                                f"{c.size[0]}x{c.size[1]}")
+            if not (cam.width and cam.height):
+                cam = Camera(cam.K, cam.R, cam.t, c.size[0], c.size[1], c.id)
+        dk = _k_difference(cam.K, c.K)
+        if dk > K_TOLERANCE:
+            warnings.append(f"camera {c.id!r}: K of {cameras_file.name} differs from the scene's "
+                            f"intrinsics by {100 * dk:.1f}% of the focal length (fx {cam.K[0, 0]:g} "
+                            f"vs {c.fx:g}, cx {cam.K[0, 2]:g} vs {c.cx:g}); {cameras_file.name}'s K "
+                            f"is used")
+        chosen[c.id] = cam
+    ref_c = chosen[scene.reference].center
+    baselines = {}
+    for c in scene.neighbours:
+        baselines[c.id] = {"cameras_m": float(np.linalg.norm(chosen[c.id].center - ref_c)),
+                           "laser_m": c.baseline}
+    diag = {"method": "known", "cameras_file": str(cameras_file), "scene_file": str(scene.path),
+            "baselines": baselines, "warnings": list(warnings)}
+    rig = rig_from_cameras(chosen, reference=scene.reference, source="known", diagnostics=diag)
+    for cid, g in rig.cameras.items():
+        z = float(g.camera.center[2])
+        if not (z > 0 and np.all(np.isfinite(g.v)) and np.all(np.isfinite(g.l))
+                and np.isfinite(g.alpha) and g.alpha > 0):
+            raise UserError(f"{cameras_file}: camera {cid!r} is not above the ground plane z = 0 "
+                            f"(camera centre height {z:g} m, alpha {g.alpha:g}); check R and t "
+                            f"(world to camera, metres, world z up)")
+    return rig, warnings
+
+
+def calibrate_from_video(scene, **options):
+    """Infer the rig from the videos (paper section 2): not implemented yet."""
+    raise UserError(f"{scene.path}: calibration from video is not implemented yet; pass "
+                    f"--known cameras.json (known camera geometry, the format of the synthetic "
+                    f"gt/cameras.json)")
+
+
+def _summary(rig, scene, out) -> str:
+    lines = [f"wrote {out} (source {rig.source!r}, reference {rig.reference!r}, "
+             f"{len(rig.cameras)} cameras)"]
+    base = rig.diagnostics.get("baselines", {})
+    for j in rig.neighbours:
+        b = base.get(j, {})
+        cm, lm = b.get("cameras_m"), b.get("laser_m")
+        diff = f"  ({100 * (cm - lm) / lm:+.2f}%)" if cm is not None and lm else ""
+        lines.append(f"  {rig.reference} -> {j}: baseline from cameras {cm:.4f} m, "
+                     f"laser (scene) {lm:g} m{diff}")
+    for cid, g in rig.cameras.items():
+        lines.append(f"  {cid}: camera height {g.camera.center[2]:.3f} m, alpha {g.alpha:.6g}")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    from ..config import load_scene
+    from ..rig import save_rig
+
+    scene = load_scene(args.scene)
+    out = Path(args.output) if args.output else (scene.calibration or
+                                                 scene.directory / "calibration.json")
+    if args.known:
+        rig, warnings = calibrate_known(scene, args.known)
+    else:
+        rig, warnings = calibrate_from_video(scene)
+    for w in warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    save_rig(rig, out)
+    print(_summary(rig, scene, out))
+    return 0

@@ -1,0 +1,110 @@
+"""``crowdheads detect scene.toml -o OUT``: height maps, heads and tracklets for a range of frames.
+
+Writes ``OUT/detections.csv`` (frame, x, y, height, support, score, u, v, track_id),
+``OUT/tracklets.csv`` (track_id, frame, x, y, height), ``OUT/run.json`` and, on request,
+height maps and MOTChallenge / WILDTRACK-style exports; see :mod:`crowdheads.pipeline`.
+Interrupted runs resume: run the same command again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+
+from ..errors import UserError
+
+__all__ = ["add_parser", "run", "add_parameter_arguments", "parameters_from_args"]
+
+
+def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
+    """Height-map, detector and tracking overrides shared by ``detect`` and ``sweep``."""
+    g = p.add_argument_group("height map (override the scene's [heightmap])")
+    if lam:
+        g.add_argument("--lam", type=float, help="regularisation weight lambda of Eq. (2)")
+    g.add_argument("--K", type=float, help="truncation of the height-gradient term, Eq. (6)")
+    g.add_argument("--K-du", type=float, dest="K_du", help="data cost of the unknown label")
+    g.add_argument("--K-vu", type=float, dest="K_vu", help="pairwise cost unknown <-> height, Eq. (7)")
+    g.add_argument("--bp-iterations", type=int, help="loopy BP iterations (max)")
+    g = p.add_argument_group("detector")
+    g.add_argument("--peak-radius", type=float, metavar="M",
+                   help="a head is the highest point within this ground distance (default 0.25 m)")
+    g.add_argument("--min-support", type=int, metavar="N",
+                   help="drop clusters of fewer height-map pixels (default 1)")
+    if tracking:
+        g = p.add_argument_group("tracklets (override the scene's [tracking])")
+        g.add_argument("--theta-d", type=float, help="max distance to the predicted position, m")
+        g.add_argument("--theta-h", type=float, help="max difference to the mean height, m")
+        g.add_argument("--theta-l", type=int, help="drop tracklets of length <= theta_l (0 keeps all)")
+
+
+def parameters_from_args(args, scene):
+    """``(heightmap, detect, tracking)`` parameters: the scene's with the command-line overrides."""
+    from ..detect import DetectParams
+
+    hm = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "bp_iterations")
+          if getattr(args, k, None) is not None}
+    heightmap = dataclasses.replace(scene.heightmap, **hm)
+    det = {}
+    if getattr(args, "peak_radius", None) is not None:
+        det["radius"] = args.peak_radius
+    if getattr(args, "min_support", None) is not None:
+        det["min_support"] = args.min_support
+    try:
+        detect = DetectParams(**det)
+    except ValueError as e:
+        raise UserError(f"detector: {e}") from None
+    tr = {k: getattr(args, k) for k in ("theta_d", "theta_h", "theta_l") if getattr(args, k, None) is not None}
+    tracking = dataclasses.replace(scene.tracking, **tr)
+    return heightmap, detect, tracking
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "detect", help="detect heads and tracklets on a range of frames (batch mode)",
+        description="Compute the height map of every frame, the head detections and the tracklets; "
+                    "write OUT/detections.csv, OUT/tracklets.csv and OUT/run.json.  Per-frame "
+                    "results are written as they finish: running the same command again after an "
+                    "interruption skips finished frames.")
+    p.add_argument("scene", help="scene file (.toml)")
+    p.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder")
+    p.add_argument("--frames", metavar="A:B[:S]", help="frame range (default: the scene's [frames])")
+    p.add_argument("--calibration", metavar="JSON",
+                   help="calibration.json (or a cameras.json of known cameras); default: the scene's")
+    p.add_argument("--save-heightmaps", action="store_true",
+                   help="also write OUT/heightmaps/NNNNNN.npy (float32 metres, NaN = unknown)")
+    p.add_argument("--export", default="", metavar="FORMATS",
+                   help="comma-separated extra exports: mot (OUT/tracklets_mot.txt), wildtrack "
+                        "(OUT/wildtrack/<frame>.json)")
+    par = p.add_argument_group("parallel (Dask, pip install 'crowdheads[dask]')")
+    par.add_argument("--workers", type=int, metavar="N", help="start a local Dask cluster of N workers")
+    par.add_argument("--scheduler", metavar="ADDRESS",
+                     help="use a running Dask scheduler, e.g. tcp://host:8786 (workers must see the "
+                          "frames and the calibration at the same paths)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="discard per-frame results in OUT computed with other settings")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_parameter_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..config import load_scene
+    from ..pipeline import run_detect
+
+    if args.workers is not None and args.scheduler:
+        raise UserError("give either --workers or --scheduler, not both")
+    scene = load_scene(args.scene)
+    heightmap, detect, tracking = parameters_from_args(args, scene)
+    exports = [e.strip() for e in args.export.split(",") if e.strip()]
+    s = run_detect(scene, args.out, frames=args.frames, calibration=args.calibration,
+                   heightmap=heightmap, detect=detect, tracking=tracking,
+                   save_heightmaps=args.save_heightmaps, workers=args.workers,
+                   scheduler=args.scheduler, exports=exports, overwrite=args.overwrite,
+                   progress=not args.no_progress, command=["crowdheads"] + sys.argv[1:])
+    fps = f", {s.fps:.2f} frames/s" if s.computed else ""
+    print(f"{len(s.frames)} frames ({s.computed} computed, {s.skipped} already done{fps}): "
+          f"{s.n_detections} detections, {s.n_kept} kept in {s.n_tracklets} tracklets "
+          f"(theta_l = {tracking.theta_l})")
+    for o in s.outputs:
+        print(f"  wrote {o}")
+    return 0

@@ -1,0 +1,785 @@
+"""The scene file (TOML, format version 1) -> a validated, typed :class:`Scene`.
+
+The format is documented field by field in ``sample_configs/real_rig_template.toml``.
+:func:`load_scene` never lets a ``KeyError`` or a NaN through: every mistake raises one
+:class:`SceneError` (a :class:`~crowdheads.errors.UserError`, exit code 2 in the CLI) whose
+message names the file, the field and what was expected, e.g.::
+
+    scene.toml: field camera 'left'.fx: expected a number > 0, got 'abc'
+    scene.toml: field heightmap.lamda: unknown field (did you mean 'lam'?); allowed: h_min, ...
+
+Field paths: ``scene.reference``, ``frames.stop``, ``heightmap.h_min``, ``tracking.theta_l``;
+a camera is ``camera 'ID'`` once its id is known and ``camera[i]`` (0-based position of its
+``[[camera]]`` table) before that.
+
+Rules that are a choice (documented in the template too):
+
+* the reference camera must *not* have a ``baseline`` (it is the distance *to* the
+  reference); every other camera must have one, ``> 0`` metres;
+* camera ids match ``[A-Za-z0-9_][A-Za-z0-9_.-]*`` (they end up in file names and columns);
+* a distortion of all zeros is stored as ``None`` (pinhole camera, frames are not remapped);
+* the calibration and annotations files are resolved but not required to exist
+  (``crowdheads calibrate`` writes the first; ``validate`` reports whether they exist).
+
+The parameter dataclasses validate themselves in ``__post_init__``, so
+``dataclasses.replace(scene.heightmap, lam=0.2)`` (the GUI's and CLI's way to override a
+parameter) is checked with the same rules; they raise :class:`ParameterError`.
+
+Examples
+--------
+>>> p = HeightmapParams()
+>>> p.n_labels, float(p.heights[-1]), p.K_vu_effective
+(25, 2.0, 5.0)
+>>> import dataclasses
+>>> dataclasses.replace(p, lam=-1)
+Traceback (most recent call last):
+...
+crowdheads.config.ParameterError: heightmap.lam: expected a number >= 0, got -1
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import glob as _glob
+import math
+import os
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+from .frames import FrameError, is_glob, open_frames
+
+__all__ = ["Scene", "CameraSpec", "FrameRange", "HeightmapParams", "TrackingParams",
+           "SceneError", "ParameterError", "load_scene", "scene_from_dict", "FORMAT_VERSION"]
+
+FORMAT_VERSION = 1
+_ID_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*$")
+
+
+# --------------------------------------------------------------------------- errors
+
+class SceneError(UserError):
+    """A mistake in a scene file.
+
+    Attributes
+    ----------
+    file : str
+        The scene file as given by the user.
+    field : str or None
+        Field path, e.g. ``"camera 'left'.fx"`` or ``"heightmap.h_min"``.
+    detail : str
+        What is wrong / what was expected.
+    """
+
+    def __init__(self, file, field: str | None, detail: str):
+        self.file, self.field, self.detail = str(file), field, detail
+        super().__init__(f"{file}: field {field}: {detail}" if field else f"{file}: {detail}")
+
+
+class ParameterError(UserError, ValueError):
+    """An invalid parameter value (``field`` e.g. ``"heightmap.lam"``, ``detail``)."""
+
+    def __init__(self, field: str, detail: str):
+        self.field, self.detail = field, detail
+        super().__init__(f"{field}: {detail}")
+
+
+def _describe(v) -> str:
+    if isinstance(v, bool):
+        return f"{str(v).lower()} (a boolean)"
+    if isinstance(v, dict):
+        return "a table"
+    if isinstance(v, list):
+        return f"a list {v!r}" if len(repr(v)) < 60 else f"a list of {len(v)} items"
+    if isinstance(v, (float, np.floating)) and not math.isfinite(v):
+        return str(float(v))
+    if isinstance(v, np.generic):
+        return repr(v.item())
+    return repr(v)
+
+
+def _number(fld: str, v, *, gt=None, ge=None, integer: bool = False):
+    """Check one scalar parameter; return it as float (or int)."""
+    bound = (f" > {gt:g}" if gt is not None else "") + (f" >= {ge:g}" if ge is not None else "")
+    if integer:
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+            raise ParameterError(fld, f"expected an integer{bound}, got {_describe(v)}")
+        v = int(v)
+    else:
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise ParameterError(fld, f"expected a number{bound}, got {_describe(v)}")
+        if not math.isfinite(v):
+            raise ParameterError(fld, f"expected a finite number{bound}, got {_describe(v)}")
+    if (gt is not None and not v > gt) or (ge is not None and not v >= ge):
+        raise ParameterError(fld, f"expected {'an integer' if integer else 'a number'}{bound}, got {v!r}")
+    return v if integer else float(v)
+
+
+def _set(obj, name, value):
+    object.__setattr__(obj, name, value)
+
+
+# --------------------------------------------------------------------------- parameters
+
+@dataclass(frozen=True)
+class FrameRange:
+    """Frames to use: ``range(start, stop, step)``; ``stop=None`` means to the end."""
+
+    start: int = 0
+    stop: int | None = None
+    step: int = 1
+
+    def __post_init__(self):
+        _set(self, "start", _number("frames.start", self.start, ge=0, integer=True))
+        if self.stop is not None:
+            _set(self, "stop", _number("frames.stop", self.stop, gt=self.start, integer=True))
+        _set(self, "step", _number("frames.step", self.step, ge=1, integer=True))
+
+    def indices(self, n_frames: int) -> range:
+        """Frame indices for a source of ``n_frames`` frames.
+
+        Raises
+        ------
+        ParameterError
+            If the range does not fit in ``n_frames``.
+        """
+        if self.start >= n_frames:
+            raise ParameterError("frames.start", f"expected less than {n_frames} (the number of "
+                                                 f"frames), got {self.start}")
+        if self.stop is not None and self.stop > n_frames:
+            raise ParameterError("frames.stop", f"expected at most {n_frames} (the number of "
+                                                f"frames), got {self.stop}")
+        return range(self.start, n_frames if self.stop is None else self.stop, self.step)
+
+    @classmethod
+    def parse(cls, text: str) -> "FrameRange":
+        """``"START:STOP[:STEP]"`` (either end may be empty), e.g. ``"0:500"``, ``"10::2"``.
+
+        Examples
+        --------
+        >>> FrameRange.parse("10::2")
+        FrameRange(start=10, stop=None, step=2)
+        """
+        parts = str(text).split(":")
+        if not 1 <= len(parts) <= 3:
+            raise ParameterError("frames", f"expected START:STOP[:STEP], got {text!r}")
+        try:
+            vals = [int(p) if p.strip() else None for p in parts]
+        except ValueError:
+            raise ParameterError("frames", f"expected integers START:STOP[:STEP], got {text!r}") from None
+        if len(vals) == 1:  # a single frame
+            return cls(vals[0] or 0, (vals[0] or 0) + 1, 1)
+        start, stop = vals[0], vals[1]
+        step = vals[2] if len(vals) == 3 else None
+        return cls(0 if start is None else start, stop, 1 if step is None else step)
+
+    def __str__(self) -> str:
+        return f"{self.start}:{'' if self.stop is None else self.stop}:{self.step}"
+
+
+@dataclass(frozen=True)
+class HeightmapParams:
+    """Height-map parameters (paper section 3), defaults from the paper.
+
+    Attributes
+    ----------
+    h_min, h_max : float
+        Height interval searched, metres (``h_min < h_max``).
+    dh : float
+        Height label step ``Delta_h``, metres; must divide ``h_max - h_min``.
+    lam : float
+        Regularisation weight ``lambda`` of Eq. (2), ``>= 0``.
+    K : float
+        Truncation of the height-gradient term, Eq. (6), in labels, ``> 0``.
+    K_du : float
+        Data cost of the unknown label ``K_{d,u}``, ``>= 0``.
+    K_vu : float or None
+        Pairwise cost unknown <-> known, Eq. (7); None means ``K`` (the paper's choice),
+        see :attr:`K_vu_effective`.
+    head_length : float
+        ``L`` of Eq. (4), metres, ``> 0``.
+    bp_iterations : int
+        Maximum number of loopy-BP iterations, ``>= 1``.
+    """
+
+    h_min: float = 1.40
+    h_max: float = 2.00
+    dh: float = 0.025
+    lam: float = 0.15
+    K: float = 5.0
+    K_du: float = 0.35
+    K_vu: float | None = None
+    head_length: float = 0.25
+    bp_iterations: int = 30
+
+    def __post_init__(self):
+        f = "heightmap."
+        _set(self, "h_min", _number(f + "h_min", self.h_min, ge=0))
+        _set(self, "h_max", _number(f + "h_max", self.h_max, gt=0))
+        if not self.h_min < self.h_max:
+            raise ParameterError(f + "h_min", f"expected h_min < h_max, got h_min = {self.h_min:g} "
+                                              f"and h_max = {self.h_max:g}")
+        _set(self, "dh", _number(f + "dh", self.dh, gt=0))
+        n = (self.h_max - self.h_min) / self.dh
+        if abs(n - round(n)) > 1e-6 * max(1.0, n):
+            raise ParameterError(f + "dh", f"expected a step that divides h_max - h_min = "
+                                           f"{self.h_max - self.h_min:g} m, got {self.dh:g} "
+                                           f"({n:.4g} steps)")
+        _set(self, "lam", _number(f + "lam", self.lam, ge=0))
+        _set(self, "K", _number(f + "K", self.K, gt=0))
+        _set(self, "K_du", _number(f + "K_du", self.K_du, ge=0))
+        if self.K_vu is not None:
+            _set(self, "K_vu", _number(f + "K_vu", self.K_vu, ge=0))
+        _set(self, "head_length", _number(f + "head_length", self.head_length, gt=0))
+        _set(self, "bp_iterations", _number(f + "bp_iterations", self.bp_iterations, ge=1,
+                                            integer=True))
+
+    @property
+    def n_labels(self) -> int:
+        """Number of height labels ``L`` (``0 .. L-1``; label ``L`` is *unknown*)."""
+        return int(round((self.h_max - self.h_min) / self.dh)) + 1
+
+    @property
+    def unknown_label(self) -> int:
+        """Index of the *unknown* label (``= n_labels``)."""
+        return self.n_labels
+
+    @property
+    def heights(self) -> np.ndarray:
+        """Heights of the labels, ``h_min + k dh``, (n_labels,) float32 metres."""
+        return (self.h_min + self.dh * np.arange(self.n_labels)).astype(np.float32)
+
+    @property
+    def h_mid(self) -> float:
+        """Centre ``h_bar`` of the height interval (used by Eq. 4), metres."""
+        return 0.5 * (self.h_min + self.h_max)
+
+    @property
+    def K_vu_effective(self) -> float:
+        """``K_vu`` if set, else ``K`` (the paper's ``K_{V,u} = K``)."""
+        return self.K if self.K_vu is None else self.K_vu
+
+    def label_heights(self, labels: np.ndarray) -> np.ndarray:
+        """Height map (float32 metres, NaN for the unknown label) from integer labels.
+
+        Examples
+        --------
+        >>> HeightmapParams().label_heights(np.array([0, 24, 25]))
+        array([1.4, 2. , nan], dtype=float32)
+        """
+        labels = np.asarray(labels)
+        table = np.append(self.heights, np.float32(np.nan))
+        return table[np.clip(labels, 0, self.n_labels)]
+
+
+@dataclass(frozen=True)
+class TrackingParams:
+    """Temporal filtering parameters (paper section 3, "Temporal filtering").
+
+    Attributes
+    ----------
+    theta_d : float
+        Max distance to the linearly predicted tracklet position, metres, ``>= 0``.
+    theta_h : float
+        Max difference to the tracklet's mean height, metres, ``>= 0``.
+    theta_l : int
+        Tracklets of length ``<= theta_l`` are dropped (0 keeps all), ``>= 0``.
+    """
+
+    theta_d: float = 0.20
+    theta_h: float = 0.15
+    theta_l: int = 1
+
+    def __post_init__(self):
+        _set(self, "theta_d", _number("tracking.theta_d", self.theta_d, ge=0))
+        _set(self, "theta_h", _number("tracking.theta_h", self.theta_h, ge=0))
+        _set(self, "theta_l", _number("tracking.theta_l", self.theta_l, ge=0, integer=True))
+
+
+# --------------------------------------------------------------------------- scene
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=np.float64, copy=True)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class CameraSpec:
+    """One camera of the scene file.
+
+    Attributes
+    ----------
+    id : str
+    frames : Path or str
+        Absolute ``Path`` of a video file, a folder or an image; or an absolute glob
+        pattern (a ``str``, and only then a ``str``), resolved relative to the scene file.
+    K : (3, 3) float64 array
+        Intrinsics, pixels (read-only).
+    distortion : (5,) float64 array or None
+        k1 k2 p1 p2 k3 (OpenCV order); None for a pinhole camera.
+    baseline : float or None
+        Laser-measured distance to the reference camera, metres (None for the reference).
+    n_frames : int or None
+        Number of frames (known when the scene was loaded with ``check_frames=True``).
+    size : (int, int) or None
+        Frame size ``(width, height)`` (idem).
+    intrinsics_file : Path or None
+        The OpenCV FileStorage file K came from, if any.
+    """
+
+    id: str
+    frames: Path | str
+    K: np.ndarray
+    distortion: np.ndarray | None = None
+    baseline: float | None = None
+    n_frames: int | None = None
+    size: tuple[int, int] | None = None
+    intrinsics_file: Path | None = None
+
+    def __post_init__(self):
+        K = np.asarray(self.K, dtype=np.float64)
+        if K.shape != (3, 3) or not np.all(np.isfinite(K)):
+            raise ParameterError(f"camera {self.id!r}.K", "expected a finite 3x3 matrix")
+        _set(self, "K", _readonly(K))
+        if self.distortion is not None:
+            d = np.asarray(self.distortion, dtype=np.float64).ravel()
+            if d.shape != (5,) or not np.all(np.isfinite(d)):
+                raise ParameterError(f"camera {self.id!r}.distortion",
+                                     "expected 5 finite numbers k1 k2 p1 p2 k3")
+            _set(self, "distortion", _readonly(d) if np.any(d != 0) else None)
+        if isinstance(self.frames, str) and not is_glob(self.frames):
+            _set(self, "frames", Path(self.frames))
+        elif not isinstance(self.frames, (str, Path)):
+            _set(self, "frames", Path(self.frames))
+
+    fx = property(lambda self: float(self.K[0, 0]), doc="focal length x, pixels")
+    fy = property(lambda self: float(self.K[1, 1]), doc="focal length y, pixels")
+    cx = property(lambda self: float(self.K[0, 2]), doc="principal point x, pixels")
+    cy = property(lambda self: float(self.K[1, 2]), doc="principal point y, pixels")
+
+    @property
+    def is_glob(self) -> bool:
+        """True if :attr:`frames` is a glob pattern."""
+        return isinstance(self.frames, str)
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """A validated scene file (see :func:`load_scene`).
+
+    Attributes
+    ----------
+    path : Path
+        The scene file (absolute).
+    name : str
+    reference : str
+        Id of the reference camera.
+    cameras : tuple of CameraSpec
+        In file order.
+    frames : FrameRange
+    calibration, annotations : Path or None
+        Absolute paths (may not exist yet).
+    heightmap : HeightmapParams
+    tracking : TrackingParams
+    """
+
+    path: Path
+    name: str
+    reference: str
+    cameras: tuple
+    frames: FrameRange = field(default_factory=FrameRange)
+    calibration: Path | None = None
+    annotations: Path | None = None
+    heightmap: HeightmapParams = field(default_factory=HeightmapParams)
+    tracking: TrackingParams = field(default_factory=TrackingParams)
+
+    def __post_init__(self):
+        _set(self, "cameras", tuple(self.cameras))
+        ids = [c.id for c in self.cameras]
+        if len(set(ids)) != len(ids):
+            raise ParameterError("camera", f"camera ids must be unique, got {ids}")
+        if self.reference not in ids:
+            raise ParameterError("scene.reference", f"{self.reference!r} is not one of the camera "
+                                                    f"ids {ids}")
+
+    @property
+    def directory(self) -> Path:
+        """Folder of the scene file (relative paths in it are relative to this)."""
+        return Path(self.path).parent
+
+    @property
+    def camera_ids(self) -> tuple[str, ...]:
+        return tuple(c.id for c in self.cameras)
+
+    def camera(self, id: str) -> CameraSpec:
+        """The camera with this id (:class:`ParameterError` naming the ids if there is none)."""
+        for c in self.cameras:
+            if c.id == id:
+                return c
+        raise ParameterError("camera", f"no camera {id!r} in scene {self.path} "
+                                       f"(cameras: {', '.join(self.camera_ids)})")
+
+    @property
+    def reference_camera(self) -> CameraSpec:
+        return self.camera(self.reference)
+
+    @property
+    def neighbours(self) -> tuple[CameraSpec, ...]:
+        """The non-reference cameras, in file order."""
+        return tuple(c for c in self.cameras if c.id != self.reference)
+
+    @property
+    def n_frames(self) -> int | None:
+        """Frames per camera (None if the scene was loaded without checking frames)."""
+        return self.cameras[0].n_frames
+
+    def frame_indices(self, n_frames: int | None = None) -> range:
+        """Indices selected by :attr:`frames` (``n_frames`` defaults to :attr:`n_frames`)."""
+        n = self.n_frames if n_frames is None else n_frames
+        if n is None:
+            if self.frames.stop is None:
+                raise ParameterError("frames.stop", "the number of frames is unknown (scene loaded "
+                                                    "with check_frames=False): give n_frames")
+            return range(self.frames.start, self.frames.stop, self.frames.step)
+        return self.frames.indices(n)
+
+
+# --------------------------------------------------------------------------- parsing
+
+_TOP = ("scene", "frames", "camera", "heightmap", "tracking")
+_SCENE_KEYS = ("version", "name", "reference", "calibration", "annotations")
+_CAMERA_KEYS = ("id", "frames", "fx", "fy", "cx", "cy", "distortion", "intrinsics", "baseline")
+_FRAMES_KEYS = tuple(f.name for f in dataclasses.fields(FrameRange))
+_HEIGHTMAP_KEYS = tuple(f.name for f in dataclasses.fields(HeightmapParams))
+_TRACKING_KEYS = tuple(f.name for f in dataclasses.fields(TrackingParams))
+
+
+class _Parser:
+    def __init__(self, path: Path, label: str):
+        self.path, self.label = path, label
+        self.base = path.resolve().parent
+
+    def error(self, fld, detail) -> SceneError:
+        return SceneError(self.label, fld, detail)
+
+    def unknown(self, table: dict, allowed, prefix: str):
+        for k in table:
+            if k not in allowed:
+                close = difflib.get_close_matches(k, allowed, n=1, cutoff=0.6)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                where = f"{prefix}.{k}" if prefix else k
+                home = [t for t, keys in (("[scene]", _SCENE_KEYS), ("[[camera]]", _CAMERA_KEYS),
+                                          ("[frames]", _FRAMES_KEYS), ("[heightmap]", _HEIGHTMAP_KEYS),
+                                          ("[tracking]", _TRACKING_KEYS)) if k in keys]
+                if not prefix and home:
+                    hint = f" (it belongs inside the table {' or '.join(home)})"
+                raise self.error(where, f"unknown field{hint}; allowed: {', '.join(allowed)}")
+
+    def table(self, d: dict, key: str, required: bool = False) -> dict:
+        v = d.get(key)
+        if v is None:
+            if required:
+                raise self.error(key, f"missing: expected a [{key}] table")
+            return {}
+        if not isinstance(v, dict):
+            raise self.error(key, f"expected a [{key}] table, got {_describe(v)}")
+        return v
+
+    def string(self, d: dict, key: str, fld: str, required: bool = False, what: str = "a string"):
+        if key not in d:
+            if required:
+                raise self.error(fld, f"missing: expected {what}")
+            return None
+        v = d[key]
+        if not isinstance(v, str) or not v.strip():
+            raise self.error(fld, f"expected {what}, got {_describe(v)}")
+        return v
+
+    def filepath(self, d: dict, key: str, fld: str, required: bool = False, what: str = "a path"):
+        s = self.string(d, key, fld, required, what)
+        if s is None:
+            return None
+        p = os.path.expanduser(s)
+        return p if os.path.isabs(p) else str(self.base / p)
+
+    def number(self, d: dict, key: str, fld: str, **kw):
+        try:
+            return _number(fld, d[key], **kw)
+        except ParameterError as e:
+            raise self.error(fld, e.detail) from None
+
+    def params(self, cls, d: dict, key: str, allowed):
+        tbl = self.table(d, key)
+        self.unknown(tbl, allowed, key)
+        try:
+            return cls(**tbl)
+        except ParameterError as e:
+            raise self.error(e.field, e.detail) from None
+
+    # -- sections ----------------------------------------------------------------------
+    def scene(self, d: dict, check_frames: bool) -> Scene:
+        if not isinstance(d, dict):
+            raise self.error(None, "expected TOML tables at the top level")
+        self.unknown(d, _TOP, "")
+        s = self.table(d, "scene", required=True)
+        self.unknown(s, _SCENE_KEYS, "scene")
+        if "version" not in s:
+            raise self.error("scene.version", f"missing: expected version = {FORMAT_VERSION}")
+        v = s["version"]
+        if isinstance(v, bool) or v != FORMAT_VERSION:
+            raise self.error("scene.version", f"expected {FORMAT_VERSION} (the scene format this "
+                                              f"crowdheads reads), got {_describe(v)}")
+        name = self.string(s, "name", "scene.name") or self.path.stem
+        reference = self.string(s, "reference", "scene.reference", required=True,
+                                what="the id of the reference camera")
+        calibration = self.filepath(s, "calibration", "scene.calibration")
+        annotations = self.filepath(s, "annotations", "scene.annotations")
+
+        cams = self.cameras(d, reference)
+        frames = self.params(FrameRange, d, "frames", _FRAMES_KEYS)
+        heightmap = self.params(HeightmapParams, d, "heightmap", _HEIGHTMAP_KEYS)
+        tracking = self.params(TrackingParams, d, "tracking", _TRACKING_KEYS)
+        scene = Scene(self.path.resolve(), name, reference, tuple(cams), frames,
+                      None if calibration is None else Path(calibration),
+                      None if annotations is None else Path(annotations), heightmap, tracking)
+        return self.check_frames(scene) if check_frames else scene
+
+    def cameras(self, d: dict, reference: str) -> list[CameraSpec]:
+        if "camera" not in d:
+            raise self.error("camera", "missing: expected three or more [[camera]] tables")
+        raw = d["camera"]
+        if isinstance(raw, dict):
+            raise self.error("camera", "expected one [[camera]] table per camera (an array of "
+                                       "tables: write [[camera]], not [camera])")
+        if not isinstance(raw, list) or not all(isinstance(c, dict) for c in raw):
+            raise self.error("camera", f"expected [[camera]] tables, got {_describe(raw)}")
+        if len(raw) < 3:
+            raise self.error("camera", f"expected three or more [[camera]] tables (a reference "
+                                       f"and two neighbours), got {len(raw)}")
+        parsed, seen = [], {}
+        for i, c in enumerate(raw):
+            cid = self.string(c, "id", f"camera[{i}].id", required=True, what="a camera id string")
+            if not _ID_RE.match(cid):
+                raise self.error(f"camera[{i}].id", f"expected letters, digits, '_', '-' or '.' "
+                                                    f"(no spaces), got {cid!r}")
+            if cid in seen:
+                raise self.error(f"camera[{i}].id", f"duplicate id {cid!r} (also camera[{seen[cid]}]); "
+                                                    f"ids must be unique")
+            seen[cid] = i
+            parsed.append(self.camera(c, cid))
+        ids = [c[0] for c in parsed]
+        if reference not in ids:
+            raise self.error("scene.reference", f"{reference!r} is not one of the camera ids "
+                                                f"({', '.join(map(repr, ids))})")
+        out = []
+        for (cid, frames, K, dist, xml), c in zip(parsed, raw):
+            pre = f"camera {cid!r}"
+            if cid == reference:
+                if "baseline" in c:
+                    raise self.error(f"{pre}.baseline", "not allowed on the reference camera (a "
+                                                        "baseline is the distance of a neighbour "
+                                                        "*to* the reference); remove it")
+                baseline = None
+            else:
+                if "baseline" not in c:
+                    raise self.error(f"{pre}.baseline", f"missing: expected the laser-measured "
+                                                        f"distance to the reference camera "
+                                                        f"{reference!r}, metres (> 0)")
+                baseline = self.number(c, "baseline", f"{pre}.baseline", gt=0)
+            out.append(CameraSpec(cid, frames, K, dist, baseline, intrinsics_file=xml))
+        return out
+
+    def camera(self, c: dict, cid: str):
+        pre = f"camera {cid!r}"
+        self.unknown(c, _CAMERA_KEYS, pre)
+        raw = self.string(c, "frames", f"{pre}.frames", required=True,
+                          what="a video file, a folder of images or a glob like 'left/*.png'")
+        raw = os.path.expanduser(raw)
+        if is_glob(raw):  # a pattern (str); the scene folder itself may contain '[' etc.
+            frames = raw if os.path.isabs(raw) else os.path.join(_glob.escape(str(self.base)), raw)
+        else:
+            frames = Path(raw) if os.path.isabs(raw) else self.base / raw
+        inline = [k for k in ("fx", "fy", "cx", "cy") if k in c]
+        if "intrinsics" in c:
+            if inline:
+                raise self.error(f"{pre}.intrinsics", f"give either fx, fy, cx, cy or intrinsics = "
+                                                      f"'file.xml', not both (found {', '.join(inline)})")
+            if "distortion" in c:
+                raise self.error(f"{pre}.distortion", "not allowed with intrinsics = 'file.xml' "
+                                                      "(the distortion comes from its node "
+                                                      "distortion_coefficients); remove it")
+            xml = Path(self.filepath(c, "intrinsics", f"{pre}.intrinsics",
+                                 what="the path of an OpenCV FileStorage XML file"))
+            K, dist = self.xml(xml, f"{pre}.intrinsics")
+            return cid, frames, K, dist, xml
+        if not inline:
+            raise self.error(f"{pre}.fx", "missing: expected fx, fy, cx, cy (pixels) or "
+                                          "intrinsics = 'file.xml'")
+        vals = {}
+        for k in ("fx", "fy", "cx", "cy"):
+            if k not in c:
+                raise self.error(f"{pre}.{k}", "missing: expected a number, pixels (fx, fy, cx, cy "
+                                               "go together)")
+            vals[k] = self.number(c, k, f"{pre}.{k}", **({"gt": 0} if k in ("fx", "fy") else {}))
+        K = np.array([[vals["fx"], 0, vals["cx"]], [0, vals["fy"], vals["cy"]], [0, 0, 1]], float)
+        dist = None
+        if "distortion" in c:
+            dv = c["distortion"]
+            fld = f"{pre}.distortion"
+            if not isinstance(dv, list) or len(dv) != 5:
+                raise self.error(fld, f"expected a list of 5 numbers [k1, k2, p1, p2, k3], "
+                                      f"got {_describe(dv)}")
+            dist = np.array([self.number({"d": x}, "d", f"{fld}[{k}]") for k, x in enumerate(dv)])
+        return cid, frames, K, dist, None
+
+    def xml(self, path: Path, fld: str):
+        import cv2
+
+        if not path.is_file():
+            raise self.error(fld, f"intrinsics file {path} does not exist")
+        old = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+        try:
+            fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+            if not fs.isOpened():
+                raise self.error(fld, f"cannot open {path} as an OpenCV FileStorage file")
+            mats = {}
+            for node in ("camera_matrix", "distortion_coefficients"):
+                n = fs.getNode(node)
+                if n.isNone():
+                    try:
+                        found = ", ".join(fs.root().keys()) or "none"
+                    except cv2.error:
+                        found = "?"
+                    raise self.error(fld, f"{path} has no node {node} (expected nodes camera_matrix "
+                                          f"and distortion_coefficients; found: {found})")
+                mats[node] = n.mat()
+            fs.release()
+        except SceneError:
+            raise
+        except Exception as e:  # cv2.error / SystemError from the parser
+            msg = str(getattr(e, "__cause__", None) or e).strip().splitlines()[-1]
+            raise self.error(fld, f"cannot parse {path} as an OpenCV FileStorage file (XML/YAML): "
+                                  f"{msg}") from None
+        finally:
+            cv2.utils.logging.setLogLevel(old)
+        K, d = mats["camera_matrix"], mats["distortion_coefficients"]
+        if K is None or K.shape != (3, 3):
+            raise self.error(fld, f"{path}: camera_matrix: expected a 3x3 matrix, got "
+                                  f"{'no matrix' if K is None else 'shape ' + str(K.shape)}")
+        K = K.astype(np.float64)
+        if not np.all(np.isfinite(K)):
+            raise self.error(fld, f"{path}: camera_matrix contains NaN or infinity")
+        if not np.allclose(K[2], [0, 0, 1]) or K[1, 0] != 0 or not (K[0, 0] > 0 and K[1, 1] > 0):
+            raise self.error(fld, f"{path}: camera_matrix: expected [[fx, s, cx], [0, fy, cy], "
+                                  f"[0, 0, 1]] with fx, fy > 0, got {K.tolist()}")
+        if d is None:
+            raise self.error(fld, f"{path}: distortion_coefficients: expected 4 or 5 numbers "
+                                  f"(k1 k2 p1 p2 [k3]), got no matrix")
+        d = d.astype(np.float64).ravel()
+        if d.size < 4 or (d.size > 5 and np.any(d[5:] != 0)):
+            raise self.error(fld, f"{path}: distortion_coefficients: expected 4 or 5 numbers "
+                                  f"(k1 k2 p1 p2 [k3]; higher-order models are not supported), "
+                                  f"got {d.size}")
+        if not np.all(np.isfinite(d)):
+            raise self.error(fld, f"{path}: distortion_coefficients contains NaN or infinity")
+        d5 = np.zeros(5)
+        d5[:min(5, d.size)] = d[:5]
+        return K, d5
+
+    # -- frames ------------------------------------------------------------------------
+    def check_frames(self, scene: Scene) -> Scene:
+        sources = {}
+        try:
+            for c in scene.cameras:
+                try:
+                    sources[c.id] = open_frames(c)
+                except FrameError as e:
+                    raise self.error(f"camera {c.id!r}.frames", str(e)) from None
+            counts = {cid: len(s) for cid, s in sources.items()}
+            n_ref = counts[scene.reference]
+            for cid, n in counts.items():
+                if n != n_ref:
+                    listing = ", ".join(f"{k}: {v}" for k, v in counts.items())
+                    raise self.error(f"camera {cid!r}.frames",
+                                     f"has {n} frames but the reference camera {scene.reference!r} "
+                                     f"has {n_ref} ({listing}); all cameras need the same number "
+                                     f"of synchronized frames")
+            try:
+                idx = scene.frames.indices(n_ref)
+            except ParameterError as e:
+                raise self.error(e.field, e.detail) from None
+            cams = []
+            for c in scene.cameras:
+                src = sources[c.id]
+                try:
+                    src.verify(last=idx[-1])
+                except FrameError as e:
+                    raise self.error(f"camera {c.id!r}.frames", str(e)) from None
+                w, h = src.size
+                if not (-0.5 <= c.cx <= w - 0.5 and -0.5 <= c.cy <= h - 0.5):
+                    fld = f"camera {c.id!r}." + ("intrinsics" if c.intrinsics_file else "cx")
+                    raise self.error(fld, f"principal point (cx, cy) = ({c.cx:g}, {c.cy:g}) lies "
+                                          f"outside the {w}x{h} frames; are the intrinsics for "
+                                          f"another resolution?")
+                cams.append(dataclasses.replace(c, n_frames=len(src), size=(w, h)))
+        finally:
+            for s in sources.values():
+                s.close()
+        return dataclasses.replace(scene, cameras=tuple(cams))
+
+
+def scene_from_dict(d: dict, path: str | os.PathLike, check_frames: bool = True) -> Scene:
+    """Validate an already-parsed scene (the dict of a TOML file) as if read from ``path``.
+
+    Relative paths are resolved against ``path``'s folder; errors name ``path``.
+    """
+    path = Path(path)
+    return _Parser(path, str(path)).scene(d, check_frames)
+
+
+def load_scene(path: str | os.PathLike, check_frames: bool = True) -> Scene:
+    """Read and validate a scene file.
+
+    Parameters
+    ----------
+    path : path
+        The TOML scene file.
+    check_frames : bool
+        Also open every camera's frames: they must exist and be readable (first and last
+        used frame decoded, every image header read), share one size per camera, have the
+        same count in every camera, and contain the frame range.  Fills
+        :attr:`CameraSpec.n_frames` and :attr:`CameraSpec.size`.
+
+    Returns
+    -------
+    Scene
+
+    Raises
+    ------
+    SceneError
+        For every mistake; the message names the file, the field and what was expected.
+    """
+    path = Path(path)
+    label = str(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise SceneError(label, None, "scene file does not exist") from None
+    except IsADirectoryError:
+        raise SceneError(label, None, "is a folder; expected a scene file (.toml)") from None
+    except OSError as e:
+        raise SceneError(label, None, f"cannot read the scene file ({e.strerror or e})") from None
+    try:
+        d = tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise SceneError(label, None, "is not UTF-8 text; expected a TOML scene file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(label, None, f"not valid TOML: {e}") from None
+    return _Parser(path, label).scene(d, check_frames)

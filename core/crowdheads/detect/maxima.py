@@ -1,0 +1,263 @@
+"""Local height maxima on the ground plane and clusters (temporal filtering steps 2-3).
+
+The ground points of a height map (:mod:`crowdheads.detect.ground`) are rasterised on a
+ground grid of ``cell`` metres keeping the highest point per cell.  A *local maximum* is a
+cell with no higher cell within ``radius`` metres (default 0.25 m, about a head's width).
+Two maxima are therefore at least ``radius`` apart: the centres of two heads are never
+closer than a head's width, while a person's own shoulders and back (about 0.2 m from the
+axis of the head, 0.2-0.3 m lower, and visible behind the head from an elevated camera)
+are suppressed by the head top.  Height maps are quantised in steps of ``dh``, so a maximum can be a plateau
+of several equal cells: 8-connected maximal cells form one maximum, at the plateau's cell
+nearest to its mean position.
+
+Every ground point is then assigned to the closest maximum (a Voronoi partition of the
+ground, step 3 of the paper); each cluster gives one detection:
+
+* ``x, y``: centroid of its ground points (m);
+* ``height``: the ``height_quantile`` (0.95) quantile of its point heights (m), a head-top
+  estimate robust to a few stray pixels;
+* ``support``: number of pixels;
+* ``score``: in (0, 1), ``a / (a + score_area)`` with ``a = support (depth / f)^2`` the
+  cluster's frontal area in m^2 at its depth from the reference camera (independent of the
+  distance and the image resolution); ``score_area`` = 0.05 m^2 gives 0.5;
+* ``u, v``: reference-image position of the point ``height`` above ``(x, y)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pandas as pd
+from numba import njit
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from .ground import GroundPoints, head_pixels, project_heightmap
+
+__all__ = ["DetectParams", "DETECTION_COLUMNS", "rasterize_max", "local_maxima", "cluster_points",
+           "detect_heads", "empty_detections"]
+
+DETECTION_COLUMNS = ["frame", "x", "y", "height", "support", "score", "u", "v"]
+
+
+@dataclass(frozen=True)
+class DetectParams:
+    """Parameters of the per-frame head detector (not in the paper; defaults documented).
+
+    Attributes
+    ----------
+    cell : float
+        Ground grid cell for the local maxima, metres.
+    radius : float
+        A local maximum is the highest point within this distance, metres (about a
+        head's width).
+    height_quantile : float
+        Quantile of a cluster's point heights reported as its height.
+    score_area : float
+        Frontal area (m^2) at which the score is 0.5.
+    min_support : int
+        Clusters with fewer pixels are dropped.
+    min_score : float
+        Clusters with a lower score are dropped (0 keeps all).
+    """
+
+    cell: float = 0.05
+    radius: float = 0.25
+    height_quantile: float = 0.95
+    score_area: float = 0.05
+    min_support: int = 1
+    min_score: float = 0.0
+
+    def __post_init__(self):
+        if not self.cell > 0:
+            raise ValueError(f"cell must be > 0 m, got {self.cell}")
+        if not self.radius > 0:
+            raise ValueError(f"radius must be > 0 m, got {self.radius}")
+        if not 0.0 <= self.height_quantile <= 1.0:
+            raise ValueError(f"height_quantile must be in [0, 1], got {self.height_quantile}")
+        if not self.score_area > 0:
+            raise ValueError(f"score_area must be > 0 m^2, got {self.score_area}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@njit(cache=True)
+def _raster_max(ix, iy, h, nx, ny):
+    grid = np.full((ny, nx), -np.inf, dtype=np.float32)
+    for k in range(ix.shape[0]):
+        if h[k] > grid[iy[k], ix[k]]:
+            grid[iy[k], ix[k]] = h[k]
+    return grid
+
+
+def rasterize_max(xy: np.ndarray, h: np.ndarray, cell: float, pad: int = 1):
+    """Highest point per ground cell.
+
+    Parameters
+    ----------
+    xy : (N, 2) array
+        Ground points, metres.
+    h : (N,) array
+        Heights, metres.
+    cell : float
+        Cell size, metres.
+    pad : int
+        Empty cells added on each side.
+
+    Returns
+    -------
+    grid : (ny, nx) float32
+        Max height per cell, ``-inf`` where empty; cell ``(i, j)`` covers
+        ``x in origin_x + [j, j+1) cell``, ``y in origin_y + [i, i+1) cell``.
+    origin : (2,) float64
+        Ground coordinates of the corner of cell ``(0, 0)``.
+    ij : (N, 2) int64
+        ``(column, row)`` cell of each point.
+    """
+    xy = np.asarray(xy, dtype=np.float64)
+    if len(xy) == 0:
+        return np.full((1, 1), -np.inf, np.float32), np.zeros(2), np.zeros((0, 2), np.int64)
+    lo = np.floor(xy.min(axis=0) / cell) - pad
+    origin = lo * cell
+    ij = np.floor((xy - origin) / cell).astype(np.int64)
+    nx, ny = int(ij[:, 0].max()) + 1 + pad, int(ij[:, 1].max()) + 1 + pad
+    if nx * ny > 50_000_000:
+        raise ValueError(f"ground points span {nx * cell:.0f} x {ny * cell:.0f} m: too large a grid at "
+                         f"cell {cell} m (points near the horizon?)")
+    grid = _raster_max(ij[:, 0].copy(), ij[:, 1].copy(), np.asarray(h, np.float32), nx, ny)
+    return grid, origin, ij
+
+
+def _disc(radius_cells: float) -> np.ndarray:
+    r = int(np.floor(radius_cells))
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    return (xx * xx + yy * yy) <= radius_cells * radius_cells + 1e-9
+
+
+def local_maxima(xy: np.ndarray, h: np.ndarray, cell: float = 0.05, radius: float = 0.25):
+    """Local maxima of height on the ground plane (temporal filtering step 2).
+
+    Parameters
+    ----------
+    xy : (N, 2) array
+        Ground points, metres.
+    h : (N,) array
+        Their heights, metres.
+    cell : float
+        Ground grid cell, metres.
+    radius : float
+        Radius of the disc over which a maximum must be the highest, metres.
+
+    Returns
+    -------
+    peaks : (M, 2) float64
+        Ground position of each maximum (centre of the cell of an equal-height plateau
+        nearest to the plateau's mean position), m.
+    peak_h : (M,) float64
+        Height of each maximum, m.
+    """
+    xy = np.asarray(xy, dtype=np.float64)
+    if len(xy) == 0:
+        return np.zeros((0, 2)), np.zeros(0)
+    grid, origin, _ = rasterize_max(xy, h, cell)
+    fp = _disc(radius / cell)
+    mx = ndimage.maximum_filter(grid, footprint=fp, mode="constant", cval=-np.inf)
+    peak = np.isfinite(grid) & (grid >= mx)
+    lab, n = ndimage.label(peak, structure=np.ones((3, 3), bool))
+    if n == 0:
+        return np.zeros((0, 2)), np.zeros(0)
+    rows, cols = np.nonzero(lab)
+    ids = lab[rows, cols] - 1
+    cnt = np.bincount(ids, minlength=n).astype(np.float64)
+    cx = np.bincount(ids, weights=cols + 0.5, minlength=n) / cnt
+    cy = np.bincount(ids, weights=rows + 0.5, minlength=n) / cnt
+    # a plateau may be non-convex (a ring): take its cell nearest to its mean position
+    d2 = (cols + 0.5 - cx[ids]) ** 2 + (rows + 0.5 - cy[ids]) ** 2
+    order = np.lexsort((d2, ids))
+    first = order[np.searchsorted(ids[order], np.arange(n), side="left")]
+    peaks = origin[None, :] + cell * np.column_stack([cols[first] + 0.5, rows[first] + 0.5])
+    ph = grid[rows[first], cols[first]].astype(np.float64)
+    return peaks, ph
+
+
+def cluster_points(xy: np.ndarray, peaks: np.ndarray) -> np.ndarray:
+    """Index (N,) of the closest peak of each ground point (temporal filtering step 3)."""
+    if len(peaks) == 0:
+        return np.full(len(xy), -1, dtype=np.int64)
+    _, idx = cKDTree(peaks).query(np.asarray(xy, dtype=np.float64), k=1)
+    return np.asarray(idx, dtype=np.int64)
+
+
+def empty_detections() -> pd.DataFrame:
+    """An empty detections table with the right columns and dtypes."""
+    return pd.DataFrame({"frame": pd.Series([], dtype=np.int64),
+                         **{c: pd.Series([], dtype=np.float64) for c in ("x", "y", "height")},
+                         "support": pd.Series([], dtype=np.int64),
+                         **{c: pd.Series([], dtype=np.float64) for c in ("score", "u", "v")}})
+
+
+def _quantile_per_group(values: np.ndarray, groups: np.ndarray, n: int, q: float) -> np.ndarray:
+    order = np.lexsort((values, groups))
+    g, v = groups[order], values[order]
+    start = np.searchsorted(g, np.arange(n), side="left")
+    stop = np.searchsorted(g, np.arange(n), side="right")
+    cnt = stop - start
+    pos = start + q * (cnt - 1)
+    lo = np.floor(pos).astype(np.int64)
+    hi = np.minimum(lo + 1, stop - 1)
+    lo = np.minimum(lo, stop - 1)
+    frac = pos - lo
+    return v[lo] * (1 - frac) + v[hi] * frac
+
+
+def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, frame: int = 0,
+                 points: GroundPoints | None = None) -> pd.DataFrame:
+    """Head detections of one frame from its height map (temporal filtering steps 1-3).
+
+    Parameters
+    ----------
+    heights : (H, W) float array
+        Height map of the reference view, metres, NaN = unknown.
+    geom : crowdheads.rig.CameraGeometry
+        Reference camera of the rig (``rig.ref``).
+    params : DetectParams, optional
+    frame : int
+        Frame index written in the ``frame`` column.
+    points : GroundPoints, optional
+        Already projected pixels (skips step 1).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``frame, x, y, height, support, score, u, v`` (see the module docstring),
+        one row per cluster, sorted by ``x`` then ``y``.
+    """
+    params = params or DetectParams()
+    pts = points if points is not None else project_heightmap(heights, geom)
+    if len(pts) == 0:
+        return empty_detections()
+    peaks, _ = local_maxima(pts.xy, pts.h, params.cell, params.radius)
+    lab = cluster_points(pts.xy, peaks)
+    n = len(peaks)
+    support = np.bincount(lab, minlength=n)
+    keep = support > 0
+    sx = np.bincount(lab, weights=pts.xy[:, 0], minlength=n)
+    sy = np.bincount(lab, weights=pts.xy[:, 1], minlength=n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cx, cy = sx / support, sy / support
+    hq = _quantile_per_group(pts.h, lab, n, params.height_quantile) if n else np.zeros(0)
+    cx, cy, hq, support = cx[keep], cy[keep], hq[keep], support[keep]
+    cam = geom.camera
+    X = np.column_stack([cx, cy, hq])
+    depth = cam.depth(X)
+    f = float(np.sqrt(abs(np.linalg.det(cam.K[:2, :2]))))
+    area = support * (np.maximum(depth, 1e-6) / f) ** 2
+    score = area / (area + params.score_area)
+    uv = head_pixels(geom, np.column_stack([cx, cy]), hq)
+    df = pd.DataFrame({"frame": np.full(len(cx), int(frame), dtype=np.int64), "x": cx, "y": cy,
+                       "height": hq, "support": support.astype(np.int64), "score": score,
+                       "u": uv[:, 0], "v": uv[:, 1]})
+    df = df[(df["support"] >= params.min_support) & (df["score"] >= params.min_score)]
+    return df.sort_values(["x", "y"], kind="stable").reset_index(drop=True)

@@ -1,0 +1,25 @@
+"""Dense pedestrian height map (paper section 3).
+
+Modules
+-------
+daisy     dense DAISY descriptors in compact exact form (:func:`daisy_maps`)
+cost      data cost volume of Eq. (3) along the epipolar segments (:func:`cost_volume`)
+pairwise  height-gradient term, Eqs. (4)-(7) (:func:`pairwise_term`)
+bp        min-sum loopy BP with O(L) messages (:func:`bp_solve`)
+solve     :class:`HeightMapper` (per-rig / per-frame caches) and :class:`HeightMapResult`
+
+Label convention: ``0 .. L-1`` for ``h_min + k dh``, ``L`` = unknown; height maps are
+float32 metres with NaN for unknown.
+"""
+
+from .bp import bp_solve, energy, message, message_reference
+from .cost import INVALID_COST, cost_volume, label_heights, label_homographies
+from .daisy import DaisyMaps, DaisyParams, daisy_maps, expand
+from .pairwise import PairwiseTerm, edge_terms, gradient_magnitude, pairwise_term, vertical_directions
+from .solve import HeightMapper, HeightMapResult, compute_heightmap, labels_to_heights
+
+__all__ = ["HeightMapper", "HeightMapResult", "compute_heightmap", "labels_to_heights",
+           "DaisyParams", "DaisyMaps", "daisy_maps", "expand", "cost_volume", "label_heights",
+           "label_homographies", "INVALID_COST", "PairwiseTerm", "pairwise_term", "edge_terms",
+           "gradient_magnitude", "vertical_directions", "bp_solve", "energy", "message",
+           "message_reference"]

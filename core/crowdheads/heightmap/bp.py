@@ -1,0 +1,387 @@
+"""Min-sum loopy belief propagation for Eq. (2) on the 4-connected pixel grid (numba).
+
+Energy (Eq. 2)::
+
+    E(l) = sum_p D_p(l_p) + lam sum_{(p,q)} V_pq(l_p, l_q)
+
+with labels ``0 .. L-1`` (heights ``h_min + k dh``) and ``L`` = unknown.  For an edge ``p -> q``
+(``q`` the right or lower neighbour of ``p``) the pairwise term of Eqs. (5)-(7) is, in label
+units (see :mod:`.pairwise`),
+
+    V(a, b) = min(|a - b - m_pq| + g_pq, K)     a, b known
+    V(a, u) = V(u, b) = K_vu,   V(u, u) = 0
+
+where ``m_pq`` (real, not an integer) and ``g_pq >= 0`` come from the two shifted distances
+``D_pq`` and ``D_qp``: ``max(|d - u|, |d + w|) = |d - (u - w)/2| + |u + w|/2``.
+
+O(L) message update
+    A message ``p -> q`` is ``M(b) = min_a h(a) + lam V(a, b)`` with ``h`` the belief of
+    ``p`` minus the message it received from ``q``.  For known ``a, b`` the untruncated part
+    is the lower envelope of cones of slope ``lam`` centred on the integers ``a``, read at
+    the real point ``t = b + m``::
+
+        G(t) = min_a h(a) + lam |a - t|
+             = min(F[i] + lam phi, B[i + 1] + lam (1 - phi)),  i = floor(t), phi = t - i
+
+    where ``F[i] = min_{a <= i} h(a) + lam (i - a)`` and ``B[i] = min_{a >= i} h(a) + lam (a - i)``
+    are the forward-only and backward-only passes of the L1 distance transform (every
+    ``a <= i`` is left of ``t`` and every ``a >= i + 1`` right of it, so each side is exactly
+    a one-sided transform plus the fractional distance); for ``t < 0`` it is
+    ``B[0] + lam (0 - t)``, for ``t > L - 1`` ``F[L-1] + lam (t - L + 1)``.  Then
+
+        M(b) = min(G(b + m) + lam g, min_a h(a) + lam K, h(u) + lam K_vu)   (b known)
+        M(u) = min(min_a h(a) + lam K_vu, h(u))
+
+    -- three passes over the labels instead of L^2 pairs.  :func:`message_reference` is
+    the O(L^2) brute force; the tests check equality on random inputs.
+
+Schedule
+    Checkerboard ("red-black", Felzenszwalb & Huttenlocher 2006): one iteration updates the
+    messages sent by all pixels with ``(x + y)`` even, from the current messages, then those
+    sent by the odd pixels (which already see the new even messages).  Updates are in place
+    (a half-step only reads messages sent by the other colour), parallel over rows.
+    Messages are normalised (minimum 0) after each update.  No damping.
+
+Stopping rule and output
+    After every iteration the MAP labelling ``argmin_l (D_p(l) + sum incoming)`` and its true
+    energy ``E(l)`` (Eq. 2, float64) are computed.  BP stops after ``iterations`` iterations,
+    or earlier (``converged``) when at most ``change_tol`` (fraction) of the pixels changed
+    label in the last iteration and the energy changed by at most ``energy_tol`` (relative).
+    The labelling returned is the one of lowest energy seen (loopy BP is not monotone).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ._jit import slp_vectorized
+
+__all__ = ["message", "message_reference", "pairwise_matrix", "bp_solve", "energy", "beliefs",
+           "map_labels", "FROM_LEFT", "FROM_RIGHT", "FROM_UP", "FROM_DOWN"]
+
+#: message array index: message received by pixel (y, x) from its left / right / upper / lower neighbour
+FROM_LEFT, FROM_RIGHT, FROM_UP, FROM_DOWN = 0, 1, 2, 3
+
+
+# ----------------------------------------------------------------------------- the message
+
+@njit(cache=True, inline="always", fastmath=True)
+def _message(h, L, m, g, lam, K, Kvu, F, B, out):
+    """O(L) min-sum message (see module docstring); ``h`` (L+1,), writes ``out`` (L+1,) normalised."""
+    F[0] = h[0]
+    minh = h[0]
+    for i in range(1, L):
+        v = F[i - 1] + lam
+        hi = h[i]
+        F[i] = hi if hi < v else v
+        if hi < minh:
+            minh = hi
+    B[L - 1] = h[L - 1]
+    for i in range(L - 2, -1, -1):
+        v = B[i + 1] + lam
+        hi = h[i]
+        B[i] = hi if hi < v else v
+    hu = h[L]
+    trunc = minh + lam * K
+    tu = hu + lam * Kvu
+    if tu < trunc:
+        trunc = tu
+    fm = math.floor(m)
+    phi = np.float32(m - fm)
+    fmi = int(fm)
+    lg = lam * g
+    a1 = lam * phi + lg
+    a2 = lam * (1 - phi) + lg
+    # b ranges: i = b + fmi < 0  |  0 <= i <= L-2  |  i >= L-1
+    b_lo = min(max(-fmi, 0), L)
+    b_hi = min(max(L - 1 - fmi, b_lo), L)
+    mn = np.float32(np.inf)
+    for b in range(0, b_lo):
+        v = B[0] + lam * (-(b + m)) + lg
+        v = v if v < trunc else trunc
+        out[b] = v
+        mn = v if v < mn else mn
+    for b in range(b_lo, b_hi):
+        v1 = F[b + fmi] + a1
+        v2 = B[b + fmi + 1] + a2
+        v = v1 if v1 < v2 else v2
+        v = v if v < trunc else trunc
+        out[b] = v
+        mn = v if v < mn else mn
+    for b in range(b_hi, L):
+        v = F[L - 1] + lam * (b + m - (L - 1)) + lg
+        v = v if v < trunc else trunc
+        out[b] = v
+        mn = v if v < mn else mn
+    vu = minh + lam * Kvu
+    vu = vu if vu < hu else hu
+    out[L] = vu
+    mn = vu if vu < mn else mn
+    for b in range(L + 1):
+        out[b] -= mn
+
+
+@njit(cache=True)
+def _message_py(h, m, g, lam, K, Kvu):
+    L = h.shape[0] - 1
+    F = np.empty(L, np.float32)
+    B = np.empty(L, np.float32)
+    out = np.empty(L + 1, np.float32)
+    _message(h, L, np.float32(m), np.float32(g), np.float32(lam), np.float32(K), np.float32(Kvu),
+             F, B, out)
+    return out
+
+
+def message(h: np.ndarray, m: float, g: float, lam: float, K: float, K_vu: float) -> np.ndarray:
+    """O(L) min-sum message ``M(b) = min_a h(a) + lam V(a, b)``, normalised to minimum 0.
+
+    Parameters
+    ----------
+    h : (L + 1,) array
+        Sender's belief minus the receiver's message (last entry: unknown label).
+    m, g : float
+        Edge offset and half-gap of ``V(a, b) = min(|a - b - m| + g, K)`` (labels).
+    lam, K, K_vu : float
+        Weight, truncation (labels) and unknown-vs-known cost of Eqs. (2), (6), (7).
+
+    Returns
+    -------
+    (L + 1,) float32
+    """
+    with slp_vectorized():
+        return _message_py(np.ascontiguousarray(h, dtype=np.float32), m, g, lam, K, K_vu)
+
+
+def pairwise_matrix(L: int, m: float, g: float, K: float, K_vu: float) -> np.ndarray:
+    """``V(a, b)`` of Eq. (7) in label units as an (L + 1, L + 1) float64 matrix (tests)."""
+    a = np.arange(L)[:, None].astype(np.float64)
+    b = np.arange(L)[None, :].astype(np.float64)
+    V = np.empty((L + 1, L + 1))
+    V[:L, :L] = np.minimum(np.abs(a - b - m) + g, K)
+    V[L, :L] = K_vu
+    V[:L, L] = K_vu
+    V[L, L] = 0.0
+    return V
+
+
+def message_reference(h: np.ndarray, m: float, g: float, lam: float, K: float,
+                      K_vu: float) -> np.ndarray:
+    """Brute-force O(L^2) message, same contract as :func:`message` (float64)."""
+    h = np.asarray(h, dtype=np.float64)
+    L = h.shape[0] - 1
+    V = pairwise_matrix(L, m, g, K, K_vu)
+    out = (h[:, None] + lam * V).min(axis=0)
+    return out - out.min()
+
+
+# ----------------------------------------------------------------------------- the grid
+
+@njit(cache=True, parallel=True, fastmath=True)
+def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu):
+    H, W, L1 = D.shape
+    L = L1 - 1
+    for y in prange(H):
+        bel = np.empty(L1, np.float32)
+        h = np.empty(L1, np.float32)
+        out = np.empty(L1, np.float32)
+        F = np.empty(L, np.float32)
+        B = np.empty(L, np.float32)
+        x0 = (colour + y) & 1
+        for x in range(x0, W, 2):
+            for k in range(L):
+                bel[k] = D[y, x, k] + msg[0, y, x, k] + msg[1, y, x, k] + msg[2, y, x, k] + msg[3, y, x, k]
+            bel[L] = Kdu + msg[0, y, x, L] + msg[1, y, x, L] + msg[2, y, x, L] + msg[3, y, x, L]
+            if x + 1 < W:   # to the right neighbour: V(a_p, a_q) with m = mr[y, x]
+                for k in range(L1):
+                    h[k] = bel[k] - msg[FROM_RIGHT, y, x, k]
+                _message(h, L, mr[y, x], gr[y, x], lam, K, Kvu, F, B, out)
+                for k in range(L1):
+                    msg[FROM_LEFT, y, x + 1, k] = out[k]
+            if x > 0:       # to the left neighbour q: edge (q, p) has V(a_q, a_p), offset -m
+                for k in range(L1):
+                    h[k] = bel[k] - msg[FROM_LEFT, y, x, k]
+                _message(h, L, -mr[y, x - 1], gr[y, x - 1], lam, K, Kvu, F, B, out)
+                for k in range(L1):
+                    msg[FROM_RIGHT, y, x - 1, k] = out[k]
+            if y + 1 < H:   # down
+                for k in range(L1):
+                    h[k] = bel[k] - msg[FROM_DOWN, y, x, k]
+                _message(h, L, md[y, x], gd[y, x], lam, K, Kvu, F, B, out)
+                for k in range(L1):
+                    msg[FROM_UP, y + 1, x, k] = out[k]
+            if y > 0:       # up
+                for k in range(L1):
+                    h[k] = bel[k] - msg[FROM_UP, y, x, k]
+                _message(h, L, -md[y - 1, x], gd[y - 1, x], lam, K, Kvu, F, B, out)
+                for k in range(L1):
+                    msg[FROM_DOWN, y - 1, x, k] = out[k]
+
+
+@njit(cache=True, inline="always")
+def _pair(a, b, L, m, g, K, Kvu):
+    if a == L:
+        return 0.0 if b == L else Kvu
+    if b == L:
+        return Kvu
+    v = abs(a - b - m) + g
+    return v if v < K else K
+
+
+@njit(cache=True, parallel=True)
+def _labels_kernel(D, msg, Kdu, labels):
+    """MAP labels ``argmin_k D(k) + sum of incoming messages``, written into ``labels``."""
+    H, W, L1 = D.shape
+    L = L1 - 1
+    for y in prange(H):
+        for x in range(W):
+            best = np.float32(np.inf)
+            bk = L
+            for k in range(L1):
+                d = Kdu if k == L else D[y, x, k]
+                v = d + msg[0, y, x, k] + msg[1, y, x, k] + msg[2, y, x, k] + msg[3, y, x, k]
+                if v < best:
+                    best = v
+                    bk = k
+            labels[y, x] = bk
+
+
+@njit(cache=True, parallel=True)
+def _energy_kernel(D, labels, mr, gr, md, gd, lam, K, Kvu, Kdu):
+    H, W, L1 = D.shape
+    L = L1 - 1
+    rows = np.zeros(H, np.float64)
+    for y in prange(H):
+        e = 0.0
+        for x in range(W):
+            a = labels[y, x]
+            e += Kdu if a == L else D[y, x, a]
+            if x + 1 < W:
+                e += lam * _pair(a, labels[y, x + 1], L, mr[y, x], gr[y, x], K, Kvu)
+            if y + 1 < H:
+                e += lam * _pair(a, labels[y + 1, x], L, md[y, x], gd[y, x], K, Kvu)
+        rows[y] = e
+    return rows.sum()
+
+
+@njit(cache=True, parallel=True)
+def _count_changes(a, b):
+    H, W = a.shape
+    rows = np.zeros(H, np.int64)
+    for y in prange(H):
+        c = 0
+        for x in range(W):
+            if a[y, x] != b[y, x]:
+                c += 1
+        rows[y] = c
+    return rows.sum()
+
+
+def _f32(a):
+    return np.ascontiguousarray(a, dtype=np.float32)
+
+
+def energy(D, labels, edges, lam, K, K_vu, K_du) -> float:
+    """True energy of Eq. (2) of a labelling.
+
+    Parameters
+    ----------
+    D : (H, W, L + 1) float32
+        Data costs (column ``L`` is ignored: the unknown label costs ``K_du``).
+    labels : (H, W) int
+    edges : tuple ``(m_right, g_right, m_down, g_down)`` of (H, W) float32, label units
+    lam, K, K_vu, K_du : float
+    """
+    mr, gr, md, gd = (_f32(e) for e in edges)
+    with slp_vectorized():
+        return float(_energy_kernel(_f32(D), np.ascontiguousarray(labels, dtype=np.int32), mr, gr, md,
+                                    gd, np.float32(lam), np.float32(K), np.float32(K_vu),
+                                    np.float32(K_du)))
+
+
+def beliefs(D, msg, K_du) -> np.ndarray:
+    """``D_p(l) + sum of incoming messages`` (H, W, L + 1) (unknown data cost ``K_du``)."""
+    b = D.astype(np.float32, copy=True)
+    b[..., -1] = K_du
+    return b + msg.sum(axis=0)
+
+
+def map_labels(D, msg, K_du) -> np.ndarray:
+    """``argmin`` of the beliefs, (H, W) int32 (ties go to the lowest label)."""
+    return beliefs(D, msg, K_du).argmin(axis=2).astype(np.int32)
+
+
+def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=1e-4, energy_tol=1e-6,
+             messages=None, callback=None):
+    """Loopy min-sum BP for Eq. (2) (checkerboard schedule, O(L) messages).
+
+    Parameters
+    ----------
+    D : (H, W, L + 1) float32
+        Data costs; the unknown column is replaced by ``K_du``.
+    edges : tuple ``(m_right, g_right, m_down, g_down)`` of (H, W) float32
+        Pairwise offsets and half-gaps in label units (:func:`.pairwise.edge_terms`);
+        ``m_right[y, x]`` belongs to the edge ``(y, x) - (y, x + 1)``, ``m_down[y, x]`` to
+        ``(y, x) - (y + 1, x)``.
+    lam, K, K_vu, K_du : float
+        Eq. (2) weight, truncation (labels), unknown pairwise cost, unknown data cost.
+    iterations : int
+        Maximum number of iterations (each: both colours once).
+    change_tol, energy_tol : float
+        Stopping rule (module docstring).
+    messages : (4, H, W, L + 1) float32, optional
+        Initial messages (warm start); updated in place.  Zeros by default.
+    callback : callable(iteration, labels, energy), optional
+
+    Returns
+    -------
+    labels : (H, W) int32
+        Lowest-energy labelling seen.
+    energies : (n,) float64
+        Energy of the MAP labelling after each iteration.
+    converged : bool
+    messages : (4, H, W, L + 1) float32
+    """
+    D = _f32(D)
+    H, W, L1 = D.shape
+    mr, gr, md, gd = (_f32(e) for e in edges)
+    for e in (mr, gr, md, gd):
+        if e.shape != (H, W):
+            raise ValueError(f"edge arrays must have shape {(H, W)}, got {e.shape}")
+    if messages is None:
+        msg = np.zeros((4, H, W, L1), np.float32)
+    else:
+        msg = messages
+        if msg.shape != (4, H, W, L1) or msg.dtype != np.float32 or not msg.flags.c_contiguous:
+            raise ValueError(f"messages must be C-contiguous float32 {(4, H, W, L1)}")
+    lam32, K32, Kvu32, Kdu32 = (np.float32(v) for v in (lam, K, K_vu, K_du))
+    labels = np.empty((H, W), np.int32)
+    prev = np.full((H, W), -1, np.int32)
+    best = None
+    best_e = np.inf
+    energies = []
+    converged = False
+    n = H * W
+    with slp_vectorized():
+        for it in range(int(iterations)):
+            _half_step(D, msg, mr, gr, md, gd, 0, lam32, K32, Kvu32, Kdu32)
+            _half_step(D, msg, mr, gr, md, gd, 1, lam32, K32, Kvu32, Kdu32)
+            _labels_kernel(D, msg, Kdu32, labels)
+            e = float(_energy_kernel(D, labels, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32))
+            energies.append(e)
+            if callback is not None:
+                callback(it, labels, e)
+            if e < best_e:
+                best_e = e
+                best = labels.copy()
+            changed = _count_changes(labels, prev)
+            if it > 0 and changed <= change_tol * n and \
+                    abs(energies[-2] - e) <= energy_tol * max(abs(e), 1.0):
+                converged = True
+                break
+            prev, labels = labels, prev
+    if best is None:  # iterations == 0
+        best = map_labels(D, msg, K_du)
+    return best, np.array(energies, dtype=np.float64), converged, msg

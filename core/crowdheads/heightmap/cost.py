@@ -1,0 +1,306 @@
+"""Data cost volume of Eq. (3): DAISY dissimilarity along the epipolar segments.
+
+For a reference pixel ``p`` and a height label ``k`` (height ``h_k = h_min + k dh``)
+
+    D_p^{i,j}(k) = 1/S sum_s || D_i^[s](p) - D_j^[s](H_ij^{h_k} p) ||           (Eq. 3)
+
+with ``H_ij^h`` the variable-height homography of the rig (``rig.H(j, h)``, i.e. the
+paper's ``B_j^h H_ij^0 (B_i^h)^-1`` from ``v, l, alpha, H0`` only), and the total cost
+``D_p(k)`` is the mean of ``D_p^{i,j}(k)`` over the neighbours ``j`` that *see* the point.
+
+Sampling between pixels
+    ``H_ij^h p`` is not a pixel centre.  ``sampling="bilinear"`` (default) interpolates each
+    histogram of the neighbour descriptor bilinearly between the four surrounding pixels
+    (the interpolated histogram is not renormalised); ``"nearest"`` takes the nearest pixel.
+
+Which neighbours see the point (documented rule)
+    A neighbour ``j`` contributes to label ``k`` only if
+
+    * the 3D point of ``p`` at height ``h_k`` is in front of the reference camera:
+      ``(l_i . p) (1 + alpha_i h_k (l_i . v_i)) > 0`` (for a camera higher than ``h_k``
+      this is "``p`` below the horizon line");
+    * it is in front of camera ``j``: the same test with ``l_j, v_j, alpha_j`` at
+      ``q = H_ij^{h_k} p`` (Euclidean, third coordinate 1);
+    * ``q`` lies inside image ``j``: ``0 <= x_q <= W_j - 1`` and ``0 <= y_q <= H_j - 1``
+      (the descriptors there are complete thanks to the padding of :mod:`.daisy`).
+
+    (Derivation: the image of the plane point ``(X, Y, h)`` is
+    ``x = p1 X + p2 Y + p4 + h p3`` and ``l . x = (l . p4)(1 + alpha h (l . v))`` with
+    ``l . p4 > 0`` by the sign convention of :mod:`crowdheads.camera`; dividing ``x`` by
+    the depth gives the Euclidean point, so the sign of ``l . x~`` times that factor is the
+    sign of the depth.)  If no neighbour sees the point, the label costs
+    :data:`INVALID_COST` (far above any DAISY distance, which is at most ``sqrt 2``), so such
+    labels are never chosen and a pixel with no valid label (above the horizon, or whose
+    segments leave both neighbour images) ends up *unknown*.
+
+The unknown label ``L`` costs ``K_du`` (last column of the volume).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ._jit import slp_vectorized
+from .daisy import DaisyMaps
+
+__all__ = ["INVALID_COST", "label_heights", "label_homographies", "visibility_factors",
+           "cost_volume", "cost_volume_reference"]
+
+#: data cost of a height label that no neighbour can see (never chosen by BP)
+INVALID_COST = 100.0
+
+
+def label_heights(h_min: float, h_max: float, dh: float) -> np.ndarray:
+    """Heights of the labels ``0 .. L-1``: ``h_min + k dh`` up to ``h_max`` inclusive, (L,) float64.
+
+    Examples
+    --------
+    >>> label_heights(1.40, 2.00, 0.025).shape
+    (25,)
+    """
+    if not dh > 0 or not h_max >= h_min:
+        raise ValueError(f"need dh > 0 and h_max >= h_min (got h_min={h_min}, h_max={h_max}, dh={dh})")
+    n = int(math.floor((h_max - h_min) / dh + 1e-6)) + 1
+    return h_min + dh * np.arange(n, dtype=np.float64)
+
+
+def label_homographies(rig, neighbours, heights) -> np.ndarray:
+    """``H_ij^{h_k}`` for every neighbour and label, (J, L, 3, 3) float64 (``x_j ~ H x_i``)."""
+    return np.array([[rig.H(j, float(h)) for h in heights] for j in neighbours], dtype=np.float64)
+
+
+def visibility_factors(geometry, heights) -> tuple[np.ndarray, np.ndarray]:
+    """``(l, f)``: the vanishing line (3,) and ``f_k = 1 + alpha h_k (l . v)`` (L,) of a camera.
+
+    A pixel ``x`` (Euclidean, third coordinate 1) sees the plane ``z = h_k`` in front of
+    the camera iff ``(l . x) f_k > 0``.
+    """
+    l = np.asarray(geometry.l, dtype=np.float64)
+    v = np.asarray(geometry.v, dtype=np.float64)
+    f = 1.0 + float(geometry.alpha) * np.asarray(heights, np.float64) * float(l @ v)
+    return l, f
+
+
+@njit(cache=True, inline="always", fastmath=True)
+def _pixel_cost(rbuf, nb, base, row_off):
+    """Eq. (3) for one pair: mean over histograms of ``||ref_s - nb_s||`` (8 bins each).
+
+    ``rbuf`` (S, 8) reference histograms; ``nb`` (rows, 8) neighbour layers flattened to
+    rows ``(level, y, x)``; ``base`` the row of the neighbour pixel at level 0.
+    """
+    S = row_off.shape[0]
+    tot = np.float32(0.0)
+    for s in range(S):
+        r = np.uint64(base + row_off[s])
+        ss = np.float32(0.0)
+        for o in range(8):
+            d = rbuf[s, o] - nb[r, o]
+            ss += d * d
+        tot += math.sqrt(ss)
+    return tot / S
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, neigh_wp,
+                 row_off_nb, Hs, l_ref, f_ref, l_nb, f_nb, k_du, bilinear, invalid):
+    """(H, W, L + 1) cost volume; see :func:`cost_volume` (parallel over rows)."""
+    Hh = ref_hw[0]
+    Ww = ref_hw[1]
+    Wpr = Ww + 2 * ref_pad
+    J = Hs.shape[0]
+    L = Hs.shape[1]
+    S = row_off_ref.shape[0]
+    D = np.empty((Hh, Ww, L + 1), dtype=np.float32)
+    for y in prange(Hh):
+        rbuf = np.empty((S, 8), dtype=np.float32)
+        acc = np.empty(L, dtype=np.float32)
+        cnt = np.empty(L, dtype=np.int32)
+        mx = np.empty(4, dtype=np.int64)   # memo of the previous label's 4 corners
+        my = np.empty(4, dtype=np.int64)
+        mc = np.empty(4, dtype=np.float32)
+        cx = np.empty(4, dtype=np.int64)
+        cy = np.empty(4, dtype=np.int64)
+        cc = np.empty(4, dtype=np.float32)
+        for x in range(Ww):
+            b0 = (y + ref_pad) * Wpr + x + ref_pad
+            for s in range(S):
+                r = np.uint64(b0 + row_off_ref[s])
+                for o in range(8):
+                    rbuf[s, o] = ref[r, o]
+            lp = l_ref[0] * x + l_ref[1] * y + l_ref[2]
+            for k in range(L):
+                acc[k] = 0.0
+                cnt[k] = 0
+            for j in range(J):
+                nb = neigh[j]
+                hj = neigh_hw[j, 0]
+                wj = neigh_hw[j, 1]
+                pad = neigh_pad[j]
+                wp = neigh_wp[j]
+                for i in range(4):
+                    mx[i] = -1 << 40
+                    my[i] = -1 << 40
+                for k in range(L):
+                    if lp * f_ref[k] <= 0.0:
+                        continue
+                    h = Hs[j, k]
+                    qz = h[2, 0] * x + h[2, 1] * y + h[2, 2]
+                    if abs(qz) < 1e-12:
+                        continue
+                    qx = (h[0, 0] * x + h[0, 1] * y + h[0, 2]) / qz
+                    qy = (h[1, 0] * x + h[1, 1] * y + h[1, 2]) / qz
+                    if not (qx >= 0.0 and qx <= wj - 1 and qy >= 0.0 and qy <= hj - 1):
+                        continue
+                    if (l_nb[j, 0] * qx + l_nb[j, 1] * qy + l_nb[j, 2]) * f_nb[j, k] <= 0.0:
+                        continue
+                    if bilinear:
+                        x0 = min(int(math.floor(qx)), wj - 2)
+                        y0 = min(int(math.floor(qy)), hj - 2)
+                        fx = np.float32(qx - x0)
+                        fy = np.float32(qy - y0)
+                        c = np.float32(0.0)
+                        for i in range(4):
+                            xx = x0 + (i & 1)
+                            yy = y0 + (i >> 1)
+                            cx[i] = xx
+                            cy[i] = yy
+                            v = np.float32(-1.0)
+                            for m in range(4):
+                                if mx[m] == xx and my[m] == yy:
+                                    v = mc[m]
+                            if v < 0.0:
+                                v = _pixel_cost(rbuf, nb, (yy + pad) * wp + xx + pad, row_off_nb[j])
+                            cc[i] = v
+                        for i in range(4):
+                            mx[i] = cx[i]
+                            my[i] = cy[i]
+                            mc[i] = cc[i]
+                        c = ((1 - fx) * (1 - fy) * cc[0] + fx * (1 - fy) * cc[1]
+                             + (1 - fx) * fy * cc[2] + fx * fy * cc[3])
+                    else:
+                        xi = int(qx + 0.5)
+                        yi = int(qy + 0.5)
+                        if mx[0] == xi and my[0] == yi:
+                            c = mc[0]
+                        else:
+                            c = _pixel_cost(rbuf, nb, (yi + pad) * wp + xi + pad, row_off_nb[j])
+                            mx[0] = xi
+                            my[0] = yi
+                            mc[0] = c
+                    acc[k] += c
+                    cnt[k] += 1
+            for k in range(L):
+                D[y, x, k] = acc[k] / cnt[k] if cnt[k] > 0 else invalid
+            D[y, x, L] = k_du
+    return D
+
+
+def _rows(maps: DaisyMaps) -> tuple[np.ndarray, np.ndarray, int]:
+    """Layers as (rows, 8) and the row offset of each histogram, plus the padded width."""
+    n_lev, hp, wp, O = maps.layers.shape
+    if O != 8:
+        raise ValueError(f"the cost kernel is specialised for 8 orientations, got {O}")
+    off = np.array([(lv * hp + dy) * wp + dx for lv, dy, dx in maps.offsets], dtype=np.int64)
+    return np.ascontiguousarray(maps.layers, dtype=np.float32).reshape(-1, 8), off, wp
+
+
+def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_geometry,
+                neighbour_geometries: list, heights: np.ndarray, K_du: float,
+                sampling: str = "bilinear") -> np.ndarray:
+    """Data cost ``D_p(l)`` of Eq. (3) for every reference pixel and label, plus the unknown.
+
+    Parameters
+    ----------
+    ref : DaisyMaps
+        Descriptors of the reference image (H, W).
+    neighbours : list of DaisyMaps
+        Descriptors of each neighbour image (same DAISY layout as ``ref``).
+    homographies : (J, L, 3, 3) array
+        ``H_ij^{h_k}`` (:func:`label_homographies`).
+    ref_geometry, neighbour_geometries : objects with ``v, l, alpha``
+        :class:`crowdheads.rig.CameraGeometry` of the reference and of each neighbour.
+    heights : (L,) array
+        Label heights, metres.
+    K_du : float
+        Data cost of the unknown label.
+    sampling : {"bilinear", "nearest"}
+        How a neighbour descriptor is read at the non-integer point ``H p``.
+
+    Returns
+    -------
+    D : (H, W, L + 1) float32
+        Mean DAISY dissimilarity over the neighbours that see the point
+        (:data:`INVALID_COST` if none); column ``L`` is ``K_du``.
+    """
+    if sampling not in ("bilinear", "nearest"):
+        raise ValueError(f"sampling must be 'bilinear' or 'nearest', got {sampling!r}")
+    J = len(neighbours)
+    Hs = np.ascontiguousarray(homographies, dtype=np.float64)
+    if Hs.shape[:2] != (J, len(heights)):
+        raise ValueError(f"homographies have shape {Hs.shape}, expected ({J}, {len(heights)}, 3, 3)")
+    for nb in neighbours:
+        if nb.layers.shape[0] != ref.layers.shape[0] or nb.layers.shape[3] != ref.layers.shape[3] \
+                or not np.array_equal(nb.offsets, ref.offsets):
+            raise ValueError("neighbour descriptors must use the reference's DAISY layout")
+    ref_rows, ref_off, _ = _rows(ref)
+    nb_rows = [_rows(nb) for nb in neighbours]
+    neigh = tuple(r for r, _, _ in nb_rows)
+    row_off_nb = np.array([o for _, o, _ in nb_rows], dtype=np.int64).reshape(J, -1)
+    neigh_wp = np.array([w for _, _, w in nb_rows], dtype=np.int64)
+    neigh_pad = np.array([nb.pad for nb in neighbours], dtype=np.int64)
+    neigh_hw = np.array([nb.shape for nb in neighbours], dtype=np.int64)
+    l_ref, f_ref = visibility_factors(ref_geometry, heights)
+    lf = [visibility_factors(g, heights) for g in neighbour_geometries]
+    l_nb = np.array([a for a, _ in lf], dtype=np.float64).reshape(J, 3)
+    f_nb = np.array([b for _, b in lf], dtype=np.float64).reshape(J, len(heights))
+    with slp_vectorized():
+        return _cost_kernel(ref_rows, np.array(ref.shape, dtype=np.int64), int(ref.pad), ref_off, neigh,
+                            neigh_pad, neigh_hw, neigh_wp, row_off_nb, Hs, l_ref, f_ref, l_nb,
+                            f_nb, np.float32(K_du), sampling == "bilinear", np.float32(INVALID_COST))
+
+
+def cost_volume_reference(ref_desc: np.ndarray, neigh_descs: list, homographies: np.ndarray,
+                          visible: np.ndarray, K_du: float) -> np.ndarray:
+    """Slow pure-numpy Eq. (3) with nearest sampling on full descriptors, for tests.
+
+    Parameters
+    ----------
+    ref_desc : (H, W, S * O) array
+    neigh_descs : list of (H_j, W_j, S * O) arrays
+    homographies : (J, L, 3, 3)
+    visible : (J, L, H, W) bool
+        Whether neighbour ``j`` sees pixel ``p`` at label ``k`` (besides the image bounds).
+    K_du : float
+
+    Returns
+    -------
+    (H, W, L + 1) float64
+    """
+    H, W, DS = ref_desc.shape
+    O = 8
+    S = DS // O
+    J, L = homographies.shape[:2]
+    ys, xs = np.mgrid[0:H, 0:W]
+    pts = np.stack([xs.ravel(), ys.ravel(), np.ones(H * W)], 1).astype(np.float64)
+    acc = np.zeros((H * W, L))
+    cnt = np.zeros((H * W, L))
+    for j in range(J):
+        hj, wj = neigh_descs[j].shape[:2]
+        for k in range(L):
+            q = pts @ homographies[j, k].T
+            qx, qy = q[:, 0] / q[:, 2], q[:, 1] / q[:, 2]
+            ok = (qx >= 0) & (qx <= wj - 1) & (qy >= 0) & (qy <= hj - 1) & visible[j, k].ravel()
+            xi = np.floor(qx[ok] + 0.5).astype(int)
+            yi = np.floor(qy[ok] + 0.5).astype(int)
+            a = ref_desc.reshape(-1, S, O)[ok]
+            b = neigh_descs[j][yi, xi].reshape(-1, S, O)
+            acc[ok, k] += np.linalg.norm(a - b, axis=2).mean(axis=1)
+            cnt[ok, k] += 1
+    D = np.full((H * W, L + 1), INVALID_COST)
+    m = cnt > 0
+    D[:, :L][m] = acc[m] / cnt[m]
+    D[:, L] = K_du
+    return D.reshape(H, W, L + 1)

@@ -1,0 +1,226 @@
+"""Dense DAISY descriptors (Tola et al. 2010), the matching feature of Eq. (3).
+
+The descriptor follows ``skimage.feature.daisy`` exactly (same gradients, orientation
+weighting, Gaussian smoothing, ring layout and per-histogram normalisation
+``normalization='daisy'``), but it is stored in a compact, exact form instead of the
+``(H, W, S * O)`` array:
+
+* ``layers`` ``(R + 1, H + 2 r, W + 2 r, O)`` float32: for each smoothing level (level 0 the
+  centre histogram, level ``i`` ring ``i``) and each pixel of the image padded by the radius
+  ``r``, the orientation histogram smoothed at that level, *normalised to unit L2 norm*;
+* ``offsets`` ``(S, 3)`` int32: for each of the ``S = R * Hn + 1`` histograms of a
+  descriptor, its level and its integer offset ``(dy, dx)`` from the descriptor centre
+  (skimage rounds the ring positions to whole pixels, so a histogram of the descriptor at
+  pixel ``p`` *is* ``layers[level, p + offset]``).
+
+Hence the ``k``-th histogram of the descriptor at ``(y, x)`` is
+``layers[offsets[k, 0], y + r + offsets[k, 1], x + r + offsets[k, 2]]``; :func:`expand`
+assembles the full ``(H, W, S * O)`` array, which equals
+``skimage.feature.daisy(np.pad(grey, r, mode="symmetric"), step=1, normalization="daisy")``
+(tested).  The compact form is 6x smaller than the full one for the default 25 histograms
+(32 instead of 200 floats per pixel), which is what keeps 1920x1080 under 3 GB.
+
+Borders: the grey image is padded by ``r`` pixels with half-sample symmetric reflection
+(``np.pad(mode="symmetric")``), so every pixel of the image has a descriptor.
+
+Default layout for 960x540 frames: ``radius=15, rings=3, histograms=8, orientations=8``
+(S = 25 histograms of 8 bins, ring radii 5, 10, 15 px, smoothing sigmas 2.5, 2.5, 5, 7.5 px)
+-- the defaults of both skimage and Tola et al.; at other sizes :func:`default_radius`
+scales the radius with the image width.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numba import njit, prange
+
+__all__ = ["DaisyParams", "DaisyMaps", "daisy_maps", "expand", "histogram_offsets", "to_grey",
+           "default_radius"]
+
+
+@dataclass(frozen=True)
+class DaisyParams:
+    """Layout of the DAISY descriptor (pixels).
+
+    Parameters
+    ----------
+    radius : int
+        Radius of the outermost ring, pixels.
+    rings : int
+        Number of rings ``R``.
+    histograms : int
+        Histograms per ring ``Hn``.
+    orientations : int
+        Orientation bins ``O`` per histogram.
+    """
+
+    radius: int = 15
+    rings: int = 3
+    histograms: int = 8
+    orientations: int = 8
+
+    @property
+    def n_histograms(self) -> int:
+        """``S = rings * histograms + 1``."""
+        return self.rings * self.histograms + 1
+
+    @property
+    def sigmas(self) -> list[float]:
+        """Smoothing sigma of each level (centre first), pixels, as in skimage."""
+        s = [self.radius * (i + 1) / float(2 * self.rings) for i in range(self.rings)]
+        return [s[0]] + s
+
+    @property
+    def ring_radii(self) -> list[float]:
+        return [self.radius * (i + 1) / float(self.rings) for i in range(self.rings)]
+
+
+def default_radius(width: int) -> int:
+    """DAISY radius for an image ``width`` pixels wide: 15 px at 960, scaled linearly (>= 6)."""
+    return max(6, int(round(15 * width / 960.0)))
+
+
+@dataclass(frozen=True, eq=False)
+class DaisyMaps:
+    """Dense DAISY descriptors of one image in compact form (see the module docstring).
+
+    Attributes
+    ----------
+    layers : (R + 1, H + 2 pad, W + 2 pad, O) float32
+        Unit-norm smoothed orientation histograms per level and padded pixel.
+    offsets : (S, 3) int32
+        ``(level, dy, dx)`` of each histogram.
+    pad : int
+        Padding (= radius), pixels.
+    shape : (int, int)
+        ``(H, W)`` of the image.
+    params : DaisyParams
+    """
+
+    layers: np.ndarray
+    offsets: np.ndarray
+    pad: int
+    shape: tuple
+    params: DaisyParams
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.layers.nbytes)
+
+
+def histogram_offsets(params: DaisyParams) -> np.ndarray:
+    """``(S, 3)`` int32 ``(level, dy, dx)`` of the histograms, in skimage's descriptor order."""
+    out = [(0, 0, 0)]
+    theta = [2 * math.pi * j / params.histograms for j in range(params.histograms)]
+    for i, rr in enumerate(params.ring_radii):
+        for t in theta:
+            out.append((i + 1, int(round(rr * math.sin(t))), int(round(rr * math.cos(t)))))
+    return np.array(out, dtype=np.int32)
+
+
+def to_grey(image: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 RGB or (H, W) -> (H, W) float32 grey in [0, 1] (ITU-R 601 weights)."""
+    a = np.asarray(image)
+    if a.ndim == 3:
+        a = cv2.cvtColor(np.ascontiguousarray(a[..., :3]), cv2.COLOR_RGB2GRAY) if a.dtype == np.uint8 \
+            else (a[..., 0] * 0.299 + a[..., 1] * 0.587 + a[..., 2] * 0.114)
+    if a.dtype == np.uint8:
+        return a.astype(np.float32) * np.float32(1.0 / 255.0)
+    return a.astype(np.float32, copy=False)
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def _orientation_maps(img, n_ori):
+    """Gradient magnitude times the von Mises weight of each orientation bin (skimage DAISY).
+
+    ``img`` (H, W) float32 -> (H, W, O) float32; forward differences, zero on the last
+    column / row, bin ``o`` centred at ``2 pi o / O - pi``, concentration ``O / pi``.
+    """
+    H, W = img.shape
+    out = np.empty((H, W, n_ori), dtype=np.float32)
+    kappa = n_ori / math.pi
+    co = np.empty(n_ori, dtype=np.float32)
+    so = np.empty(n_ori, dtype=np.float32)
+    for o in range(n_ori):
+        a = 2.0 * math.pi * o / n_ori - math.pi
+        co[o] = math.cos(a)
+        so[o] = math.sin(a)
+    for y in prange(H):
+        for x in range(W):
+            dx = img[y, x + 1] - img[y, x] if x + 1 < W else np.float32(0.0)
+            dy = img[y + 1, x] - img[y, x] if y + 1 < H else np.float32(0.0)
+            mag = math.sqrt(dx * dx + dy * dy)
+            if mag > 0.0:
+                cx = dx / mag
+                cy = dy / mag
+                for o in range(n_ori):
+                    out[y, x, o] = mag * math.exp(kappa * (cx * co[o] + cy * so[o]))
+            else:
+                for o in range(n_ori):
+                    out[y, x, o] = 0.0
+    return out
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def _normalize_into(src, dst):
+    """``dst[y, x] = (src[y, x] + 1e-10) / ||src[y, x] + 1e-10||`` over the last axis."""
+    H, W, O = src.shape
+    for y in prange(H):
+        for x in range(W):
+            s = 0.0
+            for o in range(O):
+                v = src[y, x, o] + 1e-10
+                s += v * v
+            inv = 1.0 / math.sqrt(s)
+            for o in range(O):
+                dst[y, x, o] = (src[y, x, o] + 1e-10) * inv
+
+
+def _gauss_ksize(sigma: float) -> int:
+    # scipy.ndimage.gaussian_filter's default truncate=4.0 (what skimage uses)
+    return 2 * int(4.0 * sigma + 0.5) + 1
+
+
+def daisy_maps(image: np.ndarray, params: DaisyParams | None = None) -> DaisyMaps:
+    """Dense DAISY descriptors of an image, every pixel (step 1), in compact form.
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 RGB or (H, W) float grey in [0, 1]
+    params : DaisyParams, optional
+
+    Returns
+    -------
+    DaisyMaps
+        ``layers`` (R + 1, H + 2 r, W + 2 r, O) float32 and ``offsets`` (S, 3).
+    """
+    p = params or DaisyParams()
+    grey = to_grey(image)
+    H, W = grey.shape
+    r = int(p.radius)
+    padded = np.ascontiguousarray(np.pad(grey, r, mode="symmetric"))
+    hist = _orientation_maps(padded, int(p.orientations))
+    sig = p.sigmas
+    layers = np.empty((len(sig),) + hist.shape, dtype=np.float32)
+    done: dict = {}
+    for i, s in enumerate(sig):
+        if s in done:
+            layers[i] = layers[done[s]]
+            continue
+        k = _gauss_ksize(s)
+        sm = cv2.GaussianBlur(hist, (k, k), s, sigmaY=s, borderType=cv2.BORDER_REFLECT)
+        _normalize_into(sm.reshape(hist.shape), layers[i])
+        done[s] = i
+    return DaisyMaps(layers, histogram_offsets(p), r, (H, W), p)
+
+
+def expand(maps: DaisyMaps) -> np.ndarray:
+    """Full descriptors ``(H, W, S * O)`` float32 from the compact form (skimage's layout)."""
+    H, W = maps.shape
+    r = maps.pad
+    parts = [maps.layers[lv, r + dy:r + dy + H, r + dx:r + dx + W] for lv, dy, dx in maps.offsets]
+    return np.concatenate(parts, axis=2)

@@ -1,0 +1,256 @@
+"""The one-call height map of paper section 3, with per-rig and per-frame caches.
+
+:class:`HeightMapper` holds what depends only on the rig (the label homographies
+``H_ij^{h_k}``, the pairwise term of Eqs. 4-7) and, per frame index, the DAISY descriptors
+and the cost volume of Eq. (3), so that :meth:`HeightMapper.solve` with another ``lam``,
+``K``, ``K_vu`` or ``K_du`` re-runs only loopy BP (the GUI relies on this).
+
+Examples
+--------
+>>> from crowdheads.heightmap import HeightMapper            # doctest: +SKIP
+>>> hm = HeightMapper(rig, scene.heightmap)                   # doctest: +SKIP
+>>> res = hm.solve(0, images)          # descriptors + cost volume + BP  # doctest: +SKIP
+>>> res2 = hm.solve(0, lam=0.2)        # BP only                          # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .bp import bp_solve
+from .cost import cost_volume, label_heights, label_homographies
+from .daisy import DaisyMaps, DaisyParams, daisy_maps, default_radius
+from .pairwise import PairwiseTerm, pairwise_term
+
+__all__ = ["HeightMapResult", "HeightMapper", "compute_heightmap", "labels_to_heights",
+           "DEFAULTS"]
+
+#: parameter defaults used when ``params`` lacks a field (the paper's / the scene template's)
+DEFAULTS = dict(h_min=1.40, h_max=2.00, dh=0.025, lam=0.15, K=5.0, K_du=0.35, K_vu=None,
+                head_length=0.25, bp_iterations=30)
+
+
+@dataclass(frozen=True, eq=False)
+class HeightMapResult:
+    """A dense pedestrian height map on the reference pixel grid.
+
+    Attributes
+    ----------
+    labels : (H, W) int16
+        ``0 .. L-1`` for ``h_min + k dh``, ``L`` for unknown.
+    heights : (H, W) float32
+        Metres, NaN for unknown.
+    energies : (n_iter,) float64
+        Energy of Eq. (2) of the MAP labelling after each BP iteration.
+    iterations : int
+        BP iterations run.
+    converged : bool
+        Whether the stopping rule fired before ``bp_iterations``.
+    timings : dict
+        Seconds per stage of this call (``descriptors``, ``cost``, ``bp``; 0 when cached).
+    params : dict
+        The parameters used (``lam, K, K_vu, K_du, ...``).
+    """
+
+    labels: np.ndarray
+    heights: np.ndarray
+    energies: np.ndarray
+    iterations: int
+    converged: bool
+    timings: dict = field(default_factory=dict)
+    params: dict = field(default_factory=dict)
+
+    @property
+    def energy(self) -> float:
+        """Lowest energy reached (that of :attr:`labels`)."""
+        return float(self.energies.min()) if self.energies.size else float("nan")
+
+
+def labels_to_heights(labels: np.ndarray, heights: np.ndarray) -> np.ndarray:
+    """(H, W) labels -> float32 metres, NaN for the unknown label ``len(heights)``."""
+    table = np.append(np.asarray(heights, np.float32), np.float32(np.nan))
+    return table[np.clip(np.asarray(labels), 0, len(heights))]
+
+
+def _get(params, name):
+    v = getattr(params, name, None) if params is not None else None
+    return DEFAULTS[name] if v is None and name != "K_vu" else v
+
+
+class HeightMapper:
+    """Height maps of one rig, frame after frame, with caches.
+
+    Parameters
+    ----------
+    rig : crowdheads.rig.Rig
+        Calibrated rig; only ``v, l, alpha`` of each camera and ``H0`` per neighbour are used.
+    params : crowdheads.config.HeightmapParams or any object with its fields, optional
+        ``h_min, h_max, dh, lam, K, K_du, K_vu (None = K), head_length, bp_iterations``.
+    daisy : DaisyParams, optional
+        Descriptor layout; default radius 15 px at 960 px width, scaled with the width.
+    sampling : {"nearest", "bilinear"}
+        How the cost of Eq. (3) is read at the non-integer ``H p`` (:mod:`.cost`).
+    cache_frames : int
+        Number of frames whose cost volumes are kept (least recently used dropped).
+    keep_descriptors : bool
+        Keep the descriptors of the last frame too (about 6x the cost volume in memory).
+    """
+
+    def __init__(self, rig, params=None, daisy: DaisyParams | None = None,
+                 sampling: str = "nearest", cache_frames: int = 4, keep_descriptors: bool = False):
+        self.rig = rig
+        self.params = params
+        self.h_min = float(_get(params, "h_min"))
+        self.h_max = float(_get(params, "h_max"))
+        self.dh = float(_get(params, "dh"))
+        self.head_length = float(_get(params, "head_length"))
+        self.heights = label_heights(self.h_min, self.h_max, self.dh)
+        self.n_labels = len(self.heights)
+        self.neighbours = list(rig.neighbours)
+        ref = rig.ref.camera
+        self.shape = (int(ref.height), int(ref.width)) if ref.width and ref.height else None
+        self.daisy = daisy
+        self.sampling = sampling
+        self.cache_frames = max(1, int(cache_frames))
+        self.keep_descriptors = bool(keep_descriptors)
+        self._homographies = label_homographies(rig, self.neighbours, self.heights)
+        self._pairwise: PairwiseTerm | None = None
+        self._costs: OrderedDict = OrderedDict()
+        self._descs: OrderedDict = OrderedDict()
+        self._messages: dict = {}
+        self._lock = threading.RLock()
+
+    # ------------------------------------------------------------------ per rig
+    @property
+    def homographies(self) -> np.ndarray:
+        """``H_ij^{h_k}`` (J, L, 3, 3), neighbours in :attr:`neighbours` order."""
+        return self._homographies
+
+    def pairwise(self, shape=None) -> PairwiseTerm:
+        """The pairwise term of Eqs. (4)-(7) on the reference grid (computed once)."""
+        with self._lock:
+            shape = tuple(shape) if shape is not None else self.shape
+            if shape is None:
+                raise ValueError("image size unknown: the rig's reference camera has no width/height")
+            if self._pairwise is None or self._pairwise.grad.shape != shape:
+                self._pairwise = pairwise_term(self.rig.ref, shape, self.h_min, self.h_max, self.dh,
+                                               self.head_length)
+                self.shape = shape
+            return self._pairwise
+
+    def _daisy_params(self, width: int) -> DaisyParams:
+        return self.daisy or DaisyParams(radius=default_radius(width))
+
+    # ------------------------------------------------------------------ per frame
+    def _check_images(self, images: dict) -> None:
+        missing = [c for c in [self.rig.reference] + self.neighbours if c not in images]
+        if missing:
+            raise ValueError(f"frame images lack cameras {missing} (have {sorted(images)})")
+
+    def descriptors(self, frame_index, images: dict | None = None) -> dict:
+        """DAISY descriptors of every view of a frame, ``{camera id: DaisyMaps}`` (cached)."""
+        with self._lock:
+            if frame_index in self._descs:
+                self._descs.move_to_end(frame_index)
+                return self._descs[frame_index]
+            if images is None:
+                raise KeyError(f"frame {frame_index} is not cached: pass its images")
+            self._check_images(images)
+            ref_img = images[self.rig.reference]
+            p = self._daisy_params(ref_img.shape[1])
+            out = {c: daisy_maps(images[c], p) for c in [self.rig.reference] + self.neighbours}
+            if self.keep_descriptors:
+                self._descs[frame_index] = out
+                while len(self._descs) > 1:
+                    self._descs.popitem(last=False)
+            return out
+
+    def cost_volume(self, frame_index, images: dict | None = None, timings: dict | None = None
+                    ) -> np.ndarray:
+        """Data cost of Eq. (3), (H, W, L + 1) float32 (cached per frame index)."""
+        with self._lock:
+            if frame_index in self._costs:
+                self._costs.move_to_end(frame_index)
+                return self._costs[frame_index]
+            t0 = time.perf_counter()
+            descs = self.descriptors(frame_index, images)
+            t1 = time.perf_counter()
+            D = cost_volume(descs[self.rig.reference], [descs[j] for j in self.neighbours],
+                            self._homographies, self.rig.ref,
+                            [self.rig.cameras[j] for j in self.neighbours], self.heights,
+                            float(_get(self.params, "K_du")), self.sampling)
+            t2 = time.perf_counter()
+            if timings is not None:
+                timings["descriptors"] = t1 - t0
+                timings["cost"] = t2 - t1
+            del descs
+            self._costs[frame_index] = D
+            while len(self._costs) > self.cache_frames:
+                old, _ = self._costs.popitem(last=False)
+                self._messages.pop(old, None)
+            return D
+
+    def cached_frames(self) -> list:
+        """Frame indices whose cost volume is cached."""
+        return list(self._costs)
+
+    def clear(self) -> None:
+        """Drop every per-frame cache."""
+        with self._lock:
+            self._costs.clear()
+            self._descs.clear()
+            self._messages.clear()
+
+    def solve(self, frame_index, images: dict | None = None, *, lam=None, K=None, K_vu=None,
+              K_du=None, iterations=None, warm_start: bool = False, callback=None) -> HeightMapResult:
+        """Height map of a frame; only BP runs when the frame's cost volume is cached.
+
+        Parameters
+        ----------
+        frame_index : hashable
+            Cache key (the frame number).
+        images : dict of str -> (H, W, 3) uint8 RGB, optional
+            The frame of every camera; needed unless the frame is cached.
+        lam, K, K_vu, K_du, iterations : optional overrides of ``params``
+            (``K_vu=None`` means ``K`` unless ``params.K_vu`` is set).
+        warm_start : bool
+            Start BP from the messages of the previous solve of this frame.
+        callback : callable(iteration, labels, energy), optional
+        """
+        timings = {"descriptors": 0.0, "cost": 0.0}
+        D = self.cost_volume(frame_index, images, timings)
+        H, W = D.shape[:2]
+        pw = self.pairwise((H, W))
+        lam = float(_get(self.params, "lam") if lam is None else lam)
+        K = float(_get(self.params, "K") if K is None else K)
+        if K_vu is None:
+            K_vu = _get(self.params, "K_vu")
+        K_vu = float(K if K_vu is None else K_vu)
+        K_du = float(_get(self.params, "K_du") if K_du is None else K_du)
+        iterations = int(_get(self.params, "bp_iterations") if iterations is None else iterations)
+        msg = self._messages.get(frame_index) if warm_start else None
+        t0 = time.perf_counter()
+        labels, energies, converged, msg = bp_solve(D, pw.edges, lam, K, K_vu, K_du, iterations,
+                                                    messages=msg, callback=callback)
+        timings["bp"] = time.perf_counter() - t0
+        if warm_start:
+            self._messages[frame_index] = msg
+        del msg
+        lab = labels.astype(np.int16)
+        return HeightMapResult(lab, labels_to_heights(lab, self.heights), energies, len(energies),
+                               bool(converged), timings,
+                               dict(lam=lam, K=K, K_vu=K_vu, K_du=K_du, iterations=iterations,
+                                    h_min=self.h_min, h_max=self.h_max, dh=self.dh,
+                                    head_length=self.head_length, sampling=self.sampling))
+
+    __call__ = solve
+
+
+def compute_heightmap(rig, images: dict, params=None, **kw) -> HeightMapResult:
+    """One call: descriptors, cost volume and BP for one rig frame (no caching kept)."""
+    return HeightMapper(rig, params, cache_frames=1).solve(0, images, **kw)

@@ -1,0 +1,696 @@
+"""Per-frame orchestration: frames -> height map -> detections; resumable batch runs.
+
+One frame is processed by :class:`FrameProcessor` (the three images of the rig -> the height
+map of the reference view -> :func:`crowdheads.detect.detect_heads`).  :func:`run_detect` runs
+it over a range of frames and then links the tracklets (they need all frames, so they are
+computed after the per-frame work):
+
+Output folder ``OUT`` (a user-facing contract)
+    ``detections.csv``   frame, x, y, height, support, score, u, v, track_id: the detections
+                         kept by the tracklet filter (``theta_l = 0`` keeps all);
+    ``tracklets.csv``    track_id, frame, x, y, height;
+    ``run.json``         parameters, frames, versions, timings, counts;
+    ``frames/NNNNNN.csv``  per-frame detections (before tracking), written atomically as each
+                         frame finishes; ``frames/key.json`` identifies the per-frame
+                         parameters they were computed with;
+    ``heightmaps/NNNNNN.npy``  with ``save_heightmaps``: float32 metres, NaN = unknown;
+    ``tracklets_mot.txt`` and ``wildtrack/<frame:08d>.json`` on request
+                         (:mod:`crowdheads.detect.export`).
+
+Resuming
+    A frame whose ``frames/NNNNNN.csv`` exists (and its height map, when asked for) is not
+    computed again, provided ``frames/key.json`` matches the current per-frame parameters
+    (height-map and detector parameters, the calibration, the frame sources, the crowdheads
+    version); otherwise the run stops with an error unless ``overwrite`` is set.  The
+    tracking parameters and the frame range are not part of the key: tracklets are always
+    relinked from the per-frame files, so changing ``theta_l`` or extending the range reuses
+    every finished frame.  The final tables are built from the per-frame files in every run,
+    so a run killed at any point and started again ends with the same files as an
+    uninterrupted one (``run.json`` differs only in its timings).
+
+Parallel runs (``dask.distributed``, the optional extra ``crowdheads[dask]``)
+    ``workers=N`` starts a ``LocalCluster`` of N single-threaded workers (worker processes by
+    default; ``processes=False`` runs them as threads of this process, as the tests do);
+    ``scheduler=ADDRESS`` uses a running cluster, whose workers must see the scene's frame
+    files and the calibration at the same paths.  Workers only compute: they return each
+    frame's table (and height map) and this process writes the files, so results are
+    identical to a serial run.  Each worker keeps one :class:`FrameProcessor` (scene, rig,
+    DAISY/BP state) per worker thread.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import platform
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import __version__
+from .detect import DetectParams, detect_heads, empty_detections, track
+from .detect.maxima import DETECTION_COLUMNS
+from .detect.tracklets import TRACKLET_COLUMNS
+from .errors import UserError
+from .io import atomic_save_npy, atomic_write_csv, atomic_write_json
+
+__all__ = ["RUN_FORMAT", "FrameSpec", "FrameResult", "FrameProcessor", "HeightmapEstimator",
+           "load_calibration", "resolve_rig", "frame_indices", "process_frame", "run_detect",
+           "RunSummary", "read_frame_table", "versions", "dask_client", "run_sweep", "SweepResult",
+           "prepare_annotations", "plot_sweep", "sweep_markdown"]
+
+RUN_FORMAT = "crowdheads-run"
+OUTPUT_COLUMNS = DETECTION_COLUMNS + ["track_id"]
+
+
+# --------------------------------------------------------------------------- calibration
+
+def load_calibration(path, reference: str | None = None):
+    """A :class:`crowdheads.rig.Rig` from ``calibration.json`` or a ``cameras.json``.
+
+    A ``cameras.json`` (format ``crowdheads-cameras``, e.g. a synthetic scene's
+    ``gt/cameras.json``: known cameras) is turned into a rig with
+    :func:`crowdheads.rig.rig_from_cameras`; ``reference`` defaults to the file's.
+    """
+    from .rig import RigFileError, load_cameras_json, load_rig, rig_from_cameras
+
+    path = Path(path)
+    try:
+        fmt = json.loads(path.read_text()).get("format")
+    except FileNotFoundError:
+        raise UserError(f"{path}: calibration file not found (run `crowdheads calibrate` or give "
+                        "--calibration)") from None
+    except (OSError, ValueError, AttributeError):
+        fmt = None  # let load_rig produce the precise message
+    if fmt == "crowdheads-cameras":
+        cams, ref = load_cameras_json(path)
+        ref = reference or ref
+        if ref not in cams:
+            raise RigFileError(f"{path}: reference camera {ref!r} is not one of {sorted(cams)}")
+        return rig_from_cameras(cams, ref, source="known")
+    return load_rig(path)
+
+
+def resolve_rig(scene, calibration=None):
+    """``(rig, path)``: the calibration given, else the scene's; checked against the scene.
+
+    Raises
+    ------
+    UserError
+        No calibration, or cameras / reference / image sizes that do not fit the scene.
+    """
+    path = Path(calibration) if calibration is not None else scene.calibration
+    if path is None:
+        raise UserError(f"{scene.path}: no calibration: give --calibration calibration.json or set "
+                        "[scene] calibration (run `crowdheads calibrate` to make one)")
+    rig = load_calibration(path, scene.reference)
+    ids = set(scene.camera_ids)
+    if set(rig.cameras) != ids:
+        raise UserError(f"{path}: cameras {sorted(rig.cameras)} do not match the scene's {sorted(ids)} "
+                        f"({scene.path})")
+    if rig.reference != scene.reference:
+        raise UserError(f"{path}: reference camera is {rig.reference!r} but the scene's is "
+                        f"{scene.reference!r} ({scene.path})")
+    for c in scene.cameras:
+        cam = rig.cameras[c.id].camera
+        if c.size is not None and cam.width and tuple(c.size) != (cam.width, cam.height):
+            raise UserError(f"{path}: camera {c.id!r} is calibrated for {cam.width}x{cam.height} "
+                            f"images but its frames are {c.size[0]}x{c.size[1]}")
+    return rig, Path(path).resolve()
+
+
+def frame_indices(scene, frames=None) -> list[int]:
+    """Frame indices to process: ``frames`` (``"A:B[:S]"``, a FrameRange, or indices) or the scene's."""
+    from .config import FrameRange, ParameterError
+
+    if frames is None:
+        return list(scene.frame_indices())
+    if isinstance(frames, str):
+        frames = FrameRange.parse(frames)
+    if isinstance(frames, FrameRange):
+        n = scene.n_frames
+        try:
+            return list(frames.indices(n) if n is not None else range(frames.start, frames.stop, frames.step))
+        except ParameterError as e:
+            raise UserError(f"--frames {frames}: {e.detail} ({scene.path})") from None
+    return sorted(int(i) for i in frames)
+
+
+# --------------------------------------------------------------------------- height maps
+
+class HeightmapEstimator:
+    """The one place that calls :mod:`crowdheads.heightmap` (adapt here if its API changes).
+
+    ``solve(key, images, params)`` returns the height map (H, W) float32 metres, NaN =
+    unknown.  The descriptors and cost volume of the last ``cache_size`` frames are kept by
+    the underlying mapper, so solving the same ``key`` again with another ``lam`` / ``K`` /
+    ``K_vu`` / ``bp_iterations`` re-runs only BP (what the sweep relies on).
+    """
+
+    def __init__(self, rig, params, cache_size: int = 1):
+        from . import heightmap as hm
+
+        self.rig, self.params, self.cache_size = rig, params, cache_size
+        self._mapper = hm.HeightMapper(rig, params)
+
+    def solve(self, key, images: dict, params=None) -> np.ndarray:
+        p = params or self.params
+        res = self._mapper.solve(key, images, lam=p.lam, K=p.K, K_du=p.K_du, K_vu=p.K_vu,
+                                 bp_iterations=p.bp_iterations)
+        heights = getattr(res, "heights", res)
+        self._trim(key)
+        return np.asarray(heights, dtype=np.float32)
+
+    def _trim(self, key):
+        trim = getattr(self._mapper, "trim_cache", None)
+        if trim is not None:
+            trim(keep=self.cache_size)
+
+
+# --------------------------------------------------------------------------- one frame
+
+@dataclass(frozen=True)
+class FrameSpec:
+    """Everything needed to process frames, small and picklable (sent to Dask workers).
+
+    ``estimator`` (tests / experiments only): a picklable callable
+    ``(rig, scene, index, images, heightmap_params) -> (H, W) float32`` used instead of
+    :class:`HeightmapEstimator`.
+    """
+
+    scene_path: str
+    calibration_path: str
+    heightmap: object
+    detect: DetectParams = field(default_factory=DetectParams)
+    keep_heights: bool = False
+    estimator: object = None
+
+
+@dataclass
+class FrameResult:
+    """Result of one frame: detections (DETECTION_COLUMNS), height map or None, seconds."""
+
+    index: int
+    detections: pd.DataFrame
+    heights: np.ndarray | None
+    seconds: float
+
+
+class FrameProcessor:
+    """Process single frames of one scene with one rig and one set of parameters."""
+
+    def __init__(self, spec: FrameSpec, scene=None, rig=None):
+        from .config import load_scene
+
+        self.spec = spec
+        self.scene = scene if scene is not None else load_scene(spec.scene_path, check_frames=False)
+        self.rig = rig if rig is not None else load_calibration(spec.calibration_path, self.scene.reference)
+        self._estimator = None
+
+    def heights(self, index: int, images: dict | None = None, params=None) -> np.ndarray:
+        """Height map (H, W) float32 of frame ``index`` (``params``: height-map overrides)."""
+        from .frames import read_rig_frame
+
+        params = params or self.spec.heightmap
+        if images is None:
+            images = read_rig_frame(self.scene, index)
+        if self.spec.estimator is not None:
+            return np.asarray(self.spec.estimator(self.rig, self.scene, index, images, params), np.float32)
+        if self._estimator is None:
+            self._estimator = HeightmapEstimator(self.rig, self.spec.heightmap)
+        return self._estimator.solve(index, images, params)
+
+    def detections(self, index: int, heights: np.ndarray) -> pd.DataFrame:
+        return detect_heads(heights, self.rig.ref, self.spec.detect, frame=index)
+
+    def process(self, index: int) -> FrameResult:
+        t0 = time.perf_counter()
+        h = self.heights(index)
+        det = self.detections(index, h)
+        return FrameResult(int(index), det, h if self.spec.keep_heights else None,
+                           time.perf_counter() - t0)
+
+
+_LOCAL = threading.local()
+
+
+def process_frame(spec: FrameSpec, index: int) -> FrameResult:
+    """Process one frame with this thread's :class:`FrameProcessor` for ``spec`` (a Dask task)."""
+    procs = getattr(_LOCAL, "procs", None)
+    if procs is None:
+        procs = _LOCAL.procs = {}
+    p = procs.get(spec)
+    if p is None:
+        procs.clear()  # one processor (and its caches) per thread
+        p = procs[spec] = FrameProcessor(spec)
+    return p.process(index)
+
+
+# --------------------------------------------------------------------------- files
+
+def _frame_csv(out: Path, index: int) -> Path:
+    return out / "frames" / f"{index:06d}.csv"
+
+
+def _frame_npy(out: Path, index: int) -> Path:
+    return out / "heightmaps" / f"{index:06d}.npy"
+
+
+_DTYPES = {"frame": np.int64, "x": np.float64, "y": np.float64, "height": np.float64,
+           "support": np.int64, "score": np.float64, "u": np.float64, "v": np.float64}
+
+
+def read_frame_table(path) -> pd.DataFrame:
+    """Read a per-frame ``frames/NNNNNN.csv`` with the detection dtypes."""
+    df = pd.read_csv(path, dtype=_DTYPES)
+    return df[DETECTION_COLUMNS] if len(df) else empty_detections()
+
+
+def versions(extra=()) -> dict:
+    """Versions of Python and of the libraries that shape the results."""
+    import importlib.metadata as md
+
+    out = {"crowdheads": __version__, "python": platform.python_version()}
+    for name in ("numpy", "scipy", "pandas", "numba", "opencv-python-headless", "scikit-image", *extra):
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            pass
+    return out
+
+
+def _params_dict(p) -> dict:
+    if dataclasses.is_dataclass(p):
+        return {f.name: getattr(p, f.name) for f in dataclasses.fields(p)}
+    return dict(p)
+
+
+def _sha256_json(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _frame_key(scene, rig, spec: FrameSpec) -> dict:
+    """What per-frame results depend on (see the module docstring, Resuming)."""
+    return {"crowdheads": __version__,
+            "heightmap": _params_dict(spec.heightmap),
+            "detect": _params_dict(spec.detect),
+            "calibration_sha256": _sha256_json(rig.to_dict()),
+            "frames": {c.id: str(c.frames) for c in scene.cameras},
+            "reference": scene.reference,
+            "estimator": None if spec.estimator is None else repr(spec.estimator)}
+
+
+def _check_key(out: Path, key: dict, overwrite: bool) -> None:
+    kp = out / "frames" / "key.json"
+    if kp.exists():
+        try:
+            old = json.loads(kp.read_text())
+        except ValueError:
+            old = None
+        if old != key:
+            if not overwrite:
+                diff = sorted(k for k in set(key) | set(old or {}) if (old or {}).get(k) != key.get(k))
+                detail = ", ".join(diff) if old is not None else "unreadable key.json"
+                raise UserError(f"{out}: holds per-frame results computed with other settings "
+                                f"({detail}); use another output folder, or --overwrite to "
+                                "discard them")
+            for sub, pat in (("frames", "*.csv"), ("heightmaps", "*.npy")):
+                for p in (out / sub).glob(pat):
+                    p.unlink()
+    atomic_write_json(kp, key)
+
+
+def dask_client(workers: int | None = None, scheduler: str | None = None, processes: bool = True):
+    """A ``dask.distributed.Client``: a new ``LocalCluster`` of ``workers`` or ``scheduler``'s."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise UserError("--workers / --scheduler need dask.distributed: pip install 'crowdheads[dask]'") from None
+    if scheduler:
+        try:
+            return Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as e:
+            raise UserError(f"--scheduler {scheduler}: cannot connect to the Dask scheduler ({e})") from None
+    if not workers or workers < 1:
+        raise UserError(f"--workers must be >= 1, got {workers}")
+    import logging
+
+    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=processes,
+                           dashboard_address=None, silence_logs=logging.WARNING)
+    return Client(cluster)
+
+
+# --------------------------------------------------------------------------- batch run
+
+@dataclass
+class RunSummary:
+    """What :func:`run_detect` did."""
+
+    out: Path
+    frames: list
+    computed: int
+    skipped: int
+    n_detections: int
+    n_kept: int
+    n_tracklets: int
+    seconds: float
+    outputs: list
+
+    @property
+    def fps(self) -> float:
+        return self.computed / self.seconds if self.seconds > 0 else float("nan")
+
+
+def _progress(total, initial, enabled, desc="detect"):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit="frame", desc=desc, file=sys.stderr,
+                disable=not enabled, dynamic_ncols=True, smoothing=0.1)
+
+
+def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect=None, tracking=None,
+               save_heightmaps: bool = False, workers: int | None = None, scheduler: str | None = None,
+               processes: bool = True, exports=(), overwrite: bool = False, progress: bool = True,
+               command: list | None = None, estimator=None, client=None) -> RunSummary:
+    """Detect heads on a range of frames, link tracklets and write ``out`` (module docstring).
+
+    Parameters
+    ----------
+    scene : Scene or path
+        The scene (loaded with frame checks if a path).
+    out : path
+        Output folder (created).
+    frames : str, FrameRange or sequence of int, optional
+        Default: the scene's ``[frames]``.
+    calibration : path, optional
+        ``calibration.json`` or ``cameras.json``; default: the scene's.
+    heightmap, detect, tracking : parameter dataclasses, optional
+        Default: the scene's ``[heightmap]``, :class:`DetectParams()`, the scene's ``[tracking]``.
+    save_heightmaps : bool
+        Also write ``heightmaps/NNNNNN.npy``.
+    workers, scheduler, processes, client
+        Dask: see the module docstring (``client`` an existing ``Client``).
+    exports : iterable of {"mot", "wildtrack"}
+    overwrite : bool
+        Discard per-frame results of other settings instead of stopping.
+    progress : bool
+        tqdm progress bar on stderr (frames per second and ETA).
+    command : list of str, optional
+        Recorded in ``run.json``.
+    estimator : callable, optional
+        See :class:`FrameSpec` (tests).
+    """
+    from .config import load_scene
+
+    t_start = time.perf_counter()
+    if not hasattr(scene, "cameras"):
+        scene = load_scene(scene)
+    out = Path(out)
+    exports = tuple(exports or ())
+    bad = [e for e in exports if e not in ("mot", "wildtrack")]
+    if bad:
+        raise UserError(f"unknown export format(s) {', '.join(bad)}: expected mot and/or wildtrack")
+    rig, cal_path = resolve_rig(scene, calibration)
+    hm_params = heightmap or scene.heightmap
+    det_params = detect or DetectParams()
+    trk_params = tracking or scene.tracking
+    idx = frame_indices(scene, frames)
+    if not idx:
+        raise UserError(f"{scene.path}: the frame range selects no frames")
+    spec = FrameSpec(str(scene.path), str(cal_path), hm_params, det_params, save_heightmaps, estimator)
+    out.mkdir(parents=True, exist_ok=True)
+    key = _frame_key(scene, rig, spec)
+    _check_key(out, key, overwrite)
+
+    def done(i):
+        return _frame_csv(out, i).exists() and (not save_heightmaps or _frame_npy(out, i).exists())
+
+    pending = [i for i in idx if not done(i)]
+    skipped = len(idx) - len(pending)
+    run = {"format": RUN_FORMAT, "version": 1, "status": "running",
+           "command": list(command) if command is not None else None,
+           "scene": str(scene.path), "calibration": str(cal_path),
+           "frames": {"first": idx[0], "last": idx[-1], "count": len(idx),
+                      "indices": idx if len(idx) <= 20 else None,
+                      "range": str(frames) if isinstance(frames, str) else None},
+           "parameters": {"heightmap": _params_dict(hm_params), "detect": _params_dict(det_params),
+                          "tracking": _params_dict(trk_params)},
+           "save_heightmaps": bool(save_heightmaps), "exports": list(exports),
+           "parallel": ({"scheduler": scheduler} if scheduler else {"workers": workers} if workers
+                        else ({"client": True} if client is not None else None)),
+           "versions": versions(("dask", "distributed") if (workers or scheduler or client) else ())}
+    atomic_write_json(out / "run.json", run)
+
+    def write(res: FrameResult):
+        if save_heightmaps:
+            atomic_save_npy(_frame_npy(out, res.index), res.heights.astype(np.float32))
+        atomic_write_csv(_frame_csv(out, res.index), res.detections[DETECTION_COLUMNS])
+
+    t_frames = time.perf_counter()
+    bar = _progress(len(idx), skipped, progress)
+    try:
+        if pending and (workers or scheduler or client is not None):
+            own = client is None
+            cl = client if client is not None else dask_client(workers, scheduler, processes)
+            try:
+                from dask.distributed import as_completed
+
+                futs = [cl.submit(process_frame, spec, i, key=f"crowdheads-frame-{i}-{key_token(key)}",
+                                  pure=False) for i in pending]
+                for fut in as_completed(futs):
+                    write(fut.result())
+                    fut.release()
+                    bar.update(1)
+            finally:
+                if own:
+                    cluster = getattr(cl, "cluster", None)
+                    cl.close()
+                    if cluster is not None:
+                        cluster.close()
+        elif pending:
+            proc = FrameProcessor(spec, scene=scene, rig=rig)
+            for i in pending:
+                write(proc.process(i))
+                bar.update(1)
+    finally:
+        bar.close()
+    t_frames = time.perf_counter() - t_frames
+
+    # tracklets, from the per-frame files of the whole range
+    tables = [read_frame_table(_frame_csv(out, i)) for i in idx]
+    tables = [t for t in tables if len(t)]
+    det = pd.concat(tables, ignore_index=True) if tables else empty_detections()
+    kept, tracklets = track(det, trk_params, frames=idx)
+    kept = kept[OUTPUT_COLUMNS]
+    outputs = [str(atomic_write_csv(out / "detections.csv", kept)),
+               str(atomic_write_csv(out / "tracklets.csv", tracklets[TRACKLET_COLUMNS]))]
+    if "mot" in exports:
+        from .detect.export import write_mot
+
+        t = tracklets.merge(kept[["track_id", "frame", "score"]], on=["track_id", "frame"], how="left")
+        outputs.append(str(write_mot(out / "tracklets_mot.txt", t, rig.ref.camera)))
+    if "wildtrack" in exports:
+        from .detect.export import write_wildtrack
+
+        outputs.append(str(write_wildtrack(out / "wildtrack", kept, rig, frames=idx)))
+    seconds = time.perf_counter() - t_start
+    summary = RunSummary(out, idx, len(pending), skipped, len(det), len(kept),
+                         int(kept["track_id"].nunique()), seconds, outputs)
+    run.update(status="complete", frames_computed=len(pending), frames_skipped=skipped,
+               counts={"detections": len(det), "kept": len(kept), "tracklets": summary.n_tracklets},
+               timing={"total_s": round(seconds, 3), "frames_s": round(t_frames, 3),
+                       "fps": round(len(pending) / t_frames, 4) if pending and t_frames > 0 else None},
+               outputs=[os.path.relpath(p, out) for p in outputs])
+    atomic_write_json(out / "run.json", run)
+    return summary
+
+
+def key_token(key: dict) -> str:
+    """Short hash of a frame key (Dask task names)."""
+    return _sha256_json(key)[:12]
+
+
+# --------------------------------------------------------------------------- sweeps
+
+@dataclass
+class SweepResult:
+    """Result of :func:`run_sweep`: the table (one row per setting) and the files written."""
+
+    table: pd.DataFrame
+    outputs: list
+    region_source: str
+
+
+SWEEP_COLUMNS = ["lam", "theta_l", "precision", "recall", "f1", "moda", "modp", "tp", "fp", "fn",
+                 "n_gt", "n_det", "ignored_gt"]
+
+
+def prepare_annotations(annotations: pd.DataFrame, rig, h_default: float) -> pd.DataFrame:
+    """Annotations with ground ``x, y`` (from ``u, v`` at ``z`` or ``h_default`` where missing)."""
+    from .annotations import fill_positions
+
+    if {"x", "y"} <= set(annotations.columns) and annotations[["x", "y"]].notna().all().all():
+        return annotations
+    if rig is None:
+        raise UserError("the annotations give only image positions u, v: a calibration is needed "
+                        "to put them on the ground (give --scene or --calibration, or use --space image)")
+    return fill_positions(annotations, rig.ref.camera, h_default)
+
+
+def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotations=None,
+              radius: float | None = None, detect=None, tracking=None, progress: bool = True,
+              estimator=None, plot: bool = True) -> SweepResult:
+    """Precision / recall over a grid of ``lam`` and ``theta_l`` (the paper's Tables 1-2).
+
+    Per frame the images are read once and the height map is solved for every ``lam`` on the
+    same cached descriptors and cost volume (:class:`HeightmapEstimator`); per ``lam`` the
+    tracklets are linked once and only re-filtered for every ``theta_l``.  Per-frame
+    detections are kept in ``out/sweep_frames/lam_<lam>/NNNNNN.csv`` (a rerun skips them).
+
+    Writes ``out/sweep.csv``, ``out/sweep.md`` and, with ``plot``, ``out/sweep_pr.png``
+    (matplotlib, Agg backend: one point per setting, one line per ``lam``).
+    """
+    from .config import load_scene
+    from .evaluate import evaluate, evaluation_region, load_annotations
+
+    if not hasattr(scene, "cameras"):
+        scene = load_scene(scene)
+    out = Path(out)
+    lams = [float(x) for x in lams]
+    theta_ls = [int(x) for x in theta_ls]
+    if not lams or not theta_ls:
+        raise UserError("sweep: give at least one value of --lam and of --theta-l")
+    rig, cal_path = resolve_rig(scene, calibration)
+    ann_path = annotations if annotations is not None else scene.annotations
+    if ann_path is None:
+        raise UserError(f"{scene.path}: no annotations to evaluate against: give --annotations or set "
+                        "[scene] annotations")
+    ann = prepare_annotations(load_annotations(ann_path), rig, scene.heightmap.h_mid)
+    from .evaluate import load_evaluation_settings
+
+    radius = radius or load_evaluation_settings(scene.path).radius or 0.5
+    region, region_source = evaluation_region(scene.path, rig, scene.heightmap.h_max)
+    det_params = detect or DetectParams()
+    trk = tracking or scene.tracking
+    idx = frame_indices(scene, frames)
+    base = scene.heightmap
+    hm = {lam: dataclasses.replace(base, lam=lam) for lam in lams}
+    spec = FrameSpec(str(scene.path), str(cal_path), base, det_params, False, estimator)
+    key = _frame_key(scene, rig, spec)
+    key["heightmap"].pop("lam", None)
+    sdir = out / "sweep_frames"
+    out.mkdir(parents=True, exist_ok=True)
+    _check_key_dir(sdir, key)
+
+    def path(lam, i):
+        return sdir / f"lam_{lam:g}" / f"{i:06d}.csv"
+
+    proc = None
+    from .frames import read_rig_frame
+
+    bar = _progress(len(idx), 0, progress, desc="sweep")
+    try:
+        for i in idx:
+            todo = [lam for lam in lams if not path(lam, i).exists()]
+            if todo:
+                proc = proc or FrameProcessor(spec, scene=scene, rig=rig)
+                images = read_rig_frame(scene, i)
+                for lam in todo:
+                    h = proc.heights(i, images, hm[lam])
+                    atomic_write_csv(path(lam, i), proc.detections(i, h)[DETECTION_COLUMNS])
+            bar.update(1)
+    finally:
+        bar.close()
+
+    from .detect import filter_tracklets, link_tracklets
+
+    rows = []
+    for lam in lams:
+        tables = [t for t in (read_frame_table(path(lam, i)) for i in idx) if len(t)]
+        det = pd.concat(tables, ignore_index=True) if tables else empty_detections()
+        det = det.sort_values("frame", kind="stable").reset_index(drop=True)
+        ids = link_tracklets(det, trk.theta_d, trk.theta_h, frames=idx)
+        for tl in theta_ls:
+            kept = det[filter_tracklets(ids, tl)]
+            ev = evaluate(kept, ann, radius=radius, region=region, frames=idx)
+            o = ev.overall
+            rows.append({"lam": lam, "theta_l": tl, **{k: o[k] for k in SWEEP_COLUMNS[2:]}})
+    table = pd.DataFrame(rows, columns=SWEEP_COLUMNS)
+    outputs = [str(atomic_write_csv(out / "sweep.csv", table))]
+    from .io import atomic_write_text
+
+    md = sweep_markdown(table, scene, radius, region_source, idx)
+    outputs.append(str(atomic_write_text(out / "sweep.md", md)))
+    if plot:
+        outputs.append(str(plot_sweep(table, out / "sweep_pr.png")))
+    return SweepResult(table, outputs, region_source)
+
+
+def _check_key_dir(d: Path, key: dict) -> None:
+    kp = d / "key.json"
+    if kp.exists():
+        try:
+            old = json.loads(kp.read_text())
+        except ValueError:
+            old = None
+        if old != key:
+            import shutil
+
+            shutil.rmtree(d)  # cached detections of other settings: recompute
+    atomic_write_json(kp, key)
+
+
+def sweep_markdown(table: pd.DataFrame, scene, radius, region_source, idx) -> str:
+    """The sweep table in Markdown (percentages like the paper's Tables 1-2)."""
+    lines = [f"# Sweep: {scene.name}", "",
+             f"Frames {idx[0]}..{idx[-1]} ({len(idx)}), matching radius {radius:g} m, region: "
+             f"{region_source}.", "",
+             "| lambda | theta_l | Recall | Precision | F1 | MODA | MODP | TP | FP | FN |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def pct(v):
+        return "-" if pd.isna(v) else f"{100 * v:.2f}%"
+
+    for r in table.itertuples():
+        lines.append(f"| {r.lam:g} | {r.theta_l} | {pct(r.recall)} | {pct(r.precision)} | {pct(r.f1)} | "
+                     f"{pct(r.moda)} | {pct(r.modp)} | {r.tp} | {r.fp} | {r.fn} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_sweep(table: pd.DataFrame, path) -> Path:
+    """Precision-recall plot (PNG), one point per setting; matplotlib is imported lazily."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg", force=True)
+        from matplotlib.figure import Figure
+    except ImportError:
+        raise UserError("the sweep plot needs matplotlib: pip install matplotlib (or use --no-plot)") from None
+    import io as _io
+
+    fig = Figure(figsize=(5.5, 4.5), dpi=120)
+    ax = fig.add_subplot(1, 1, 1)
+    for lam, g in table.groupby("lam", sort=True):
+        g = g.sort_values("theta_l")
+        ax.plot(100 * g["recall"], 100 * g["precision"], "o-", label=f"lambda = {lam:g}")
+        for r in g.itertuples():
+            ax.annotate(f"{r.theta_l}", (100 * r.recall, 100 * r.precision), textcoords="offset points",
+                        xytext=(4, 4), fontsize=7)
+    ax.set_xlabel("recall (%)")
+    ax.set_ylabel("precision (%)")
+    ax.set_title("precision-recall per setting (labels: theta_l)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    buf = _io.BytesIO()
+    fig.savefig(buf, format="png")
+    from .io import atomic_write_bytes
+
+    return atomic_write_bytes(path, buf.getvalue())

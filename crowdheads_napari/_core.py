@@ -1,0 +1,217 @@
+"""Adapters: the only place the plugin calls the crowdheads core.
+
+One small function per core entry point, so that a change of a core API is followed here
+and nowhere else.  Nothing here knows napari or Qt; nothing here computes anything the core
+could (the plugin holds no algorithm and no file format of its own).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["load_scene", "open_frames", "frame_indices", "load_rig", "save_rig", "rig_for_scene",
+           "read_annotations", "write_annotations", "autosave_annotations", "autosave_path",
+           "fill_positions", "write_table", "render_sample", "make_mapper", "solve_heightmap",
+           "label_costs", "detect", "track", "evaluate", "evaluation_region", "calibrate",
+           "with_params",
+           "UserError"]
+
+from crowdheads.errors import UserError  # noqa: E402  (re-exported for the widgets)
+
+
+# ------------------------------------------------------------------ scene and frames
+
+def load_scene(path, check_frames: bool = True):
+    """:func:`crowdheads.config.load_scene`."""
+    from crowdheads.config import load_scene as _load
+
+    return _load(path, check_frames=check_frames)
+
+
+def open_frames(camera_spec):
+    """:func:`crowdheads.frames.open_frames` (a lazy FrameSource, ``read(i)`` RGB uint8)."""
+    from crowdheads.frames import open_frames as _open
+
+    return _open(camera_spec)
+
+
+def frame_indices(scene) -> range:
+    """The frame numbers the scene uses (``scene.frames`` applied to the frame count)."""
+    return scene.frame_indices()
+
+
+def with_params(params, **changes):
+    """``dataclasses.replace`` of a core parameter dataclass (validated by the core)."""
+    changes = {k: v for k, v in changes.items() if hasattr(params, k)}
+    return dataclasses.replace(params, **changes)
+
+
+# ------------------------------------------------------------------ rig
+
+def load_rig(path, reference: str | None = None):
+    """:func:`crowdheads.pipeline.load_calibration`: a ``calibration.json`` or a ``cameras.json``."""
+    from crowdheads.pipeline import load_calibration
+
+    return load_calibration(path, reference)
+
+
+def save_rig(rig, path) -> Path:
+    """:func:`crowdheads.rig.save_rig` (atomic)."""
+    from crowdheads.rig import save_rig as _save
+
+    return _save(rig, path)
+
+
+def rig_for_scene(scene, path=None):
+    """A calibration checked against the scene (:func:`crowdheads.pipeline.resolve_rig`).
+
+    ``path`` defaults to the scene's ``calibration``; None if that is unset or absent.
+    """
+    p = path if path is not None else getattr(scene, "calibration", None)
+    if p is None or (path is None and not Path(p).is_file()):
+        return None
+    from crowdheads.pipeline import resolve_rig
+
+    return resolve_rig(scene, p)[0]
+
+
+def calibrate(scene, progress=None):
+    """:func:`crowdheads.calibration.calibrate_from_video` -> Rig (``progress(step, fraction)``)."""
+    from crowdheads.calibration import calibrate_from_video
+
+    return calibrate_from_video(scene, progress=progress)
+
+
+# ------------------------------------------------------------------ annotations / tables
+
+def read_annotations(path):
+    """:func:`crowdheads.annotations.read_annotations`."""
+    from crowdheads.annotations import read_annotations as _read
+
+    return _read(path)
+
+
+def write_annotations(df, path) -> Path:
+    """:func:`crowdheads.annotations.write_annotations` (validated, atomic)."""
+    from crowdheads.annotations import write_annotations as _write
+
+    return _write(df, path)
+
+
+def autosave_annotations(df, path) -> Path:
+    """:func:`crowdheads.annotations.autosave_annotations` (sibling file, atomic)."""
+    from crowdheads.annotations import autosave_annotations as _auto
+
+    return _auto(df, path)
+
+
+def autosave_path(path) -> Path:
+    """:func:`crowdheads.annotations.autosave_path`."""
+    from crowdheads.annotations import autosave_path as _p
+
+    return _p(path)
+
+
+def fill_positions(df, rig, default_height: float):
+    """:func:`crowdheads.annotations.fill_positions` with the rig's reference camera."""
+    from crowdheads.annotations import fill_positions as _fill
+
+    return _fill(df, rig.ref.camera, default_height)
+
+
+def write_table(df, path) -> Path:
+    """:func:`crowdheads.io.atomic_write_csv` (detections, tracklets, evaluation tables)."""
+    from crowdheads.io import atomic_write_csv
+
+    return atomic_write_csv(path, df)
+
+
+# ------------------------------------------------------------------ synthetic scenes
+
+def render_sample(preset: str, out, frames: int, size: tuple[int, int], seed: int = 0) -> Path:
+    """:func:`crowdheads.synth.render_scene`; returns the scene file it wrote."""
+    from crowdheads.synth import render_scene
+
+    res = render_scene(preset, frames=frames, seed=seed, size=size, out=out)
+    for cand in (res, getattr(res, "scene", None), getattr(res, "path", None),
+                 Path(out) / "scene.toml"):
+        if isinstance(cand, (str, Path)) and Path(cand).is_file() and str(cand).endswith(".toml"):
+            return Path(cand)
+    raise UserError(f"{out}: the synthetic renderer wrote no scene.toml")
+
+
+# ------------------------------------------------------------------ height map
+
+def make_mapper(rig, params):
+    """:class:`crowdheads.heightmap.HeightMapper` (per-frame caches of descriptors and costs)."""
+    from crowdheads.heightmap import HeightMapper
+
+    return HeightMapper(rig, params)
+
+
+def solve_heightmap(mapper, frame: int, images: dict, params) -> np.ndarray:
+    """Height map (H, W) float32 metres (NaN unknown) of ``frame``; re-runs only BP if cached.
+
+    ``images``: ``{camera id: (H, W, 3) uint8}`` of the frame.
+    """
+    res = mapper.solve(images, params=params, key=int(frame))
+    return np.asarray(getattr(res, "heights", res), dtype=np.float32)
+
+
+def label_costs(mapper, frame: int, u: int, v: int):
+    """Data cost of every label at reference pixel ``(u, v)`` of a cached frame.
+
+    Returns ``(costs (L+1,), per_neighbour)`` (``per_neighbour``: camera id -> (L,) when the
+    core keeps them, else empty), or None when the frame's cost volume is not cached.
+    """
+    get = getattr(mapper, "label_costs", None)
+    if get is not None:
+        return get(int(frame), int(u), int(v))
+    vol = getattr(mapper, "cost_volume", None)
+    D = vol(int(frame)) if callable(vol) else None
+    if D is None:
+        return None
+    return np.asarray(D[int(v), int(u)], dtype=np.float32), {}
+
+
+# ------------------------------------------------------------------ detection / evaluation
+
+def detect(heights, rig, frame: int):
+    """:func:`crowdheads.detect.detect_heads` on one height map -> detections DataFrame."""
+    from crowdheads.detect import detect_heads
+
+    return detect_heads(heights, rig.ref, frame=int(frame))
+
+
+def track(detections, tracking, frames=None):
+    """:func:`crowdheads.detect.track` -> (kept detections with track_id, tracklets table)."""
+    from crowdheads.detect import track as _track
+
+    return _track(detections, tracking, frames=frames)
+
+
+def evaluate(detections, annotations, radius: float, space: str = "image", frames=None,
+             region=None):
+    """:func:`crowdheads.evaluate.evaluate` -> Evaluation (per_frame, overall, matches)."""
+    from crowdheads.evaluate import evaluate as _evaluate
+
+    return _evaluate(detections, annotations, radius=radius, region=region, space=space,
+                     frames=frames)
+
+
+def evaluation_region(scene, rig):
+    """Ground polygon scored: the scene's ``[evaluation] region``, else the area all cameras see.
+
+    Returns ``(region or None, default radius or None)``.
+    """
+    from crowdheads.evaluate import load_evaluation_settings, visible_region
+
+    st = load_evaluation_settings(scene.path)
+    region = st.region
+    if region is None and rig is not None:
+        region = visible_region(rig)
+        region = region if len(region) >= 3 else None
+    return region, st.radius

@@ -1,0 +1,1 @@
+"""The plugin's dock widgets (magicgui containers), one module each."""

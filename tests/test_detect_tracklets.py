@@ -1,0 +1,116 @@
+"""Tracklets, the paper's temporal filtering steps 4-5 and theta_l (crowdheads.detect.tracklets)."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from crowdheads.detect.tracklets import filter_tracklets, link_tracklets, track, tracklets_table
+
+
+def table(rows):
+    return pd.DataFrame(rows, columns=["frame", "x", "y", "height"])
+
+
+class TestLinkTracklets:
+    def test_steady_walker_is_one_tracklet_and_a_jump_breaks_it(self):
+        rows = [(0, 0.0, 0.0, 1.7), (1, 0.15, 0.0, 1.7), (2, 0.30, 0.0, 1.7), (3, 0.45, 0.0, 1.7)]
+        ids = link_tracklets(table(rows), theta_d=0.2, theta_h=0.15)
+        assert len(set(ids)) == 1 and ids[0] == 1
+        # 0.1 then 0.3 per frame: the prediction 0.2 is 0.2 away (not closer than theta_d)
+        rows = [(0, 0.0, 0.0, 1.7), (1, 0.1, 0.0, 1.7), (2, 0.4, 0.0, 1.7)]
+        ids = link_tracklets(table(rows), theta_d=0.2, theta_h=0.15)
+        assert ids[2] != ids[1] and ids[0] == ids[1]
+
+    def test_linear_prediction_links_a_step_longer_than_theta_d(self):
+        # 0.19 then 0.24 m: 0.24 from the last position (> theta_d) but 0.05 from the linear
+        # prediction 0.38
+        rows = [(0, 0.0, 0.0, 1.7), (1, 0.19, 0.0, 1.7), (2, 0.43, 0.0, 1.7)]
+        ids = link_tracklets(table(rows), theta_d=0.2)
+        assert ids[2] == ids[1] == ids[0]
+        # a point 0.06 from the last position but 0.25 behind the prediction is not linked
+        rows = [(0, 0.0, 0.0, 1.7), (1, 0.19, 0.0, 1.7), (2, 0.13, 0.0, 1.7)]
+        ids = link_tracklets(table(rows), theta_d=0.2)
+        assert ids[2] != ids[1]
+
+    def test_theta_d_is_exclusive(self):
+        rows = [(0, 0.0, 0.0, 1.7), (1, 0.25, 0.0, 1.7)]
+        assert len(set(link_tracklets(table(rows), theta_d=0.25))) == 2
+        assert len(set(link_tracklets(table(rows), theta_d=0.2501))) == 1
+
+    def test_height_against_the_tracklet_mean(self):
+        # heights 1.60, 1.70 -> mean 1.65; 1.79 is 0.14 from the mean (< 0.15) but 0.09 from
+        # the last; 1.81 is 0.16 from the mean -> new tracklet
+        base = [(0, 0.0, 0.0, 1.60), (1, 0.0, 0.0, 1.70)]
+        ids = link_tracklets(table(base + [(2, 0.0, 0.0, 1.79)]), theta_h=0.15)
+        assert len(set(ids)) == 1
+        ids = link_tracklets(table(base + [(2, 0.0, 0.0, 1.81)]), theta_h=0.15)
+        assert ids[2] != ids[1]
+
+    def test_a_gap_terminates(self):
+        rows = [(0, 0.0, 0.0, 1.7), (1, 0.0, 0.0, 1.7), (3, 0.0, 0.0, 1.7)]
+        # frame 2 processed, nothing detected there -> the tracklet ended
+        ids = link_tracklets(table(rows), frames=[0, 1, 2, 3])
+        assert ids[2] != ids[1]
+        # without frame 2 in the processed frames, 1 -> 3 are consecutive
+        ids = link_tracklets(table(rows))
+        assert ids[2] == ids[1]
+
+    def test_one_to_one_and_closest(self):
+        # two tracklets and two centroids both admissible for both: the assignment minimising
+        # the summed distance wins; a third centroid starts a new tracklet
+        rows = [(0, 0.0, 0.0, 1.7), (0, 0.3, 0.0, 1.7),
+                (1, 0.05, 0.0, 1.7), (1, 0.2, 0.0, 1.7), (1, 0.1, 0.05, 1.7)]
+        ids = link_tracklets(table(rows), theta_d=0.2)
+        assert ids[2] == ids[0] and ids[3] == ids[1]
+        assert ids[4] not in (ids[0], ids[1])
+        assert len(set(ids[2:])) == 3
+
+    def test_ids_start_at_one_in_creation_order_and_rows_any_order(self):
+        rows = [(1, 5.0, 5.0, 1.7), (0, 0.0, 0.0, 1.7), (0, 5.0, 5.0, 1.7), (1, 0.0, 0.0, 1.7)]
+        ids = link_tracklets(table(rows))
+        assert ids.tolist() == [2, 1, 2, 1]
+
+    def test_empty(self):
+        assert link_tracklets(table([])).shape == (0,)
+
+
+class TestFilterTracklets:
+    @pytest.mark.parametrize("theta_l, kept", [(0, 6), (1, 5), (2, 3), (3, 0)])
+    def test_length_at_most_theta_l_is_dropped(self, theta_l, kept):
+        ids = np.array([1, 2, 2, 3, 3, 3])  # lengths 1, 2, 3
+        assert int(filter_tracklets(ids, theta_l).sum()) == kept
+
+
+class TestTrack:
+    def test_filters_and_tabulates(self):
+        rng = np.random.default_rng(0)
+        rows = []
+        for f in range(5):  # a walker along x and a static person, plus one-frame noise
+            rows.append((f, 0.1 * f, 0.0, 1.75 + 0.01 * rng.standard_normal()))
+            rows.append((f, 3.0, 3.0, 1.60))
+        rows.append((2, 8.0, 8.0, 1.5))
+        det = table(rows)
+        det["score"] = 1.0
+        kept, tr = track(det, theta_l=1)
+        assert len(kept) == 10 and "score" in kept.columns
+        assert kept["track_id"].nunique() == 2
+        assert list(tr.columns) == ["track_id", "frame", "x", "y", "height"]
+        assert tr.groupby("track_id").size().tolist() == [5, 5]
+        kept0, tr0 = track(det, theta_l=0)
+        assert len(kept0) == 11
+        # ids of the kept tracklets do not depend on theta_l
+        assert set(kept["track_id"]) <= set(kept0["track_id"])
+
+    def test_params_object(self):
+        from types import SimpleNamespace
+
+        det = table([(0, 0.0, 0.0, 1.7), (1, 0.1, 0.0, 1.7)])
+        kept, _ = track(det, SimpleNamespace(theta_d=0.05, theta_h=0.15, theta_l=0))
+        assert kept["track_id"].nunique() == 2
+        kept, _ = track(det, {"theta_d": 0.2, "theta_h": 0.15, "theta_l": 1})
+        assert kept["track_id"].nunique() == 1
+
+    def test_tracklets_table_sorted(self):
+        det = table([(1, 0.0, 0.0, 1.7), (0, 0.0, 0.0, 1.7)])
+        det["track_id"] = [1, 1]
+        assert tracklets_table(det)["frame"].tolist() == [0, 1]
