@@ -135,7 +135,7 @@ def render_sample(preset: str, out, frames: int, size: tuple[int, int], seed: in
     """:func:`crowdheads.synth.render_scene`; returns the scene file it wrote."""
     from crowdheads.synth import render_scene
 
-    res = render_scene(preset, frames=frames, seed=seed, size=size, out=out)
+    res = render_scene(preset, frames=frames, seed=seed, size=size, out=out, progress=False)
     for cand in (res, getattr(res, "scene", None), getattr(res, "path", None),
                  Path(out) / "scene.toml"):
         if isinstance(cand, (str, Path)) and Path(cand).is_file() and str(cand).endswith(".toml"):
@@ -152,29 +152,41 @@ def make_mapper(rig, params):
     return HeightMapper(rig, params)
 
 
-def solve_heightmap(mapper, frame: int, images: dict, params) -> np.ndarray:
+def solve_heightmap(mapper, frame: int, images, params, callback=None) -> np.ndarray:
     """Height map (H, W) float32 metres (NaN unknown) of ``frame``; re-runs only BP if cached.
 
-    ``images``: ``{camera id: (H, W, 3) uint8}`` of the frame.
+    Parameters
+    ----------
+    images : callable
+        ``images() -> {camera id: (H, W, 3) uint8}``, called only when the mapper has no
+        cost volume of this frame.
+    params : HeightmapParams
+        ``lam, K, K_du, K_vu, bp_iterations`` are used.
+    callback : callable(iteration, labels, energy), optional
+        Called after each BP iteration (raise in it to stop).
     """
-    res = mapper.solve(images, params=params, key=int(frame))
-    return np.asarray(getattr(res, "heights", res), dtype=np.float32)
+    imgs = None if int(frame) in mapper.cached_frames() else images()
+    res = mapper.solve(int(frame), imgs, lam=params.lam, K=params.K, K_vu=params.K_vu,
+                       K_du=params.K_du, iterations=params.bp_iterations, callback=callback)
+    return np.asarray(res.heights, dtype=np.float32)
 
 
 def label_costs(mapper, frame: int, u: int, v: int):
-    """Data cost of every label at reference pixel ``(u, v)`` of a cached frame.
+    """Data cost ``D_p(l)`` of Eq. (3) at reference pixel ``(u, v)`` of a cached frame.
 
-    Returns ``(costs (L+1,), per_neighbour)`` (``per_neighbour``: camera id -> (L,) when the
-    core keeps them, else empty), or None when the frame's cost volume is not cached.
+    Returns
+    -------
+    (costs, per_neighbour) or None
+        ``costs`` (L + 1,) float32: the mean DAISY dissimilarity over the neighbours for each
+        height label, then ``K_du`` (unknown); ``per_neighbour`` is empty (the core keeps only
+        the mean).  None when the frame's cost volume is not cached.
     """
-    get = getattr(mapper, "label_costs", None)
-    if get is not None:
-        return get(int(frame), int(u), int(v))
-    vol = getattr(mapper, "cost_volume", None)
-    D = vol(int(frame)) if callable(vol) else None
-    if D is None:
+    if int(frame) not in mapper.cached_frames():
         return None
-    return np.asarray(D[int(v), int(u)], dtype=np.float32), {}
+    D = mapper.cost_volume(int(frame))
+    if not (0 <= int(v) < D.shape[0] and 0 <= int(u) < D.shape[1]):
+        return None
+    return np.array(D[int(v), int(u)], dtype=np.float32), {}
 
 
 # ------------------------------------------------------------------ detection / evaluation

@@ -134,8 +134,15 @@ def layer_meta(scene_path, layout: Layout, role: str, camera: str | None = None,
     return {META: d}
 
 
+def _read_one(read, i: int) -> np.ndarray:
+    return np.asarray(read(int(i)))[None]
+
+
 def lazy_frames(read, indices, size: tuple[int, int]):
     """A dask array ``(n, H, W, 3) uint8`` whose frame ``k`` is ``read(indices[k])`` on demand.
+
+    The graph is written directly (one task per frame, no tokenising of the source), so
+    building it for a long video costs microseconds per frame and reads nothing.
 
     Parameters
     ----------
@@ -145,13 +152,16 @@ def lazy_frames(read, indices, size: tuple[int, int]):
         Video frame numbers.
     size : (w, h)
     """
-    import dask
+    import uuid
+
     import dask.array as da
 
     w, h = size
-    parts = [da.from_delayed(dask.delayed(read, pure=True)(int(i), dask_key_name=f"frame-{id(read)}-{int(i)}"),
-                             shape=(h, w, 3), dtype=np.uint8) for i in indices]
-    return da.stack(parts) if parts else da.zeros((0, h, w, 3), dtype=np.uint8)
+    indices = [int(i) for i in indices]
+    name = f"crowdheads-frames-{uuid.uuid4().hex}"
+    dsk = {(name, k, 0, 0, 0): (_read_one, read, i) for k, i in enumerate(indices)}
+    chunks = ((1,) * len(indices), (int(h),), (int(w),), (3,))
+    return da.Array(dsk, name, chunks, dtype=np.uint8)
 
 
 # ------------------------------------------------------------------ points
@@ -277,7 +287,7 @@ def epipolar_shapes(p_min: np.ndarray, p_max: np.ndarray, ticks: dict, tick_len:
     lines : list of (2, 2) arrays
         ``[(row, col), (row, col)]`` per line: the segment first, then one tick per height.
     labels : list of str
-        ``"segment"`` then the tick heights, e.g. ``"1.40 m"``.
+        ``"segment"`` then the tick heights in increasing order, e.g. ``"1.40 m"``.
     """
     p_min, p_max = np.asarray(p_min, float).ravel(), np.asarray(p_max, float).ravel()
     d = p_max - p_min
@@ -285,8 +295,9 @@ def epipolar_shapes(p_min: np.ndarray, p_max: np.ndarray, ticks: dict, tick_len:
     n = np.array([-d[1], d[0]]) / nrm if nrm > 1e-9 else np.array([1.0, 0.0])
     lines = [np.array([[p_min[1], p_min[0]], [p_max[1], p_max[0]]])]
     labels = ["segment"]
-    for h, p in ticks.items():
-        p = np.asarray(p, float).ravel()
+    hs = sorted(ticks)
+    for h in hs:
+        p = np.asarray(ticks[h], float).ravel()
         a, b = p - tick_len * n, p + tick_len * n
         lines.append(np.array([[a[1], a[0]], [b[1], b[0]]]))
         labels.append(f"{h:.2f} m")

@@ -8,6 +8,7 @@ file, if it exists, becomes the ``annotations`` Points layer on the reference vi
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,7 @@ __all__ = ["napari_get_reader", "read_scene", "scene_layout", "annotation_layer_
            "ANNOTATIONS", "is_scene_file"]
 
 ANNOTATIONS = "annotations"
+AXES = ("frame", "y", "x")
 
 
 def is_scene_file(path) -> bool:
@@ -91,18 +93,19 @@ def read_scene(path):
         src = sources[c.id]
         data = lazy_frames(src.read, idx, src.size)
         role = "reference" if c.id == scene.reference else "neighbour"
-        out.append((data, dict(name=c.id, rgb=True, scale=layout.time_scale(c.id),
+        out.append((data, dict(name=c.id, rgb=True, axis_labels=AXES, scale=layout.time_scale(c.id),
                                translate=layout.time_translate(c.id), contrast_limits=(0, 255),
                                metadata=layer_meta(scene.path, layout, role, c.id)), "image"))
     ann = getattr(scene, "annotations", None)
     if ann is not None and Path(ann).is_file():
-        df = _core.read_annotations(ann)
-        rig = None
+        try:  # a bad annotations file must not keep the videos from opening
+            df = _core.read_annotations(ann)
+        except _core.UserError as e:
+            warnings.warn(f"annotations not loaded: {e}", stacklevel=2)
+            return out
         try:
             rig = _core.rig_for_scene(scene)
-        except _core.UserError:
-            rig = None
-        except ValueError:
+        except (_core.UserError, ValueError):
             rig = None
         out.append(annotation_layer_data(df, layout, scene.path, ann, rig, scene.heightmap.h_mid))
     return out

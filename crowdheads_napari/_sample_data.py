@@ -29,9 +29,14 @@ def cache_dir() -> Path:
     return base / "samples"
 
 
-def sample_scene(preset: str, frames: int = SAMPLE_FRAMES, size=SAMPLE_SIZE, seed: int = 0,
+def sample_scene(preset: str, frames: int | None = None, size=None, seed: int = 0,
                  cache: Path | None = None) -> Path:
-    """Scene file of a rendered sample (rendered now unless already in the cache)."""
+    """Scene file of a rendered sample (rendered now unless already in the cache).
+
+    ``frames`` and ``size`` default to :data:`SAMPLE_FRAMES` and :data:`SAMPLE_SIZE`.
+    """
+    frames = SAMPLE_FRAMES if frames is None else int(frames)
+    size = SAMPLE_SIZE if size is None else tuple(size)
     cache = Path(cache) if cache is not None else cache_dir()
     final = cache / f"{preset}-{size[0]}x{size[1]}-{frames}f-seed{seed}"
     scene = final / "scene.toml"

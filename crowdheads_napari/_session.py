@@ -123,7 +123,7 @@ class Session:
     def reset(self):
         """Forget everything computed (a new scene or a new rig)."""
         with self._lock:
-            self._rig, self._rig_checked = None, False
+            self._rig, self._rig_checked, self.rig_error = None, False, None
             self._mapper, self._mapper_key = None, None
             self._sources = None
             self.clear_results()
@@ -141,22 +141,33 @@ class Session:
     # ---------------------------------------------------------------- rig
     @property
     def rig(self):
-        """The rig: set by :meth:`set_rig`, else the scene's calibration file, else None."""
+        """The rig: set by :meth:`set_rig`, else the scene's calibration file, else None.
+
+        A calibration file that cannot be used (malformed, or for other cameras) gives None;
+        :attr:`rig_error` keeps its message and :meth:`require_rig` raises it.
+        """
         if self._rig is None and not self._rig_checked and self.scene is not None:
             self._rig_checked = True
-            self._rig = _core.rig_for_scene(self.scene)
+            try:
+                self._rig = _core.rig_for_scene(self.scene)
+            except (_core.UserError, ValueError) as e:
+                self.rig_error = e
         return self._rig
+
+    rig_error = None
 
     def require_rig(self):
         r = self.rig
         if r is None:
+            if self.rig_error is not None:
+                raise _core.UserError(f"the scene's calibration cannot be used: {self.rig_error}")
             raise _core.UserError("no calibration: load a calibration file or run the calibration "
                                   "in the Calibration widget")
         return r
 
     def set_rig(self, rig):
         with self._lock:
-            self._rig, self._rig_checked = rig, True
+            self._rig, self._rig_checked, self.rig_error = rig, True, None
             self._mapper, self._mapper_key = None, None
             self.clear_results()
         self.rig_changed.emit(rig)

@@ -43,7 +43,7 @@ def make_tiny_scene(folder, n_frames: int = 6, size=(160, 90), annotations: bool
     rows = []
     for t in range(n_frames):
         for pid in range(3):
-            rows.append((t, -1.5 + 1.5 * pid + 0.1 * t, 1.0 - pid, 1.6 + 0.1 * pid, pid))
+            rows.append((t, -1.5 + 1.5 * pid + 0.1 * (t % 20), 1.0 - pid, 1.6 + 0.1 * pid, pid))
     X = np.array([[r[1], r[2], r[3]] for r in rows])
     for cid, cam in cams.items():
         d = folder / cid
@@ -51,7 +51,7 @@ def make_tiny_scene(folder, n_frames: int = 6, size=(160, 90), annotations: bool
         uv = cam.project(X)
         for t in range(n_frames):
             img = np.zeros((h, w, 3), np.uint8)
-            img[...] = (40 + 10 * t, 90, 140)
+            img[...] = (40 + (10 * t) % 200, 90, 140)
             for (u, v), r in zip(uv, rows):
                 if r[0] == t:
                     cv2.circle(img, (int(round(u)), int(round(v))), 3, (255, 220, 0), -1)

@@ -42,19 +42,6 @@ class TestEvaluateCommand:
         assert (allrow.tp, allrow.fp, allrow.fn) == (3, 1, 2)
         assert allrow.precision == pytest.approx(0.75)
 
-    def test_region_from_the_scene_file_counts_ignored(self, main, files, capsys):
-        det, ann, d = files
-        scene = d / "scene.toml"
-        scene.write_text("[evaluation]\nregion = [[-10, -10], [10, -10], [10, 10], [-10, 10]]\n"
-                         "radius = 0.3\n")
-        # only the [evaluation] section is read when the scene is not a full scene file:
-        # use the evaluation settings directly through --scene of a scene without cameras
-        from crowdheads.evaluate import evaluate, load_annotations, load_detections, load_evaluation_settings
-
-        s = load_evaluation_settings(scene)
-        ev = evaluate(load_detections(det), load_annotations(ann), radius=s.radius, region=s.region)
-        assert ev.overall["ignored_gt"] == 1 and ev.overall["fn"] == 1 and ev.overall["tp"] == 3
-
     def test_default_radius_and_output(self, main, files, capsys):
         det, ann, d = files
         assert main(["evaluate", det, ann, "--no-region"]) == 0
@@ -70,3 +57,129 @@ class TestEvaluateCommand:
         assert main(["evaluate", det, str(bad), "--no-region"]) == 2
         assert "bad.csv" in capsys.readouterr().err
         assert main(["evaluate", det, ann, "--space", "image"]) == 2
+
+
+@pytest.fixture(scope="module")
+def sparse(tmp_path_factory):
+    """A tiny rendered sparse scene (320x180, 3 frames) with its true cameras."""
+    from crowdheads.synth import render_scene
+
+    d = tmp_path_factory.mktemp("sparse")
+    render_scene("sparse", 3, seed=2, size=(320, 180), out=d, progress=False)
+    return d
+
+
+@pytest.fixture(scope="module")
+def detected(sparse, tmp_path_factory):
+    out = tmp_path_factory.mktemp("detect_out")
+    argv = ["detect", str(sparse / "scene.toml"), "--calibration", str(sparse / "gt" / "cameras.json"),
+            "-o", str(out), "--bp-iterations", "3", "--save-heightmaps", "--export", "mot,wildtrack",
+            "--theta-l", "0", "--no-progress"]
+    cli.COMMANDS, old = ["detect", "evaluate", "sweep"], cli.COMMANDS
+    try:
+        rc = cli.main(argv)
+    finally:
+        cli.COMMANDS = old
+    return rc, out
+
+
+class TestDetectCommand:
+    def test_writes_the_documented_files(self, detected):
+        rc, out = detected
+        assert rc == 0
+        det = pd.read_csv(out / "detections.csv")
+        assert list(det.columns) == ["frame", "x", "y", "height", "support", "score", "u", "v", "track_id"]
+        assert set(det["frame"]) <= {0, 1, 2}
+        assert list(pd.read_csv(out / "tracklets.csv").columns) == ["track_id", "frame", "x", "y", "height"]
+        for i in range(3):
+            hm = np.load(out / "heightmaps" / f"{i:06d}.npy")
+            assert hm.dtype == np.float32 and hm.shape == (180, 320)
+            finite = hm[np.isfinite(hm)]
+            assert finite.size == 0 or (finite.min() >= 1.4 - 1e-6 and finite.max() <= 2.0 + 1e-6)
+        assert (out / "tracklets_mot.txt").exists() and len(list((out / "wildtrack").glob("*.json"))) == 3
+        run = json.loads((out / "run.json").read_text())
+        assert run["command"]["command"] == "crowdheads detect"
+        assert run["command"]["arguments"]["theta_l"] == 0
+        assert run["parameters"]["heightmap"]["bp_iterations"] == 3
+        assert run["parameters"]["tracking"]["theta_l"] == 0
+
+    def test_theta_l_zero_keeps_every_detection(self, detected):
+        _, out = detected
+        raw = sum(len(pd.read_csv(p)) for p in (out / "frames").glob("*.csv"))
+        assert len(pd.read_csv(out / "detections.csv")) == raw
+
+    def test_rerun_skips_finished_frames(self, main, detected, sparse, capsys):
+        _, out = detected
+        before = (out / "detections.csv").read_bytes()
+        argv = ["detect", str(sparse / "scene.toml"), "--calibration", str(sparse / "gt" / "cameras.json"),
+                "-o", str(out), "--bp-iterations", "3", "--save-heightmaps", "--theta-l", "0", "--no-progress"]
+        assert main(argv) == 0
+        assert "0 computed, 3 already done" in capsys.readouterr().out
+        assert (out / "detections.csv").read_bytes() == before
+
+    def test_two_dask_workers_give_identical_files(self, main, detected, sparse, tmp_path):
+        pytest.importorskip("dask.distributed")
+        _, ref = detected
+        out = tmp_path / "dask"
+        argv = ["detect", str(sparse / "scene.toml"), "--calibration", str(sparse / "gt" / "cameras.json"),
+                "-o", str(out), "--bp-iterations", "3", "--save-heightmaps", "--export", "mot,wildtrack",
+                "--theta-l", "0", "--no-progress", "--workers", "2"]
+        assert main(argv) == 0  # a LocalCluster of 2 worker processes
+        names = ["detections.csv", "tracklets.csv", "tracklets_mot.txt"] + \
+            [f"heightmaps/{i:06d}.npy" for i in range(3)] + [f"wildtrack/{i:08d}.json" for i in range(3)]
+        for n in names:
+            assert (out / n).read_bytes() == (ref / n).read_bytes(), n
+        assert json.loads((out / "run.json").read_text())["parallel"] == {"workers": 2}
+
+    def test_evaluate_finds_scene_and_region_from_run_json(self, main, detected, sparse, capsys):
+        _, out = detected
+        assert main(["evaluate", str(out / "detections.csv"), str(sparse / "gt" / "heads.csv")]) == 0
+        txt = capsys.readouterr().out
+        assert "ground seen by all 3 cameras" in txt and "ignored:" in txt
+        rep = pd.read_csv(out / "evaluation.csv")
+        assert rep["frame"].astype(str).tolist() == ["0", "1", "2", "all"]
+
+    def test_no_calibration_is_a_user_error(self, main, sparse, tmp_path, capsys):
+        assert main(["detect", str(sparse / "scene.toml"), "-o", str(tmp_path / "o"), "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert "calibration" in err and "\n" == err[-1] and "Traceback" not in err
+
+    def test_bad_override_is_a_user_error(self, main, sparse, tmp_path, capsys):
+        assert main(["detect", str(sparse / "scene.toml"), "-o", str(tmp_path / "o"), "--lam", "-1",
+                     "--calibration", str(sparse / "gt" / "cameras.json")]) == 2
+        assert "lam" in capsys.readouterr().err
+
+
+class TestSweepCommand:
+    def test_table_markdown_plot_and_cached_cost_volumes(self, main, sparse, tmp_path, monkeypatch, capsys):
+        import crowdheads.heightmap.solve as solve_mod
+
+        if not hasattr(solve_mod, "cost_volume"):
+            pytest.skip("crowdheads.heightmap.solve has no cost_volume to count")
+        calls = []
+        real = solve_mod.cost_volume
+        monkeypatch.setattr(solve_mod, "cost_volume", lambda *a, **k: calls.append(1) or real(*a, **k))
+        out = tmp_path / "sw"
+        argv = ["sweep", str(sparse / "scene.toml"), "--calibration", str(sparse / "gt" / "cameras.json"),
+                "--annotations", str(sparse / "gt" / "heads.csv"), "--lam", "0.08,0.3", "--theta-l", "0,1,2",
+                "--frames", "0:2", "--bp-iterations", "2", "-o", str(out), "--no-progress"]
+        assert main(argv) == 0
+        assert len(calls) == 2  # one cost volume per frame, re-used for both values of lam
+        t = pd.read_csv(out / "sweep.csv")
+        assert len(t) == 6 and t[["lam", "theta_l"]].drop_duplicates().shape[0] == 6
+        assert {"precision", "recall", "moda", "modp"} <= set(t.columns)
+        # raising theta_l only removes detections
+        for _, g in t.groupby("lam"):
+            assert g.sort_values("theta_l")["n_det"].is_monotonic_decreasing
+        md = (out / "sweep.md").read_text()
+        assert "| lambda | theta_l | Recall | Precision" in md and md.count("\n| 0.") == 6
+        png = (out / "sweep_pr.png").read_bytes()
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
+        # a rerun reuses the per-frame detections (no new cost volume)
+        calls.clear()
+        assert main(argv) == 0
+        assert len(calls) == 0
+
+    def test_bad_lists(self, main, sparse, capsys):
+        assert main(["sweep", str(sparse / "scene.toml"), "--lam", "0.1,abc"]) == 2
+        assert "--lam" in capsys.readouterr().err

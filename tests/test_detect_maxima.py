@@ -152,7 +152,7 @@ class TestDetectHeads:
 
     def test_resolution_independent(self, scene):
         _, people, _ = scene
-        rig2 = make_rig(960, 540, 800.0)
+        rig2 = make_rig(640, 360, 400.0 * 640 / 480)
         hm2 = render_heads(rig2.ref.camera, people)
         det = detect_heads(hm2, rig2.ref)
         d, idx = cKDTree(people[:, :2]).query(det[["x", "y"]].to_numpy())

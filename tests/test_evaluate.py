@@ -187,3 +187,14 @@ class TestEvaluationSettings:
         p.write_text('[evaluation]\nradious = 1\n')
         with pytest.raises(UserError, match="unknown"):
             load_evaluation_settings(p)
+
+    def test_region_and_radius_used_by_evaluate(self, tmp_path):
+        p = tmp_path / "scene.toml"
+        p.write_text("[evaluation]\nregion = [[-10, -10], [10, -10], [10, 10], [-10, 10]]\nradius = 0.3\n")
+        s = load_evaluation_settings(p)
+        gt = pts([(0, 0, 0), (0, 2, 0), (0, 40, 0)])
+        det = pts([(0, 0.1, 0), (0, 2.4, 0), (0, 40, 0)])
+        ev = evaluate(det, gt, radius=s.radius, region=s.region)
+        # 2.4 is 0.4 m away: beyond the file's radius 0.3 (it would match at 0.5)
+        assert (ev.overall["tp"], ev.overall["fp"], ev.overall["fn"]) == (1, 1, 1)
+        assert ev.overall["ignored_gt"] == 1 and ev.overall["ignored_det"] == 1

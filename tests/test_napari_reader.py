@@ -126,3 +126,11 @@ class TestLayers:
         seg = line_in_rect([0.0, 1.0, -10.0], 100, 50)  # y = 10
         assert np.allclose(sorted(seg[:, 1]), [0, 99]) and np.allclose(seg[:, 0], 10)
         assert line_in_rect([0.0, 1.0, 100.0], 100, 50) is None  # y = -100
+
+
+def test_bad_annotations_still_open_the_views(tmp_path):
+    p = make_tiny_scene(tmp_path, n_frames=2)
+    (tmp_path / "annotations.csv").write_text("frame,u\n0,1\n")
+    with pytest.warns(UserWarning, match="annotations not loaded.*'u' without column 'v'"):
+        out = _reader.read_scene(str(p))
+    assert [k["name"] for _, k, _ in out] == ["left", "center", "right"]

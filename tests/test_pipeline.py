@@ -109,7 +109,7 @@ def _files(out):
 def full_run(tiny_scene, tmp_path_factory):
     out = tmp_path_factory.mktemp("full")
     s = _run(tiny_scene, out, save_heightmaps=True, exports=("mot", "wildtrack"),
-             command=["crowdheads", "detect"])
+             command={"command": "crowdheads detect"})
     return out, s
 
 

@@ -224,7 +224,7 @@ class TestGroundTruthAgainstImages:
         out, _ = sparse
         cams, ref = load_cameras_json(out / "gt" / "cameras.json")
         F = fundamental_matrix(cams[ref], cams[other])
-        errs = []
+        errs, XA, XB = [], [], []
         for f in range(3):
             a = cv2.cvtColor(_read_rgb(out / "frames" / ref / f"{f:06d}.png"), cv2.COLOR_RGB2GRAY)
             b = cv2.cvtColor(_read_rgb(out / "frames" / other / f"{f:06d}.png"), cv2.COLOR_RGB2GRAY)
@@ -236,13 +236,16 @@ class TestGroundTruthAgainstImages:
             xa = np.array([ka[m.queryIdx].pt for m in good])
             xb = np.array([kb[m.trainIdx].pt for m in good])
             errs.append(_sampson(F, xa, xb))
+            XA.append(xa)
+            XB.append(xb)
         e = np.concatenate(errs)
         assert len(e) >= 30
         assert np.median(e) < 0.5, np.median(e)
-        # and they would not with a slightly wrong rig: the neighbour turned by 1 degree
+        # and they would not with a slightly wrong rig: the neighbour pitched by 1 degree
         c, s_ = np.cos(np.radians(1.0)), np.sin(np.radians(1.0))
-        turned = dataclasses.replace(cams[other], R=np.array([[c, 0, s_], [0, 1, 0], [-s_, 0, c]]) @ cams[other].R)
-        assert np.median(_sampson(fundamental_matrix(cams[ref], turned), xa, xb)) > 1.0
+        turned = dataclasses.replace(cams[other], R=np.array([[1, 0, 0], [0, c, -s_], [0, s_, c]]) @ cams[other].R)
+        e_wrong = _sampson(fundamental_matrix(cams[ref], turned), np.vstack(XA), np.vstack(XB))
+        assert np.median(e_wrong) > 3 * np.median(e) and np.median(e_wrong) > 1.0
 
     def test_height_map_within_person_height(self, sparse, dense):
         for out, _s in (sparse, dense):
@@ -272,7 +275,7 @@ class TestGroundTruthAgainstImages:
         world = make_world("sparse", 3, n_frames=1)
         st = people_state(world, 0)
         geo = frame_geometry(world, st)
-        g = np.stack(np.meshgrid(np.linspace(-6, 6, 40), np.linspace(-3, 9, 40)), -1).reshape(-1, 2)
+        g = np.stack(np.meshgrid(np.linspace(-6, 6, 70), np.linspace(-3, 9, 70)), -1).reshape(-1, 2)
         X = np.column_stack([g, np.zeros(len(g))])
         ok = np.ones(len(X), bool)
         vals = {}
@@ -400,6 +403,22 @@ class TestSceneFolder:
         assert m1 == m2
         true = baselines(cams, ref)
         assert all(0.005 <= abs(m1[c] - true[c]) <= 0.015 for c in m1)
+
+
+class TestSampleConfigs:
+    @pytest.mark.parametrize("preset", ["sparse", "dense"])
+    def test_truthful_and_loadable(self, preset):
+        from crowdheads.synth.write import sample_config_text
+
+        path = Path(__file__).resolve().parents[1] / "sample_configs" / f"synthetic_{preset}.toml"
+        # the file is exactly what the renderer writes for seed 0 at 960x540 (regenerate with
+        # crowdheads.synth.write.sample_config_text if the rig changes)
+        assert path.read_text() == sample_config_text(preset)
+        d = tomllib.loads(path.read_text())
+        assert [c["frames"] for c in d["camera"]] == [f"synthetic_{preset}/frames/{c}" for c in CAMERA_IDS]
+        config = pytest.importorskip("crowdheads.config")
+        scene = config.load_scene(path, check_frames=False)
+        assert scene.reference == "center"
 
 
 class TestCli:

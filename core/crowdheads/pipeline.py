@@ -35,7 +35,9 @@ Parallel runs (``dask.distributed``, the optional extra ``crowdheads[dask]``)
     files and the calibration at the same paths.  Workers only compute: they return each
     frame's table (and height map) and this process writes the files, so results are
     identical to a serial run.  Each worker keeps one :class:`FrameProcessor` (scene, rig,
-    DAISY/BP state) per worker thread.
+    DAISY/BP state) per worker thread; on a local cluster each task runs its numba kernels
+    with ``cpu_count // N`` threads.  ``processes=False`` needs a thread-safe numba threading
+    layer (``omp`` or ``tbb``; ``workqueue`` is not).
 """
 
 from __future__ import annotations
@@ -155,23 +157,16 @@ class HeightmapEstimator:
     """
 
     def __init__(self, rig, params, cache_size: int = 1):
-        from . import heightmap as hm
+        from .heightmap import HeightMapper
 
-        self.rig, self.params, self.cache_size = rig, params, cache_size
-        self._mapper = hm.HeightMapper(rig, params)
+        self.rig, self.params = rig, params
+        self._mapper = HeightMapper(rig, params, cache_frames=cache_size)
 
     def solve(self, key, images: dict, params=None) -> np.ndarray:
         p = params or self.params
-        res = self._mapper.solve(key, images, lam=p.lam, K=p.K, K_du=p.K_du, K_vu=p.K_vu,
-                                 bp_iterations=p.bp_iterations)
-        heights = getattr(res, "heights", res)
-        self._trim(key)
-        return np.asarray(heights, dtype=np.float32)
-
-    def _trim(self, key):
-        trim = getattr(self._mapper, "trim_cache", None)
-        if trim is not None:
-            trim(keep=self.cache_size)
+        res = self._mapper.solve(key, images, lam=p.lam, K=p.K, K_vu=p.K_vu, K_du=p.K_du,
+                                 iterations=p.bp_iterations)
+        return np.asarray(res.heights, dtype=np.float32)
 
 
 # --------------------------------------------------------------------------- one frame
@@ -241,8 +236,17 @@ class FrameProcessor:
 _LOCAL = threading.local()
 
 
-def process_frame(spec: FrameSpec, index: int) -> FrameResult:
-    """Process one frame with this thread's :class:`FrameProcessor` for ``spec`` (a Dask task)."""
+def process_frame(spec: FrameSpec, index: int, threads: int | None = None) -> FrameResult:
+    """Process one frame with this thread's :class:`FrameProcessor` for ``spec`` (a Dask task).
+
+    ``threads``: numba threads for this thread's parallel kernels (``numba.set_num_threads``
+    is per thread), so that N workers on one machine share its cores instead of each using
+    all of them.
+    """
+    if threads:
+        import numba
+
+        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
     procs = getattr(_LOCAL, "procs", None)
     if procs is None:
         procs = _LOCAL.procs = {}
@@ -362,10 +366,14 @@ class RunSummary:
     n_tracklets: int
     seconds: float
     outputs: list
+    frames_seconds: float = float("nan")
 
     @property
     def fps(self) -> float:
-        return self.computed / self.seconds if self.seconds > 0 else float("nan")
+        """Frames computed per second of per-frame work (NaN when none was computed)."""
+        if not self.computed or not self.frames_seconds > 0:
+            return float("nan")
+        return self.computed / self.frames_seconds
 
 
 def _progress(total, initial, enabled, desc="detect"):
@@ -402,8 +410,8 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
         Discard per-frame results of other settings instead of stopping.
     progress : bool
         tqdm progress bar on stderr (frames per second and ETA).
-    command : list of str, optional
-        Recorded in ``run.json``.
+    command : JSON-serialisable, optional
+        Recorded in ``run.json`` (the CLI gives the subcommand and its parsed arguments).
     estimator : callable, optional
         See :class:`FrameSpec` (tests).
     """
@@ -435,7 +443,7 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
     pending = [i for i in idx if not done(i)]
     skipped = len(idx) - len(pending)
     run = {"format": RUN_FORMAT, "version": 1, "status": "running",
-           "command": list(command) if command is not None else None,
+           "command": command,
            "scene": str(scene.path), "calibration": str(cal_path),
            "frames": {"first": idx[0], "last": idx[-1], "count": len(idx),
                       "indices": idx if len(idx) <= 20 else None,
@@ -462,8 +470,11 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
             try:
                 from dask.distributed import as_completed
 
-                futs = [cl.submit(process_frame, spec, i, key=f"crowdheads-frame-{i}-{key_token(key)}",
-                                  pure=False) for i in pending]
+                threads = None
+                if not scheduler and client is None:  # a local cluster: share this machine's cores
+                    threads = max(1, (os.cpu_count() or 1) // int(workers))
+                futs = [cl.submit(process_frame, spec, i, threads, pure=False,
+                                  key=f"crowdheads-frame-{i}-{key_token(key)}") for i in pending]
                 for fut in as_completed(futs):
                     write(fut.result())
                     fut.release()
@@ -502,7 +513,7 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
         outputs.append(str(write_wildtrack(out / "wildtrack", kept, rig, frames=idx)))
     seconds = time.perf_counter() - t_start
     summary = RunSummary(out, idx, len(pending), skipped, len(det), len(kept),
-                         int(kept["track_id"].nunique()), seconds, outputs)
+                         int(kept["track_id"].nunique()), seconds, outputs, t_frames)
     run.update(status="complete", frames_computed=len(pending), frames_skipped=skipped,
                counts={"detections": len(det), "kept": len(kept), "tracklets": summary.n_tracklets},
                timing={"total_s": round(seconds, 3), "frames_s": round(t_frames, 3),

@@ -37,13 +37,24 @@ class Runner:
 
     The generator yields ``(done, total, message, payload)``; ``on_yield(payload)`` runs in
     the GUI thread for each, ``on_done(result)`` with the generator's return value.  Cancel
-    quits the worker at its next yield (``on_done`` is not called then).
+    quits the worker at its next yield (``on_done`` is not called then).  Between yields the
+    work may set :attr:`sub` (0..1, progress within the current item, e.g. BP iterations)
+    from its thread; the bar shows it (polled by a GUI timer).
     """
 
+    STEPS = 100  # bar steps per item
+
     def __init__(self, progress: ProgressBar, status: Label, cancel: PushButton | None = None):
+        from qtpy.QtCore import QTimer
+
         self.progress, self.status, self.cancel_button = progress, status, cancel
         self.worker = None
         self.cancelled = False
+        self.sub = 0.0
+        self._done, self._total = 0, 1
+        self._poll = QTimer(progress.native)
+        self._poll.setInterval(100)
+        self._poll.timeout.connect(self._show)
         if cancel is not None:
             cancel.changed.connect(lambda *a: self.cancel())
             cancel.enabled = False
@@ -63,8 +74,8 @@ class Runner:
 
         def _yielded(item):
             done, total, message, payload = item
-            self.progress.max = max(int(total), 1)
-            self.progress.value = min(int(done), max(int(total), 1))
+            self._done, self._total, self.sub = int(done), max(int(total), 1), 0.0
+            self._show()
             if message:
                 self.status.value = message
             if on_yield is not None and payload is not None and not self.cancelled:
@@ -82,6 +93,7 @@ class Runner:
 
         def _finished():
             self.worker = None
+            self._poll.stop()
             if self.cancel_button is not None:
                 self.cancel_button.enabled = False
             if self.cancelled:
@@ -94,11 +106,19 @@ class Runner:
         worker.errored.connect(_errored)
         worker.finished.connect(_finished)
         self.worker = worker
-        self.progress.value = 0
+        self._done, self._total, self.sub = 0, 1, 0.0
+        self._show()
+        self._poll.start()
         if self.cancel_button is not None:
             self.cancel_button.enabled = True
         worker.start()
         return worker
+
+    def _show(self):
+        total = max(self._total, 1)
+        sub = min(max(float(self.sub), 0.0), 1.0) if self._done < total else 0.0
+        self.progress.max = total * self.STEPS
+        self.progress.value = min(int((self._done + sub) * self.STEPS), total * self.STEPS)
 
     def cancel(self):
         if self.worker is not None:

@@ -301,7 +301,9 @@ class AnnotationWidget(ViewerRef, Container):
         unit = "m" if ev.space == "ground" else "px"
         self.result.value = (f"{len(ev.per_frame)} frame(s), radius {ev.radius:g} {unit}: "
                              f"precision {_fmt(o['precision'])}, recall {_fmt(o['recall'])}, "
-                             f"F1 {_fmt(o['f1'])}  (TP {o['tp']}, FP {o['fp']}, FN {o['fn']})")
+                             f"F1 {_fmt(o['f1'])}  (TP {o['tp']}, FP {o['fp']}, FN {o['fn']})"
+                             + (f"; {o['ignored_gt']} heads outside the evaluation region ignored"
+                                if o.get("ignored_gt") else ""))
         return ev
 
     def evaluate_current(self):

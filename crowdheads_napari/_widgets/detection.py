@@ -28,7 +28,7 @@ from magicgui.widgets import (CheckBox, Container, FloatSlider, FloatSpinBox, La
 from .. import _core
 from .._layers import detections_to_points, detections_to_tracks, layer_meta
 from .._session import session_for
-from ._common import Runner, ViewerRef, notify_error, upsert_layer
+from ._common import Cancelled, Runner, ViewerRef, notify_error, upsert_layer
 
 __all__ = ["DetectionWidget", "HEIGHTMAP", "DETECTIONS", "TRACKLETS"]
 
@@ -38,15 +38,27 @@ TRACKLETS = "tracklets"
 _BP_FIELDS = ("lam", "K", "K_du", "K_vu", "bp_iterations")
 
 
-def _work(session, frames, params):
-    """Worker: height map + detections per frame (yields progress and each frame's result)."""
+def _work(session, frames, params, runner):
+    """Worker: height map + detections per frame (yields progress and each frame's result).
+
+    Cancel takes effect after the current BP iteration (the BP callback raises).
+    """
     rig = session.require_rig()
     mapper = session.mapper(params)
     n = len(frames)
+
+    iters = max(int(params.bp_iterations), 1)
+
+    def bp_callback(iteration, labels, energy):
+        runner.check()
+        runner.sub = 0.2 + 0.8 * (int(iteration) + 1) / iters  # descriptors + costs ~ first 20 %
+
     yield (0, n, f"computing {n} frame(s)...", None)
     for k, f in enumerate(frames):
-        images = session.images(f)
-        hm = _core.solve_heightmap(mapper, f, images, params)
+        try:
+            hm = _core.solve_heightmap(mapper, f, lambda: session.images(f), params, bp_callback)
+        except Cancelled:
+            return None
         det = _core.detect(hm, rig, f)
         yield (k + 1, n, f"frame {f}: {len(det)} heads ({k + 1}/{n})", (f, hm, det))
     return list(frames)
@@ -166,6 +178,7 @@ class DetectionWidget(ViewerRef, Container):
         return self._start([int(f) for f in frames])
 
     def _start(self, frames):
+        self._timer.stop()  # an explicit run supersedes a pending automatic one
         try:
             params = self.params()
             self.session.require_rig()
@@ -181,7 +194,8 @@ class DetectionWidget(ViewerRef, Container):
             self._drop_results(keep=())
         self._ran_with = key
         self._pending = None
-        return self.runner.start(_work, self.session, frames, params, on_yield=self._on_result,
+        return self.runner.start(_work, self.session, frames, params, self.runner,
+                                 on_yield=self._on_result,
                                  on_done=self._on_done, on_finish=self._on_finish)
 
     def _on_finish(self):
@@ -191,7 +205,10 @@ class DetectionWidget(ViewerRef, Container):
 
     def _on_bp_param(self, *args):
         self.K_vu.enabled = not self.K_vu_is_K.value
-        if self.auto.value and self.session.scene is not None and self.session.rig is not None:
+        s = self.session
+        if not self.auto.value or s.scene is None or s.rig is None:
+            return
+        if s.detections or self.runner.busy:  # only once something is shown
             self._timer.start(self.DEBOUNCE_MS)
 
     def _rerun_current(self):
@@ -230,8 +247,9 @@ class DetectionWidget(ViewerRef, Container):
             self.retrack()
         else:
             self._show_tracks()
-        self.status.value = (f"done: {len(frames)} frame(s), "
-                             f"{len(self.session.shown_detections())} heads shown")
+        s = self.session
+        self.status.value = (f"done: {len(frames)} frame(s) run; {len(s.shown_detections())} heads "
+                             f"over the {len(s.detections)} computed frame(s)")
         self._show_scores()
         self.session.results_changed.emit(-1)
 

@@ -143,7 +143,13 @@ class EpipolarWidget(ViewerRef, Container):
             lines, labels = epipolar_shapes(p_min[0], p_max[0], ticks,
                                             tick_len=0.012 * lay.views[j].size[0])
             self.segments[j] = (p_min[0], p_max[0])
-            feats = pd.DataFrame({"label": [("" if s == "segment" else s) for s in labels]})
+            # text only at the ends (h_min, h_max); one label for a short segment
+            text = [""] * len(labels)
+            if np.hypot(*(p_max[0] - p_min[0])) > 0.15 * lay.views[j].size[0]:
+                text[1], text[-1] = labels[1], labels[-1]
+            else:
+                text[1] = f"{hp.h_min:.2f}-{hp.h_max:.2f} m"
+            feats = pd.DataFrame({"label": text})
             colors = ["yellow"] + ["orange"] * (len(lines) - 1)
             upsert_layer(self.viewer, _layer_name(j), "shapes", lines,
                          layer_meta(scene.path, lay, "epipolar", j),

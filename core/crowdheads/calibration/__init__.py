@@ -40,10 +40,10 @@ from .alpha import alpha_votes, lmeds_alpha, refine_alphas
 from .bundle import bundle_adjust, propagate_scale
 from .fundamental import estimate_fundamental, sampson_distance
 from .ground import below_horizon, camera_height_labels, fit_ground_homography, identify_ground
-from .matches import Tracks, accumulate_matches, to_gray
+from .matches import Tracks, accumulate_matches, concat_tracks, match_ground_views, to_gray
 from .pose import relative_pose, triangulate_pair
-from .vanishing import (VanishingGeometry, detect_segments, manual_vanishing, static_background,
-                        vanishing_geometry)
+from .vanishing import (VanishingGeometry, detect_segments, from_up, fuse_vertical, manual_vanishing,
+                        static_background, vanishing_geometry)
 from .world import world_cameras, world_frame
 
 __all__ = ["CalibrationOptions", "calibrate_from_images", "calibrate_from_video", "select_frames"]
@@ -63,6 +63,8 @@ class CalibrationOptions:
         At most this many frames of the scene's range are matched (evenly spaced).
     max_features : int
         SIFT features per image and frame.
+    ground_view_features : int
+        SIFT features of each bird's-eye view of the static ground (0: no such matching).
     ratio : float
         Lowe's ratio test.
     f_threshold : float
@@ -79,6 +81,9 @@ class CalibrationOptions:
         Shortest LSD segment used, pixels.
     vp_threshold_px : float
         Segment / vanishing point consistency threshold, pixels.
+    fuse_vertical : bool
+        Refine one vertical for all views with the bundle-adjusted rotations
+        (:func:`.vanishing.fuse_vertical`); False keeps each view's own estimate.
     h0_threshold : float
         RANSAC threshold of the ground homography, pixels.
     em_components : int
@@ -93,15 +98,17 @@ class CalibrationOptions:
 
     max_frames: int = 30
     max_features: int = 2000
+    ground_view_features: int = 8000
     ratio: float = 0.8
     f_threshold: float = 1.0
     ba_loss: str = "soft_l1"
     ba_f_scale: float = 1.0
-    ba_max_points: int = 4000
+    ba_max_points: int = 2000
     sigma_baseline: float = 0.01
     background_frames: int = 15
     segment_min_length: float = 25.0
     vp_threshold_px: float = 1.0
+    fuse_vertical: bool = True
     h0_threshold: float = 1.5
     em_components: int = 3
     max_votes: int = 1500
@@ -227,7 +234,31 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
     if tracks.n_frames == 0:
         raise UserError("calibration: no frames to match (check the [frames] range of the scene file)")
     diag["frames_used"] = used
+    diag["frame_matches"] = {j: tracks.n_pair(j) for j in nbs}
+
+    # -- step 5 (done first: the bird's-eye ground views need it): vanishing points and lines
+    t0 = time.perf_counter()
+    vg: dict[str, VanishingGeometry] = {}
+    segs: dict[str, np.ndarray] = {}
+    backgrounds = {c: static_background(bg_frames[c]) for c in ids}
+    for c in ids:
+        m = manual.get(c) or {}
+        if m.get("vertical_vp") is not None or m.get("horizon") is not None:
+            vg[c] = manual_vanishing(K[c], m.get("vertical_vp"), m.get("horizon"))
+            continue
+        segs[c] = detect_segments(backgrounds[c], opt.segment_min_length)
+        vg[c] = vanishing_geometry(segs[c], K[c], opt.vp_threshold_px, camera=c, seed=opt.seed)
+    T["vanishing"] = time.perf_counter() - t0
+    # -- step 1b: the static ground matched in bird's-eye views of the backgrounds
+    t0 = time.perf_counter()
+    if opt.ground_view_features > 0:
+        gt = match_ground_views(backgrounds, K, {c: vg[c].up for c in ids}, reference,
+                                opt.ground_view_features, opt.ratio)
+        diag["ground_view_matches"] = {j: gt.n_pair(j) for j in nbs}
+        tracks = concat_tracks(tracks, gt)
+    T["ground_views"] = time.perf_counter() - t0
     diag["matches"] = {j: tracks.n_pair(j) for j in nbs}
+    prog("ground_views", 1.0)
 
     # -- step 2: F and its inliers
     t0 = time.perf_counter()
@@ -270,7 +301,7 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
     diag["bundle"] = {"rms_before_px": ba.rms_before, "rms_after_px": ba.rms_after,
                       "median_after_px": ba.median_after, "points": ba.n_points,
                       "observations": ba.n_observations, "points_in_3_views": ba.n_triples,
-                      "evaluations": ba.nfev, "loss": opt.ba_loss}
+                      "evaluations": ba.nfev, "loss": opt.ba_loss, "gross_outliers_left_out": ba.n_gross}
     for j in nbs:
         r = srep.laser_ratio[j]
         if np.isfinite(r) and abs(r - 1) > 0.02:
@@ -292,20 +323,22 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
         d[ok] = sampson_distance(Fba[j], xi[ok], xj[ok])
         inl[j] = inl[j] & (d < 2 * opt.f_threshold)
 
-    # -- step 5: vanishing points and lines
+    # fusion of the views' verticals with the relative rotations
     t0 = time.perf_counter()
-    vg: dict[str, VanishingGeometry] = {}
-    for c in ids:
-        m = manual.get(c) or {}
-        if m.get("vertical_vp") is not None or m.get("horizon") is not None:
-            vg[c] = manual_vanishing(K[c], m.get("vertical_vp"), m.get("horizon"))
-            continue
-        bg = static_background(bg_frames[c])
-        segs = detect_segments(bg, opt.segment_min_length)
-        vg[c] = vanishing_geometry(segs, K[c], opt.vp_threshold_px, camera=c, seed=opt.seed)
-    T["vanishing"] = time.perf_counter() - t0
+    vg_single = dict(vg)
+    auto = [c for c in ids if c in segs]
+    fused = None
+    if opt.fuse_vertical and reference in segs and len(auto) >= 2:
+        Rrel = {c: (np.eye(3) if c == reference else ba.poses[c][0]) for c in auto}
+        D0 = vg[reference].directions
+        D, finfo = fuse_vertical([(segs[c], K[c], Rrel[c]) for c in auto], D0, opt.vp_threshold_px)
+        fused = {"views": auto, "change_deg": _angle(D[0], D0[0])}
+        for k, c in enumerate(auto):
+            vg[c] = from_up(K[c], Rrel[c] @ D[0], "segments, fused over views", D @ Rrel[c].T,
+                            finfo[k]["n_segments"], finfo[k]["residual_px"])
+    T["vanishing"] += time.perf_counter() - t0
     up_ref = vg[reference].up
-    diag["vanishing"] = {}
+    diag["vanishing"] = {"fused": fused}
     for c in ids:
         g = vg[c]
         e = {"source": g.source}
@@ -314,11 +347,12 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
                              "horizontal_2": int(g.n_segments[2])}
             e["residual_px"] = {"vertical": g.residual_px[0], "horizontal_1": g.residual_px[1],
                                 "horizontal_2": g.residual_px[2]}
+        if c in vg_single and vg_single[c] is not g:
+            e["single_view_vs_fused_deg"] = _angle(vg_single[c].up, g.up)
         if c != reference:
-            # up of view c brought to the reference frame by the BA rotation
-            e["up_vs_reference_deg"] = _angle(ba.poses[c][0].T @ g.up, up_ref)
+            # this view's single-view up brought to the reference frame by the BA rotation
+            e["up_vs_reference_deg"] = _angle(ba.poses[c][0].T @ vg_single[c].up, vg_single[reference].up)
         diag["vanishing"][c] = e
-    prog("vanishing", 1.0)
 
     # -- step 6: ground identification and H0
     t0 = time.perf_counter()

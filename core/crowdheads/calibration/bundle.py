@@ -192,6 +192,8 @@ class BundleResult:
     median_after : float
         Median reprojection error, px.
     n_points, n_observations, n_triples : int
+    n_gross : int
+        Tracks left out as gross outliers before the adjustment.
     residual : (P,) float
         Largest reprojection error of each point after BA, px.
     """
@@ -207,11 +209,13 @@ class BundleResult:
     n_triples: int
     residual: np.ndarray
     nfev: int
+    n_gross: int = 0
 
 
 def bundle_adjust(tracks: Tracks, inliers: dict, K: dict, poses: dict, baselines: dict,
                   loss: str = "soft_l1", f_scale: float = 1.0, sigma_baseline: float = 0.01,
-                  max_points: int = 4000, max_nfev: int = 60, seed: int = 0) -> BundleResult:
+                  max_points: int = 2000, max_nfev: int = 60, outlier_px: float = 10.0,
+                  seed: int = 0) -> BundleResult:
     """Bundle adjustment of all neighbour poses and points (paper section 2).
 
     Parameters
@@ -229,7 +233,14 @@ def bundle_adjust(tracks: Tracks, inliers: dict, K: dict, poses: dict, baselines
     sigma_baseline : float
         Standard deviation of a laser distance (metres) relative to one pixel of reprojection.
     max_points : int
-        At most this many tracks (all triple matches first, then an even sample of the rest).
+        At most this many tracks (all triple matches first, then an even sample of the rest;
+        the triple matches at most half).  The default keeps the residual vector under 10^4
+        entries: above that, OpenBLAS threads the level-1 BLAS calls of the LSMR solver, which
+        on a busy 2-core machine makes the adjustment ten times slower for no gain in
+        accuracy (12 pose parameters; 2000 points give rotations to ~0.02 degree).
+    outlier_px : float
+        Tracks whose initial reprojection error exceeds ``max(outlier_px, 5 x median)`` in
+        some view are left out (counted in ``n_gross``).
     """
     ref = tracks.reference
     nbs = [j for j in tracks.neighbours if j in poses]
@@ -252,8 +263,20 @@ def bundle_adjust(tracks: Tracks, inliers: dict, K: dict, poses: dict, baselines
         raise UserError(f"calibration: only {rows.size} inlier matches for the bundle adjustment; more "
                         f"frames, or frames with more motion of the crowd, give more matches")
     xs = [tracks.x[ref][rows]] + [np.where(inliers[j][rows][:, None], tracks.x[j][rows], np.nan) for j in nbs]
-    X0 = triangulate_tracks(_proj_mats(K, init, ids), xs)
+    Ps = _proj_mats(K, init, ids)
+    X0 = triangulate_tracks(Ps, xs)
     good = np.all(np.isfinite(X0), axis=1) & (X0[:, 2] > 0)
+    # gross outliers (a wrong match in one view of a triple, typically): initial reprojection
+    # error above max(outlier_px, 5 x median) in some view
+    e0 = np.zeros(len(rows))
+    for Pv, xv in zip(Ps, xs):
+        xh = np.column_stack([X0, np.ones(len(X0))]) @ Pv.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ev = np.linalg.norm(xh[:, :2] / xh[:, 2:3] - xv, axis=1)
+        e0 = np.fmax(e0, np.where(np.isfinite(xv[:, 0]), ev, 0.0))
+    cut = max(outlier_px, 5.0 * float(np.median(e0[good]))) if good.any() else outlier_px
+    n_gross = int(np.sum(good & ~(e0 <= cut)))
+    good &= e0 <= cut
     rows, X0, xs = rows[good], X0[good], [x[good] for x in xs]
     P = rows.size
     obs_pt, obs_cam, obs_x = [], [], []
@@ -329,4 +352,4 @@ def bundle_adjust(tracks: Tracks, inliers: dict, K: dict, poses: dict, baselines
     out = {j: (Rs[c + 1], ts[c + 1]) for c, j in enumerate(nbs)}
     n_tri = int(np.sum(np.bincount(obs_pt, minlength=P) >= 3))
     return BundleResult(out, X, rows, rms_before, float(np.sqrt(np.mean(e ** 2))), float(np.median(e)),
-                        P, M, n_tri, per_pt, nfev)
+                        P, M, n_tri, per_pt, nfev, n_gross)

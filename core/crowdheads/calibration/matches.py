@@ -11,6 +11,14 @@ views), used later to propagate the metric scale over the triplet.
 Repeated matches of the static scene (same pixels, to ``dedupe_px``, in every view of the
 track) are merged into one track whose pixels are the mean of the repeats.
 
+The ground is seen at a grazing angle from cameras about 30 degrees apart: its texture
+differs between the views by a strong affine distortion that SIFT does not absorb.  So the
+static ground is matched once more in bird's-eye views (:func:`match_ground_views`): each
+view's static background (the temporal median of a few frames) is warped by the homography
+of a virtual camera looking straight down (:func:`ground_rectifier`, from ``K`` and the
+view's own vertical vanishing point, no matching needed), where the ground differs between
+views by a similarity only; the key points are mapped back to the original pixels.
+
 Examples
 --------
 >>> import numpy as np
@@ -29,7 +37,7 @@ import cv2
 import numpy as np
 
 __all__ = ["Tracks", "to_gray", "detect_features", "match_descriptors", "accumulate_matches",
-           "merge_duplicates"]
+           "merge_duplicates", "ground_rectifier", "match_ground_views", "concat_tracks"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -171,6 +179,113 @@ def merge_duplicates(x: dict, frame: np.ndarray, ids: tuple, dedupe_px: float = 
         out[c] = m
     order = np.argsort(first)
     return {c: out[c][order] for c in ids}, frame[first][order], counts[order].astype(np.int64)
+
+
+def ground_rectifier(K: np.ndarray, up: np.ndarray, size, max_distance_ratio: float = 4.0,
+                     max_side: int = 1600) -> tuple[np.ndarray, tuple[int, int]]:
+    """Homography (3, 3) of a bird's-eye view of the ground and the output size ``(w, h)``.
+
+    The view is that of a virtual camera at the same centre looking straight down (its
+    optical axis ``-up``, its x axis the camera's x axis on the ground): the ground appears
+    up to a similarity, the same for every camera up to rotation and scale, so SIFT matches it
+    across wide baselines.  The region kept is the visible ground up to
+    ``max_distance_ratio`` times the distance of the nearest visible ground point (the bottom
+    of the image); the longer side of the output is ``max_side`` pixels.
+
+    Parameters
+    ----------
+    K : (3, 3) array
+    up : (3,) array
+        Up direction in the camera frame (``K^-1 v`` normalised).
+    size : (int, int)
+        Image ``(width, height)``.
+    """
+    W, Hh = int(size[0]), int(size[1])
+    up = np.asarray(up, float) / np.linalg.norm(up)
+    z = -up
+    ex = np.array([1.0, 0.0, 0.0])
+    x = ex - (ex @ z) * z
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    Rvc = np.vstack([x, y, z])
+    Kinv = np.linalg.inv(K)
+    xs, ys = np.meshgrid(np.linspace(0, W - 1, 97), np.linspace(0, Hh - 1, 55))
+    d = np.column_stack([xs.ravel(), ys.ravel(), np.ones(xs.size)]) @ Kinv.T
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    s = -(d @ up)                               # sine of the depression angle
+    if not np.any(s > 1e-3):
+        return np.eye(3), (0, 0)
+    t_near = np.tan(np.arcsin(np.clip(s.max(), 0, 1)))
+    t_min = t_near / max_distance_ratio
+    ok = (s > 0) & (np.tan(np.arcsin(np.clip(s, 0, 1))) >= t_min)
+    dv = d[ok] @ Rvc.T
+    q = dv[:, :2] / dv[:, 2:3]
+    lo, hi = q.min(axis=0), q.max(axis=0)
+    f = max_side / max((hi - lo).max(), 1e-9)
+    A = np.array([[f, 0.0, -f * lo[0]], [0.0, f, -f * lo[1]], [0.0, 0.0, 1.0]])
+    out = (int(np.ceil(f * (hi[0] - lo[0]))) + 1, int(np.ceil(f * (hi[1] - lo[1]))) + 1)
+    return A @ Rvc @ Kinv, out
+
+
+def match_ground_views(images: dict, K: dict, up: dict, reference: str, max_features: int = 8000,
+                       ratio: float = 0.8, mutual: bool = True,
+                       max_distance_ratio: float = 4.0, max_side: int = 1600) -> Tracks:
+    """Matches of the static ground in bird's-eye views (see :func:`ground_rectifier`).
+
+    Parameters
+    ----------
+    images : dict of str -> image
+        One image per camera, preferably the static background (:func:`crowdheads.calibration
+        .vanishing.static_background`, no crowd).
+    K : dict of str -> (3, 3)
+    up : dict of str -> (3,)
+        Up direction of each camera (camera frame), from its vertical vanishing point.
+
+    Returns
+    -------
+    Tracks
+        Pixels in the *original* images; ``frame = -1``.
+    """
+    ids = [reference] + [c for c in images if c != reference]
+    sift = cv2.SIFT_create(nfeatures=int(max_features))
+    feats = {}
+    for c in ids:
+        g = to_gray(images[c])
+        H, out = ground_rectifier(K[c], up[c], (g.shape[1], g.shape[0]), max_distance_ratio, max_side)
+        if out[0] < 16 or out[1] < 16:
+            feats[c] = (np.zeros((0, 2)), np.zeros((0, 128), np.float32))
+            continue
+        warped = cv2.warpPerspective(g, H, out, flags=cv2.INTER_LINEAR)
+        mask = cv2.warpPerspective(np.full(g.shape, 255, np.uint8), H, out, flags=cv2.INTER_NEAREST)
+        mask = cv2.erode(mask, np.ones((9, 9), np.uint8))
+        kps, desc = sift.detectAndCompute(warped, mask)
+        if desc is None or not kps:
+            feats[c] = (np.zeros((0, 2)), np.zeros((0, 128), np.float32))
+            continue
+        p = np.array([k.pt for k in kps], dtype=np.float64)
+        ph = np.column_stack([p, np.ones(len(p))]) @ np.linalg.inv(H).T
+        feats[c] = (ph[:, :2] / ph[:, 2:3], desc.astype(np.float32))
+    pr, dr = feats[reference]
+    blk = {c: np.full((len(pr), 2), np.nan) for c in ids}
+    blk[reference] = pr
+    hit = np.zeros(len(pr), bool)
+    bf = cv2.BFMatcher(cv2.NORM_L2)
+    for c in ids[1:]:
+        i1, i2 = match_descriptors(dr, feats[c][1], ratio, mutual, bf)
+        blk[c][i1] = feats[c][0][i2]
+        hit[i1] = True
+    x = {c: blk[c][hit] for c in ids}
+    n = int(hit.sum())
+    return Tracks(reference, tuple(ids), x, np.full(n, -1, np.int64), np.ones(n, np.int64), 1)
+
+
+def concat_tracks(a: Tracks, b: Tracks) -> Tracks:
+    """Rows of ``a`` then rows of ``b`` (same reference and cameras)."""
+    if a.reference != b.reference or set(a.ids) != set(b.ids):
+        raise ValueError("tracks of different rigs")
+    x = {c: np.vstack([a.x[c], b.x[c]]) for c in a.ids}
+    return Tracks(a.reference, a.ids, x, np.concatenate([a.frame, b.frame]),
+                  np.concatenate([a.support, b.support]), a.n_frames)
 
 
 def accumulate_matches(frames: Iterable, reference: str, ids: Iterable[str] | None = None,

@@ -3,7 +3,8 @@
 The essential matrix is ``E = K_j^T F_ij K_i`` (projected on the essential manifold,
 singular values ``(1, 1, 0)``); its SVD ``E = U diag(1, 1, 0) V^T`` gives four candidate
 poses ``(U W V^T | U W^T V^T) x (+u3 | -u3)`` (Hartley & Zisserman, Result 9.19), and the
-cheirality check (most triangulated inliers in front of both cameras) selects one.
+cheirality check (most triangulated inliers in front of both cameras) selects one; it is
+then refined on the inliers by minimising their Sampson distances (:func:`refine_pose`).
 The pose maps reference-camera coordinates to neighbour coordinates,
 ``X_j = R_ij X_i + t_ij``; the laser distance fixes its scale,
 ``t_ij^m = D_ij t_ij / |t_ij|`` (the distance between the camera centres is ``|t_ij|``).
@@ -27,7 +28,7 @@ from .. import camera as cm
 from ..errors import UserError
 
 __all__ = ["RelativePose", "essential_from_fundamental", "decompose_essential",
-           "triangulate_pair", "relative_pose", "metric_scale", "parallax_angles"]
+           "triangulate_pair", "relative_pose", "refine_pose", "metric_scale", "parallax_angles"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,9 +81,58 @@ def parallax_angles(X: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=1), -1.0, 1.0)))
 
 
+def _skew(t):
+    return np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
+
+
+def refine_pose(R: np.ndarray, t: np.ndarray, K_i: np.ndarray, K_j: np.ndarray, xi: np.ndarray,
+                xj: np.ndarray, loss: str = "soft_l1", f_scale: float = 1.0,
+                max_points: int = 5000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Refine ``(R, t)`` (``|t| = 1``) by minimising the Sampson distances of the matches (N, 2).
+
+    Five parameters (a rotation increment and two tangent components of the direction), robust
+    loss, ``scipy.optimize.least_squares``.  Forcing ``K_j^T F K_i`` onto the essential
+    manifold changes the epipolar geometry when ``F`` is dominated by one plane (the ground);
+    this step brings the pose back to the matches before the bundle adjustment.
+    """
+    from scipy.optimize import least_squares
+    from scipy.spatial.transform import Rotation
+
+    xi = np.asarray(xi, float)
+    xj = np.asarray(xj, float)
+    if len(xi) > max_points:
+        k = np.random.default_rng(seed).choice(len(xi), max_points, replace=False)
+        xi, xj = xi[k], xj[k]
+    t0 = np.asarray(t, float) / np.linalg.norm(t)
+    a = np.cross(t0, [1.0, 0.0, 0.0] if abs(t0[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(t0, a)
+    Kji, Kii = np.linalg.inv(K_j), np.linalg.inv(K_i)
+    ones = np.ones((len(xi), 1))
+    hi, hj = np.hstack([xi, ones]), np.hstack([xj, ones])
+
+    def unpack(p):
+        Rr = Rotation.from_rotvec(p[:3]).as_matrix() @ R
+        tt = t0 + p[3] * a + p[4] * b
+        return Rr, tt / np.linalg.norm(tt)
+
+    def fun(p):
+        Rr, tt = unpack(p)
+        F = Kji.T @ _skew(tt) @ Rr @ Kii
+        Fx = hi @ F.T
+        Ftx = hj @ F
+        e = np.sum(hj * Fx, axis=1)
+        return e / np.sqrt(Fx[:, 0] ** 2 + Fx[:, 1] ** 2 + Ftx[:, 0] ** 2 + Ftx[:, 1] ** 2)
+
+    sol = least_squares(fun, np.zeros(5), loss=loss, f_scale=f_scale, method="trf", x_scale=1e-3)
+    return unpack(sol.x)
+
+
 def relative_pose(F: np.ndarray, K_i: np.ndarray, K_j: np.ndarray, xi: np.ndarray, xj: np.ndarray,
-                  pair: str = "", min_parallax_deg: float = 0.5) -> RelativePose:
+                  pair: str = "", min_parallax_deg: float = 0.5, refine: bool = True) -> RelativePose:
     """Relative pose ``(R_ij, t_ij)``, ``|t| = 1``, from ``F_ij`` and its inliers (N, 2).
+
+    With ``refine``, the decomposed pose is refined on the matches (:func:`refine_pose`).
 
     Raises
     ------
@@ -100,6 +150,10 @@ def relative_pose(F: np.ndarray, K_i: np.ndarray, K_j: np.ndarray, xi: np.ndarra
         if best is None or n > best[0]:
             best = (n, R, t, X)
     n, R, t, X = best
+    if refine and n >= 0.5 * len(xi):
+        R, t = refine_pose(R, t, K_i, K_j, xi, xj)
+        X = triangulate_pair(K_i, K_j, R, t, xi, xj)
+        n = int(np.sum((X[:, 2] > 0) & (X @ R[2] + t[2] > 0)))
     if n < 0.5 * len(xi):
         raise UserError(f"calibration: cameras {pair}: no relative pose puts most of the {len(xi)} matches "
                         f"in front of both cameras (degenerate epipolar geometry); check the intrinsics "

@@ -20,6 +20,10 @@ Method (documented substitute for Lezama et al. 2014, which the paper uses):
    of up: ``v ~ K d_up``.  The horizon is the line through the two horizontal vanishing points
    ``K d_2 x K d_3``; with a known ``K`` it equals the polar of ``v``, ``l ~ K^-T K^-1 v``.
 
+5. Once the relative rotations are known (bundle adjustment), :func:`fuse_vertical` refines
+   one Manhattan frame on the segments of all views together: the vertical of each view is
+   then the common one rotated into it, its error averaged over the views.
+
 Signs follow :mod:`crowdheads.camera`: ``v`` unit, the image of up; ``l`` unit with
 ``l . x > 0`` for the image of visible ground (``l ~ -K^-T d_up``).
 
@@ -48,7 +52,8 @@ from ..errors import UserError
 from .matches import to_gray
 
 __all__ = ["VanishingGeometry", "static_background", "detect_segments", "segment_residuals",
-           "manhattan_frame", "vanishing_geometry", "manual_vanishing", "orient_v", "orient_l"]
+           "manhattan_frame", "vanishing_geometry", "fuse_vertical", "from_up", "manual_vanishing",
+           "orient_v", "orient_l"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -272,6 +277,77 @@ def vanishing_geometry(segments: np.ndarray, K: np.ndarray, threshold_px: float 
     l = orient_l(np.cross(h1, h2), K, up)
     dirs = np.vstack([up, D[others[0]], D[others[1]]])
     return VanishingGeometry(v, l, up, dirs, counts, rms, "segments")
+
+
+def fuse_vertical(views: list, D0: np.ndarray, threshold_px: float = 1.0, rounds: int = 3,
+                  min_support: float = 0.1) -> tuple[np.ndarray, dict]:
+    """One Manhattan frame for all views, given their rotations relative to the reference.
+
+    The directions are the same in the world for every view; with the relative rotations
+    ``R_c`` (reference camera frame -> camera ``c``, from the bundle adjustment) the frame
+    ``D`` (rows, reference frame) is refined on the segments of all views at once (the same
+    residual and robust loss as :func:`manhattan_frame`).  Each view's vertical is then
+    ``R_c d_up``: its error averages over the views instead of being that of one view.
+
+    Parameters
+    ----------
+    views : list of (segments (N, 4), K (3, 3), R_c (3, 3))
+    D0 : (3, 3) array
+        Initial frame, rows in the reference frame (vertical first), e.g. the reference view's
+        :attr:`VanishingGeometry.directions`.
+
+    Returns
+    -------
+    D : (3, 3) array
+        Refined rows (vertical first, sign of ``D0``).
+    info : dict
+        ``n_segments`` and ``residual_px`` per view index.
+    """
+    D = _orthonormal(np.asarray(D0, float))
+    segs = [np.asarray(s, float).reshape(-1, 4) for s, _, _ in views]
+    lengths = [np.hypot(s[:, 2] - s[:, 0], s[:, 3] - s[:, 1]) for s in segs]
+    for rnd in range(rounds):
+        data = []
+        for (s, K, Rc), L in zip(views, lengths):
+            r = segment_residuals(segs[len(data)], (D @ Rc.T) @ K.T)
+            a = np.argmin(r, axis=1)
+            ra = r[np.arange(len(a)), a]
+            inl = ra < 3.0 * threshold_px
+            sup = np.array([L[inl & (a == k) & (ra < threshold_px)].sum() for k in range(3)])
+            inl &= sup[a] >= min_support * max(sup.max(), 1e-9)
+            data.append((segs[len(data)][inl], a[inl], K, Rc))
+
+        def fun(w, data=data, D0=D):
+            Dw = D0 @ Rotation.from_rotvec(w).as_matrix().T
+            out = [segment_residuals(sg, (Dw @ Rc.T) @ K.T)[np.arange(len(sg)), asg]
+                   for sg, asg, K, Rc in data if len(sg)]
+            return np.concatenate(out) if out else np.zeros(1)
+
+        sol = least_squares(fun, np.zeros(3), loss="cauchy", f_scale=0.5 * threshold_px, method="trf")
+        Dn = _orthonormal(D @ Rotation.from_rotvec(sol.x).as_matrix().T)
+        Dn = Dn * np.sign(np.sum(Dn * D, axis=1))[:, None]
+        D = Dn
+    info = {}
+    for k, (s, K, Rc) in enumerate(views):
+        r = segment_residuals(segs[k], (D @ Rc.T) @ K.T)
+        a = np.argmin(r, axis=1)
+        ra = r[np.arange(len(a)), a]
+        ok = ra < threshold_px
+        info[k] = {"n_segments": [int(np.sum(ok & (a == i))) for i in range(3)],
+                   "residual_px": [float(np.sqrt(np.mean(ra[ok & (a == i)] ** 2))) if np.any(ok & (a == i))
+                                   else float("nan") for i in range(3)]}
+    return D, info
+
+
+def from_up(K: np.ndarray, up: np.ndarray, source: str = "segments", directions=None,
+            n_segments=None, residual_px=None) -> VanishingGeometry:
+    """``v ~ K up`` and ``l ~ -K^-T up`` (unit, signs of crowdheads.camera) of an up direction."""
+    up = np.asarray(up, float) / np.linalg.norm(up)
+    v = K @ up
+    v /= np.linalg.norm(v)
+    l = orient_l(np.linalg.solve(K.T, up), K, up)
+    return VanishingGeometry(v, l, up, directions, None if n_segments is None else np.asarray(n_segments),
+                             None if residual_px is None else np.asarray(residual_px), source)
 
 
 def manual_vanishing(K: np.ndarray, vertical_vp=None, horizon=None,

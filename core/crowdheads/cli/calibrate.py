@@ -5,8 +5,8 @@ Writes ``calibration.json`` (:mod:`crowdheads.rig`).  Two methods:
 * ``--known cameras.json``: the geometry is given (the format of the synthetic
   ``gt/cameras.json``, :func:`crowdheads.rig.load_cameras_json`); ``v, l, alpha, F, H0``
   are derived from the cameras (:func:`calibrate_known`);
-* without ``--known``: inference from the videos (paper section 2), *not implemented yet*
-  (:func:`calibrate_from_video` raises a :class:`UserError`).
+* without ``--known``: inference from the videos (paper section 2,
+  :func:`crowdheads.calibration.calibrate_from_video`).
 
 The output defaults to the scene's ``calibration`` field, else ``calibration.json`` next
 to the scene file.
@@ -31,7 +31,7 @@ def add_parser(subparsers) -> None:
         "calibrate", help="write calibration.json (from known cameras, or inferred from video)",
         description="Write the rig geometry file calibration.json for a scene.  With --known, "
                     "from known cameras (cameras.json); without it, inferred from the videos "
-                    "(not implemented yet).")
+                    "(paper section 2).")
     p.add_argument("scene", help="scene file (.toml)")
     p.add_argument("--known", metavar="CAMERAS_JSON",
                    help="known cameras (format of the synthetic gt/cameras.json)")
@@ -127,11 +127,16 @@ def calibrate_known(scene, cameras_file) -> tuple:
     return rig, warnings
 
 
-def calibrate_from_video(scene, **options):
-    """Infer the rig from the videos (paper section 2): not implemented yet."""
-    raise UserError(f"{scene.path}: calibration from video is not implemented yet; pass "
-                    f"--known cameras.json (known camera geometry, the format of the synthetic "
-                    f"gt/cameras.json)")
+def calibrate_from_video(scene, **options) -> tuple:
+    """Infer the rig from the videos (paper section 2, :mod:`crowdheads.calibration`).
+
+    ``options`` are fields of :class:`crowdheads.calibration.CalibrationOptions` (and
+    ``progress``); returns ``(rig, warnings)`` like :func:`calibrate_known`.
+    """
+    from ..calibration import calibrate_from_video as _from_video
+
+    rig = _from_video(scene, **options)
+    return rig, list(rig.diagnostics.get("warnings", []))
 
 
 def _summary(rig, scene, out) -> str:

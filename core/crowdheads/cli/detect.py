@@ -9,11 +9,10 @@ Interrupted runs resume: run the same command again.
 from __future__ import annotations
 
 import dataclasses
-import sys
 
 from ..errors import UserError
 
-__all__ = ["add_parser", "run", "add_parameter_arguments", "parameters_from_args"]
+__all__ = ["add_parser", "run", "add_parameter_arguments", "parameters_from_args", "command_record"]
 
 
 def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
@@ -58,6 +57,12 @@ def parameters_from_args(args, scene):
     return heightmap, detect, tracking
 
 
+def command_record(args) -> dict:
+    """The command for ``run.json``: the subcommand and its parsed arguments."""
+    opts = {k: v for k, v in vars(args).items() if k not in ("func", "command") and not callable(v)}
+    return {"command": f"crowdheads {args.command}", "arguments": opts}
+
+
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "detect", help="detect heads and tracklets on a range of frames (batch mode)",
@@ -100,7 +105,7 @@ def run(args) -> int:
                    heightmap=heightmap, detect=detect, tracking=tracking,
                    save_heightmaps=args.save_heightmaps, workers=args.workers,
                    scheduler=args.scheduler, exports=exports, overwrite=args.overwrite,
-                   progress=not args.no_progress, command=["crowdheads"] + sys.argv[1:])
+                   progress=not args.no_progress, command=command_record(args))
     fps = f", {s.fps:.2f} frames/s" if s.computed else ""
     print(f"{len(s.frames)} frames ({s.computed} computed, {s.skipped} already done{fps}): "
           f"{s.n_detections} detections, {s.n_kept} kept in {s.n_tracklets} tracklets "

@@ -55,12 +55,17 @@ def open_viewer(scene_path, widgets: bool = True, show: bool = True):
     scene = load_scene(scene_path)  # clear errors before any window appears
     viewer = napari.Viewer(title=f"crowdheads: {scene.name}", show=show)
     viewer.open(str(Path(scene_path)), plugin="crowdheads")
+    idx = scene.frame_indices()
+    if viewer.dims.ndim >= 3 and len(idx):
+        viewer.dims.set_point(0, idx.start)  # start at the first frame, not the middle one
     docks = {}
     if widgets:
+        qdocks = {}
         for mod, cls, area in WIDGETS:
             w = getattr(importlib.import_module(mod), cls)(viewer)
             docks[cls] = w
-            viewer.window.add_dock_widget(w, name=_TITLES[cls], area=area, tabify=True)
+            qdocks[cls] = viewer.window.add_dock_widget(w, name=_TITLES[cls], area=area, tabify=True)
+        qdocks["DetectionWidget"].raise_()
     return viewer, docks
 
 

@@ -13,9 +13,13 @@ nearest to its mean position.
 Every ground point is then assigned to the closest maximum (a Voronoi partition of the
 ground, step 3 of the paper); each cluster gives one detection:
 
-* ``x, y``: centroid of its ground points (m);
 * ``height``: the ``height_quantile`` (0.95) quantile of its point heights (m), a head-top
   estimate robust to a few stray pixels;
+* ``x, y``: centroid of its *head points*, those within ``head_depth`` (0.10 m) of
+  ``height`` (m).  The plain centroid of all the cluster's points (the paper's step 3,
+  ``head_depth = inf``) is pulled towards the camera by the visible chest and shoulders,
+  which are within ``[h_min, h_max]`` too: on rendered crowds its mean distance to the
+  head is about 0.10 m, against 0.065 m for the head points;
 * ``support``: number of pixels;
 * ``score``: in (0, 1), ``a / (a + score_area)`` with ``a = support (depth / f)^2`` the
   cluster's frontal area in m^2 at its depth from the reference camera (independent of the
@@ -56,6 +60,9 @@ class DetectParams:
         Quantile of a cluster's point heights reported as its height.
     score_area : float
         Frontal area (m^2) at which the score is 0.5.
+    head_depth : float
+        Points within this height below the cluster's height give its position, metres
+        (``inf``: all of them).
     min_support : int
         Clusters with fewer pixels are dropped.
     min_score : float
@@ -66,6 +73,7 @@ class DetectParams:
     radius: float = 0.25
     height_quantile: float = 0.95
     score_area: float = 0.05
+    head_depth: float = 0.10
     min_support: int = 1
     min_score: float = 0.0
 
@@ -76,6 +84,8 @@ class DetectParams:
             raise ValueError(f"radius must be > 0 m, got {self.radius}")
         if not 0.0 <= self.height_quantile <= 1.0:
             raise ValueError(f"height_quantile must be in [0, 1], got {self.height_quantile}")
+        if not self.head_depth >= 0:
+            raise ValueError(f"head_depth must be >= 0 m, got {self.head_depth}")
         if not self.score_area > 0:
             raise ValueError(f"score_area must be > 0 m^2, got {self.score_area}")
 
@@ -243,11 +253,13 @@ def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, 
     n = len(peaks)
     support = np.bincount(lab, minlength=n)
     keep = support > 0
-    sx = np.bincount(lab, weights=pts.xy[:, 0], minlength=n)
-    sy = np.bincount(lab, weights=pts.xy[:, 1], minlength=n)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        cx, cy = sx / support, sy / support
     hq = _quantile_per_group(pts.h, lab, n, params.height_quantile) if n else np.zeros(0)
+    head = pts.h >= hq[lab] - params.head_depth  # always holds for the cluster's highest point
+    nh = np.bincount(lab[head], minlength=n)
+    sx = np.bincount(lab[head], weights=pts.xy[head, 0], minlength=n)
+    sy = np.bincount(lab[head], weights=pts.xy[head, 1], minlength=n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cx, cy = sx / nh, sy / nh
     cx, cy, hq, support = cx[keep], cy[keep], hq[keep], support[keep]
     cam = geom.camera
     X = np.column_stack([cx, cy, hq])

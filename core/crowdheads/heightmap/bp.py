@@ -89,9 +89,8 @@ def _message(h, L, m, g, lam, K, Kvu, F, B, out):
     tu = hu + lam * Kvu
     if tu < trunc:
         trunc = tu
-    fm = math.floor(m)
-    phi = np.float32(m - fm)
-    fmi = int(fm)
+    fmi = _floor(m)
+    phi = m - np.float32(fmi)
     lg = lam * g
     a1 = lam * phi + lg
     a2 = lam * (1 - phi) + lg
@@ -179,45 +178,168 @@ def message_reference(h: np.ndarray, m: float, g: float, lam: float, K: float,
 
 # ----------------------------------------------------------------------------- the grid
 
+#: guard cells on each side of the pass buffers: the fast combine covers |m| < PAD - 1
+PAD = 4
+
+
+@njit(cache=True, inline="always")
+def _floor(m):
+    """``floor(m)`` as int64 without a libm call (truncation, then one step down if negative)."""
+    i = np.int64(m)
+    return i - 1 if np.float32(i) > m else i
+
+
+@njit(cache=True, inline="always", fastmath=True)
+def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn, y, x):
+    """Last pass of the O(L) message for direction ``d``, normalised, into ``msg[dirn, y, x]``.
+
+    With ``P[i] = min_{a <= i} (h(a) - lam a)`` and ``S[i] = min_{a >= i} (h(a) + lam a)``
+    (stored at ``PAD + i``), the cone envelope at ``t = b + m`` is
+    ``min(P[floor t] + lam t, S[floor t + 1] - lam t)``.  The guard cells hold ``P = inf``
+    left of 0 and ``P[L-1]`` right of ``L - 1``, ``S = S[0]`` left of 0 and ``inf`` right
+    of ``L - 1``, so for ``|m| < PAD - 1`` the pass is one branch-free vector loop; larger
+    offsets clamp ``floor t`` into the guard band, which gives the same values.
+    """
+    trunc = minh + lam * K
+    tu = hu + lam * Kvu
+    if tu < trunc:
+        trunc = tu
+    fmi = _floor(m)
+    lm = lam * m
+    lg = lam * g
+    if fmi >= 1 - PAD and fmi <= PAD - 2:
+        o = np.uint64(PAD + fmi)   # >= 1: unsigned indices, no wrap-around checks
+        for b in range(L):
+            ub = np.uint64(b)
+            t = lamk[b] + lm
+            v1 = P[d, o + ub] + t
+            v2 = S[d, o + ub + np.uint64(1)] - t
+            v = (v1 if v1 < v2 else v2) + lg
+            out[b] = v if v < trunc else trunc
+    else:
+        for b in range(L):
+            i = min(max(b + fmi, -1), L)
+            t = lamk[b] + lm
+            v1 = P[d, PAD + i] + t
+            v2 = S[d, PAD + i + 1] - t
+            v = (v1 if v1 < v2 else v2) + lg
+            out[b] = v if v < trunc else trunc
+    vu = minh + lam * Kvu
+    vu = vu if vu < hu else hu
+    mn = vu
+    for b in range(L):
+        mn = out[b] if out[b] < mn else mn
+    for b in range(L):
+        msg[dirn, y, x, b] = out[b] - mn
+    msg[dirn, y, x, L] = vu - mn
+
+
 @njit(cache=True, parallel=True, fastmath=True)
 def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu):
+    """Update the messages sent by the pixels of one colour (``(x + y) % 2 == colour``).
+
+    Per pixel the four outgoing messages are computed together: the one-sided passes are
+    written as a prefix minimum of ``h(a) - lam a`` and a suffix minimum of ``h(a) + lam a``
+    (a chain of ``min`` only), and the eight chains run in one loop so that the CPU
+    overlaps them; every other pass is a contiguous vector loop over the labels.
+    Direction order: 0 to the right, 1 to the left, 2 down, 3 up.
+    """
     H, W, L1 = D.shape
     L = L1 - 1
+    inf = np.float32(np.inf)
     for y in prange(H):
         bel = np.empty(L1, np.float32)
-        h = np.empty(L1, np.float32)
+        hh = np.empty((4, L), np.float32)
+        P = np.full((4, L + 2 * PAD), inf, np.float32)
+        S = np.full((4, L + 2 * PAD), inf, np.float32)
         out = np.empty(L1, np.float32)
-        F = np.empty(L, np.float32)
-        B = np.empty(L, np.float32)
+        lamk = np.empty(L, np.float32)
+        for k in range(L):
+            lamk[k] = lam * np.float32(k)
         x0 = (colour + y) & 1
         for x in range(x0, W, 2):
             for k in range(L):
-                bel[k] = D[y, x, k] + msg[0, y, x, k] + msg[1, y, x, k] + msg[2, y, x, k] + msg[3, y, x, k]
-            bel[L] = Kdu + msg[0, y, x, L] + msg[1, y, x, L] + msg[2, y, x, L] + msg[3, y, x, L]
+                bel[k] = D[y, x, k] + ((msg[0, y, x, k] + msg[1, y, x, k]) + (msg[2, y, x, k] + msg[3, y, x, k]))
+            bel[L] = Kdu + ((msg[0, y, x, L] + msg[1, y, x, L]) + (msg[2, y, x, L] + msg[3, y, x, L]))
+            n0 = inf
+            n1 = inf
+            n2 = inf
+            n3 = inf
+            for k in range(L):
+                h0 = bel[k] - msg[FROM_RIGHT, y, x, k]
+                h1 = bel[k] - msg[FROM_LEFT, y, x, k]
+                h2 = bel[k] - msg[FROM_DOWN, y, x, k]
+                h3 = bel[k] - msg[FROM_UP, y, x, k]
+                n0 = h0 if h0 < n0 else n0
+                n1 = h1 if h1 < n1 else n1
+                n2 = h2 if h2 < n2 else n2
+                n3 = h3 if h3 < n3 else n3
+                hh[0, k] = h0
+                hh[1, k] = h1
+                hh[2, k] = h2
+                hh[3, k] = h3
+            hu0 = bel[L] - msg[FROM_RIGHT, y, x, L]
+            hu1 = bel[L] - msg[FROM_LEFT, y, x, L]
+            hu2 = bel[L] - msg[FROM_DOWN, y, x, L]
+            hu3 = bel[L] - msg[FROM_UP, y, x, L]
+            lL = lamk[L - 1]
+            p0 = hh[0, 0]
+            p1 = hh[1, 0]
+            p2 = hh[2, 0]
+            p3 = hh[3, 0]
+            s0 = hh[0, L - 1] + lL
+            s1 = hh[1, L - 1] + lL
+            s2 = hh[2, L - 1] + lL
+            s3 = hh[3, L - 1] + lL
+            P[0, PAD] = p0
+            P[1, PAD] = p1
+            P[2, PAD] = p2
+            P[3, PAD] = p3
+            S[0, PAD + L - 1] = s0
+            S[1, PAD + L - 1] = s1
+            S[2, PAD + L - 1] = s2
+            S[3, PAD + L - 1] = s3
+            for i in range(1, L):
+                j = L - 1 - i
+                li = lamk[i]
+                lj = lamk[j]
+                p0 = min(p0, hh[0, i] - li)
+                p1 = min(p1, hh[1, i] - li)
+                p2 = min(p2, hh[2, i] - li)
+                p3 = min(p3, hh[3, i] - li)
+                s0 = min(s0, hh[0, j] + lj)
+                s1 = min(s1, hh[1, j] + lj)
+                s2 = min(s2, hh[2, j] + lj)
+                s3 = min(s3, hh[3, j] + lj)
+                P[0, PAD + i] = p0
+                P[1, PAD + i] = p1
+                P[2, PAD + i] = p2
+                P[3, PAD + i] = p3
+                S[0, PAD + j] = s0
+                S[1, PAD + j] = s1
+                S[2, PAD + j] = s2
+                S[3, PAD + j] = s3
+            for j in range(PAD):
+                P[0, PAD + L + j] = p0
+                P[1, PAD + L + j] = p1
+                P[2, PAD + L + j] = p2
+                P[3, PAD + L + j] = p3
+                S[0, j] = s0
+                S[1, j] = s1
+                S[2, j] = s2
+                S[3, j] = s3
             if x + 1 < W:   # to the right neighbour: V(a_p, a_q) with m = mr[y, x]
-                for k in range(L1):
-                    h[k] = bel[k] - msg[FROM_RIGHT, y, x, k]
-                _message(h, L, mr[y, x], gr[y, x], lam, K, Kvu, F, B, out)
-                for k in range(L1):
-                    msg[FROM_LEFT, y, x + 1, k] = out[k]
+                _combine_store(P, S, 0, L, lamk, hu0, n0, mr[y, x], gr[y, x], lam, K, Kvu, out,
+                               msg, FROM_LEFT, y, x + 1)
             if x > 0:       # to the left neighbour q: edge (q, p) has V(a_q, a_p), offset -m
-                for k in range(L1):
-                    h[k] = bel[k] - msg[FROM_LEFT, y, x, k]
-                _message(h, L, -mr[y, x - 1], gr[y, x - 1], lam, K, Kvu, F, B, out)
-                for k in range(L1):
-                    msg[FROM_RIGHT, y, x - 1, k] = out[k]
+                _combine_store(P, S, 1, L, lamk, hu1, n1, -mr[y, x - 1], gr[y, x - 1], lam, K, Kvu,
+                               out, msg, FROM_RIGHT, y, x - 1)
             if y + 1 < H:   # down
-                for k in range(L1):
-                    h[k] = bel[k] - msg[FROM_DOWN, y, x, k]
-                _message(h, L, md[y, x], gd[y, x], lam, K, Kvu, F, B, out)
-                for k in range(L1):
-                    msg[FROM_UP, y + 1, x, k] = out[k]
+                _combine_store(P, S, 2, L, lamk, hu2, n2, md[y, x], gd[y, x], lam, K, Kvu, out,
+                               msg, FROM_UP, y + 1, x)
             if y > 0:       # up
-                for k in range(L1):
-                    h[k] = bel[k] - msg[FROM_UP, y, x, k]
-                _message(h, L, -md[y - 1, x], gd[y - 1, x], lam, K, Kvu, F, B, out)
-                for k in range(L1):
-                    msg[FROM_DOWN, y - 1, x, k] = out[k]
+                _combine_store(P, S, 3, L, lamk, hu3, n3, -md[y - 1, x], gd[y - 1, x], lam, K, Kvu,
+                               out, msg, FROM_DOWN, y - 1, x)
 
 
 @njit(cache=True, inline="always")

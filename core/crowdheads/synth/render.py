@@ -5,7 +5,7 @@ is intersected with the ground plane, the facades and the quadrics of the people
 those whose projected bounding box covers the pixel: people are binned into 16 x 16 pixel
 tiles, sorted by distance so that a ray stops at the first surface that nothing nearer can
 hide).  Occlusion is therefore exact, from the 3D depth order.  Pixels on a geometric edge
-(the surface seen differs from a 4-neighbour's) get four more rays on a 2 x 2 grid; surface
+(the surface seen, ground, a wall or a person, differs from a 4-neighbour's) get four more rays on a 2 x 2 grid; surface
 textures are mip-mapped and filtered trilinearly at each ray's footprint, so both edges
 and textures are anti-aliased.
 
@@ -30,7 +30,7 @@ from numba import njit, prange
 
 from ..camera import Camera
 from . import textures as tx
-from .world import (N_PCOLS, P_A, P_B, P_COS, P_NOISE, P_PART, P_PERSON, P_R, P_ROW0, P_ROW1,
+from .world import (P_A, P_B, P_COS, P_NOISE, P_PART, P_PERSON, P_R, P_ROW0, P_ROW1,
                     P_SIN, P_SKIN, P_TEXEL, P_TYPE, PeopleState, World, body_primitives)
 
 __all__ = ["FrameGeometry", "frame_geometry", "render_view", "camera_response", "trace_points",
@@ -58,6 +58,8 @@ class FrameGeometry:
         See :func:`crowdheads.synth.world.body_primitives`.
     aabb : (n, 6) float64
         ``xmin, ymin, zmin, xmax, ymax, zmax`` of each person.
+    prim_aabb : (P, 6) float64
+        The same for each primitive.
     shadow : (rows, cols) float32
         Fraction of the sun hidden by people at each ground cell (``SHADOW_TEXEL`` m).
     """
@@ -65,6 +67,7 @@ class FrameGeometry:
     prims: np.ndarray
     start: np.ndarray
     aabb: np.ndarray
+    prim_aabb: np.ndarray
     shadow: np.ndarray
 
 
@@ -168,8 +171,7 @@ def _wall_hit(ox, oy, oz, dx, dy, dz, walls, w):
 
 
 @njit(cache=True)
-def _trace(ox, oy, oz, dx, dy, dz, px, py, walls, prims, pstart, aabb, pbox, pdist,
-           tlist, c0, c1, skip_person):
+def _trace(ox, oy, oz, dx, dy, dz, px, py, walls, prims, pstart, qbox, pbox, pdist, tlist, c0, c1):
     """Nearest surface along a ray: (t, kind, index)."""
     t_best = 1e30
     kind = KIND_SKY
@@ -190,14 +192,11 @@ def _trace(ox, oy, oz, dx, dy, dz, px, py, walls, prims, pstart, aabb, pbox, pdi
         i = tlist[k]
         if pdist[i] > t_best:
             break
-        if i == skip_person:
-            continue
         if px < pbox[i, 0] or px > pbox[i, 2] or py < pbox[i, 1] or py > pbox[i, 3]:
             continue
-        te = _aabb_enter(ox, oy, oz, dx, dy, dz, aabb, i)
-        if te >= t_best:
-            continue
         for p in range(pstart[i], pstart[i + 1]):
+            if px < qbox[p, 0] or px > qbox[p, 2] or py < qbox[p, 1] or py > qbox[p, 3]:
+                continue
             if prims[p, P_TYPE] == 0.0:
                 t = _ellipsoid(ox, oy, oz, dx, dy, dz, prims[p])
             else:
@@ -212,41 +211,54 @@ def _trace(ox, oy, oz, dx, dy, dz, px, py, walls, prims, pstart, aabb, pbox, pdi
 # --------------------------------------------------------------------------- textures
 
 @njit(cache=True)
+def _wrap(i, n):
+    # integer modulo is slow (a division): only take it when the index is out of range
+    if i < 0 or i >= n:
+        i %= n
+    return i
+
+
+@njit(cache=True)
 def _tex_level(data, off, w, h, u, v, wrap_u, wrap_v):
     x = u - 0.5
     y = v - 0.5
-    x0 = math.floor(x)
-    y0 = math.floor(y)
-    fx = x - x0
-    fy = y - y0
-    x0 = int(x0)
-    y0 = int(y0)
+    xf = math.floor(x)
+    yf = math.floor(y)
+    fx = x - xf
+    fy = y - yf
+    x0 = int(xf)
+    y0 = int(yf)
     x1 = x0 + 1
     y1 = y0 + 1
-    if wrap_u:
-        x0 %= w
-        x1 %= w
-    else:
-        x0 = min(max(x0, 0), w - 1)
-        x1 = min(max(x1, 0), w - 1)
-    if wrap_v:
-        y0 %= h
-        y1 %= h
-    else:
-        y0 = min(max(y0, 0), h - 1)
-        y1 = min(max(y1, 0), h - 1)
-    i00 = off + 3 * (y0 * w + x0)
-    i01 = off + 3 * (y0 * w + x1)
-    i10 = off + 3 * (y1 * w + x0)
-    i11 = off + 3 * (y1 * w + x1)
-    w00 = (1 - fx) * (1 - fy)
-    w01 = fx * (1 - fy)
-    w10 = (1 - fx) * fy
+    if x0 < 0 or x1 >= w:
+        if wrap_u:
+            x0 = _wrap(x0, w)
+            x1 = _wrap(x1, w)
+        else:
+            x0 = min(max(x0, 0), w - 1)
+            x1 = min(max(x1, 0), w - 1)
+    if y0 < 0 or y1 >= h:
+        if wrap_v:
+            y0 = _wrap(y0, h)
+            y1 = _wrap(y1, h)
+        else:
+            y0 = min(max(y0, 0), h - 1)
+            y1 = min(max(y1, 0), h - 1)
+    r0 = off + y0 * w
+    r1 = off + y1 * w
+    a = data[r0 + x0]
+    b = data[r0 + x1]
+    c = data[r1 + x0]
+    d = data[r1 + x1]
+    w00 = (1.0 - fx) * (1.0 - fy)
+    w01 = fx * (1.0 - fy)
+    w10 = (1.0 - fx) * fy
     w11 = fx * fy
-    r = w00 * data[i00] + w01 * data[i01] + w10 * data[i10] + w11 * data[i11]
-    g = w00 * data[i00 + 1] + w01 * data[i01 + 1] + w10 * data[i10 + 1] + w11 * data[i11 + 1]
-    b = w00 * data[i00 + 2] + w01 * data[i01 + 2] + w10 * data[i10 + 2] + w11 * data[i11 + 2]
-    return r / 255.0, g / 255.0, b / 255.0
+    r = w00 * (a & 255) + w01 * (b & 255) + w10 * (c & 255) + w11 * (d & 255)
+    g = w00 * ((a >> 8) & 255) + w01 * ((b >> 8) & 255) + w10 * ((c >> 8) & 255) + w11 * ((d >> 8) & 255)
+    bl = w00 * ((a >> 16) & 255) + w01 * ((b >> 16) & 255) + w10 * ((c >> 16) & 255) + w11 * ((d >> 16) & 255)
+    k = 1.0 / 255.0
+    return r * k, g * k, bl * k
 
 
 @njit(cache=True)
@@ -274,13 +286,13 @@ def _tex(data, meta, nlev, ti, u0, v0, lod, wrap_u, wrap_v):
 
 @njit(cache=True)
 def _noise3(vol, x, y, z):
-    n = vol.shape[0]
+    m = vol.shape[0] - 1  # the size is a power of two: wrap with a mask
     x0 = math.floor(x)
     y0 = math.floor(y)
     z0 = math.floor(z)
     fx, fy, fz = x - x0, y - y0, z - z0
-    ix, iy, iz = int(x0) % n, int(y0) % n, int(z0) % n
-    jx, jy, jz = (ix + 1) % n, (iy + 1) % n, (iz + 1) % n
+    ix, iy, iz = int(x0) & m, int(y0) & m, int(z0) & m
+    jx, jy, jz = (ix + 1) & m, (iy + 1) & m, (iz + 1) & m
     c00 = vol[ix, iy, iz] * (1 - fx) + vol[jx, iy, iz] * fx
     c01 = vol[ix, iy, jz] * (1 - fx) + vol[jx, iy, jz] * fx
     c10 = vol[ix, jy, iz] * (1 - fx) + vol[jx, jy, iz] * fx
@@ -320,10 +332,15 @@ def _sun_blocked_by_walls(px, py, pz, sun, walls, skip_wall):
 # --------------------------------------------------------------------------- shading
 
 @njit(cache=True)
-def _shade(ox, oy, oz, dx, dy, dz, t, kind, idx, inv_f, walls, wdata, wmeta, wnlev, wtexel,
-           gdata, gmeta, gnlev, gtexel, gox, goy, shadow, sh_x0, sh_y0, sh_texel,
-           prims, pslot, pdata, pmeta, pnlev, noise3, sun):
-    """Linear RGB of the surface hit by a ray (before the camera response)."""
+def _shade(ox, oy, oz, dx, dy, dz, t, kind, idx, sp, walls, tdata, tmeta, tnlev, shadow, prims, pslot, noise3):
+    """Linear RGB of the surface hit by a ray (before the camera response).
+
+    ``sp`` packs the scalars: inverse focal length, wall texel, ground texel, ground
+    origin (2), shadow raster origin (2) and texel, sun (3), first wall and person texture.
+    """
+    inv_f, wtexel, gtexel, gox, goy = sp[0], sp[1], sp[2], sp[3], sp[4]
+    sh_x0, sh_y0, sh_texel = sp[5], sp[6], sp[7]
+    sun = sp[8:11]
     if kind == KIND_SKY:
         a = min(max(dz * 4.0 + 0.3, 0.0), 1.0)
         return 0.78 - 0.25 * a, 0.84 - 0.18 * a, 0.92 - 0.05 * a
@@ -334,7 +351,7 @@ def _shade(ox, oy, oz, dx, dy, dz, t, kind, idx, inv_f, walls, wdata, wmeta, wnl
     if kind == KIND_GROUND:
         cosi = max(abs(dz), 0.02)
         lod = math.log2(max(foot / math.sqrt(cosi) / gtexel, 1e-6))
-        r, g, b = _tex(gdata, gmeta, gnlev, 0, (px - gox) / gtexel, (py - goy) / gtexel, lod, True, True)
+        r, g, b = _tex(tdata, tmeta, tnlev, 0, (px - gox) / gtexel, (py - goy) / gtexel, lod, True, True)
         direct = sun[2]
         if _sun_blocked_by_walls(px, py, 0.0, sun, walls, -1):
             direct = 0.0
@@ -349,7 +366,7 @@ def _shade(ox, oy, oz, dx, dy, dz, t, kind, idx, inv_f, walls, wdata, wmeta, wnl
         cosi = max(abs(nx * dx + ny * dy), 0.02)
         s = (px - walls[w, 0]) * walls[w, 2] + (py - walls[w, 1]) * walls[w, 3]
         lod = math.log2(max(foot / math.sqrt(cosi) / wtexel, 1e-6))
-        r, g, b = _tex(wdata, wmeta, wnlev, w, s / wtexel, pz / wtexel, lod, False, False)
+        r, g, b = _tex(tdata, tmeta, tnlev, int(sp[11]) + w, s / wtexel, pz / wtexel, lod, False, False)
         direct = max(nx * sun[0] + ny * sun[1], 0.0)
         if direct > 0.0 and _sun_blocked_by_walls(px, py, pz, sun, walls, w):
             direct = 0.0
@@ -414,7 +431,7 @@ def _shade(ox, oy, oz, dx, dy, dz, t, kind, idx, inv_f, walls, wdata, wmeta, wnl
     lod = math.log2(max(fp / texel, 1e-6))
     person = int(pr[P_PERSON])
     slot = pslot[person]
-    r, g, b = _tex(pdata, pmeta, pnlev, slot, u, v, lod, True, False)
+    r, g, b = _tex(tdata, tmeta, tnlev, int(sp[12]) + slot, u, v, lod, True, False)
     amp = pr[P_NOISE] * min(max(1.5 - fp / NOISE_SCALE, 0.0), 1.0)
     if amp > 0.0:
         part = pr[P_PART]
@@ -435,8 +452,9 @@ def _shade(ox, oy, oz, dx, dy, dz, t, kind, idx, inv_f, walls, wdata, wmeta, wnl
 # --------------------------------------------------------------------------- kernels
 
 @njit(cache=True)
-def _tile_lists(pbox, order, W, H, tile):
+def _tile_lists(pbox, order, W, H):
     """Person indices per tile (in the order given), CSR layout."""
+    tile = TILE
     ntx = (W + tile - 1) // tile
     nty = (H + tile - 1) // tile
     counts = np.zeros(ntx * nty + 1, np.int64)
@@ -468,16 +486,14 @@ def _tile_lists(pbox, order, W, H, tile):
 
 
 @njit(parallel=True, cache=True)
-def _render_kernel(W, H, M, C, axis, inv_f, walls, wdata, wmeta, wnlev, wtexel,
-                   gdata, gmeta, gnlev, gtexel, gox, goy, shadow, sh_x0, sh_y0, sh_texel,
-                   prims, pstart, aabb, pbox, pdist, pslot, pgid, tstart, tlist, tile,
-                   pdata, pmeta, pnlev, noise3, sun, rgb, key, height, pid, depth):
-    ntx = (W + tile - 1) // tile
+def _render_kernel(W, H, M, C, axis, sp, walls, tdata, tmeta, tnlev, shadow, prims, pstart, qbox, pbox, pdist,
+                   pslot, pgid, tstart, tlist, noise3, rgb, key, height, pid, depth):
+    ntx = (W + TILE - 1) // TILE
     ox, oy, oz = C[0], C[1], C[2]
     for y in prange(H):
-        ty = y // tile
+        ty = y // TILE
         for x in range(W):
-            ti = ty * ntx + x // tile
+            ti = ty * ntx + x // TILE
             c0, c1 = tstart[ti], tstart[ti + 1]
             fx, fy = float(x), float(y)
             dx = M[0, 0] * fx + M[0, 1] * fy + M[0, 2]
@@ -487,11 +503,10 @@ def _render_kernel(W, H, M, C, axis, inv_f, walls, wdata, wmeta, wnlev, wtexel,
             dx /= nrm
             dy /= nrm
             dz /= nrm
-            t, kind, idx = _trace(ox, oy, oz, dx, dy, dz, fx, fy, walls, prims, pstart, aabb, pbox, pdist,
-                                  tlist, c0, c1, -1)
-            r, g, b = _shade(ox, oy, oz, dx, dy, dz, t, kind, idx, inv_f, walls, wdata, wmeta, wnlev, wtexel,
-                             gdata, gmeta, gnlev, gtexel, gox, goy, shadow, sh_x0, sh_y0, sh_texel,
-                             prims, pslot, pdata, pmeta, pnlev, noise3, sun)
+            t, kind, idx = _trace(ox, oy, oz, dx, dy, dz, fx, fy, walls, prims, pstart, qbox, pbox, pdist,
+                                  tlist, c0, c1)
+            r, g, b = _shade(ox, oy, oz, dx, dy, dz, t, kind, idx, sp, walls, tdata, tmeta, tnlev, shadow,
+                             prims, pslot, noise3)
             rgb[y, x, 0] = r
             rgb[y, x, 1] = g
             rgb[y, x, 2] = b
@@ -504,8 +519,8 @@ def _render_kernel(W, H, M, C, axis, inv_f, walls, wdata, wmeta, wnlev, wtexel,
                     key[y, x] = KEY_GROUND
                 elif kind == KIND_WALL:
                     key[y, x] = KEY_WALL + idx
-                else:
-                    key[y, x] = KEY_PRIM + idx
+                else:  # one key per person: edges between a person's own parts are not refined
+                    key[y, x] = KEY_PRIM + int(prims[idx, P_PERSON])
             if kind == KIND_PRIM:
                 height[y, x] = oz + t * dz
                 pid[y, x] = pgid[int(prims[idx, P_PERSON])]
@@ -515,15 +530,13 @@ def _render_kernel(W, H, M, C, axis, inv_f, walls, wdata, wmeta, wnlev, wtexel,
 
 
 @njit(parallel=True, cache=True)
-def _edge_kernel(W, H, M, C, inv_f, walls, wdata, wmeta, wnlev, wtexel,
-                 gdata, gmeta, gnlev, gtexel, gox, goy, shadow, sh_x0, sh_y0, sh_texel,
-                 prims, pstart, aabb, pbox, pdist, pslot, tstart, tlist, tile,
-                 pdata, pmeta, pnlev, noise3, sun, rgb_in, key, rgb_out):
+def _edge_kernel(W, H, M, C, sp, walls, tdata, tmeta, tnlev, shadow, prims, pstart, qbox, pbox, pdist,
+                 pslot, tstart, tlist, noise3, rgb_in, key, rgb_out):
     """Average 4 extra rays (2 x 2 grid) with the centre ray on pixels at a geometric edge."""
-    ntx = (W + tile - 1) // tile
+    ntx = (W + TILE - 1) // TILE
     ox, oy, oz = C[0], C[1], C[2]
     for y in prange(H):
-        ty = y // tile
+        ty = y // TILE
         for x in range(W):
             k0 = key[y, x]
             edge = False
@@ -540,7 +553,7 @@ def _edge_kernel(W, H, M, C, inv_f, walls, wdata, wmeta, wnlev, wtexel,
                 rgb_out[y, x, 1] = rgb_in[y, x, 1]
                 rgb_out[y, x, 2] = rgb_in[y, x, 2]
                 continue
-            ti = ty * ntx + x // tile
+            ti = ty * ntx + x // TILE
             c0, c1 = tstart[ti], tstart[ti + 1]
             ar = rgb_in[y, x, 0]
             ag = rgb_in[y, x, 1]
@@ -556,11 +569,10 @@ def _edge_kernel(W, H, M, C, inv_f, walls, wdata, wmeta, wnlev, wtexel,
                     dx /= nrm
                     dy /= nrm
                     dz /= nrm
-                    t, kind, idx = _trace(ox, oy, oz, dx, dy, dz, fx, fy, walls, prims, pstart, aabb, pbox,
-                                          pdist, tlist, c0, c1, -1)
-                    r, g, b = _shade(ox, oy, oz, dx, dy, dz, t, kind, idx, inv_f, walls, wdata, wmeta, wnlev,
-                                     wtexel, gdata, gmeta, gnlev, gtexel, gox, goy, shadow, sh_x0, sh_y0,
-                                     sh_texel, prims, pslot, pdata, pmeta, pnlev, noise3, sun)
+                    t, kind, idx = _trace(ox, oy, oz, dx, dy, dz, fx, fy, walls, prims, pstart, qbox, pbox,
+                                          pdist, tlist, c0, c1)
+                    r, g, b = _shade(ox, oy, oz, dx, dy, dz, t, kind, idx, sp, walls, tdata, tmeta, tnlev,
+                                     shadow, prims, pslot, noise3)
                     ar += r
                     ag += g
                     ab += b
@@ -570,22 +582,22 @@ def _edge_kernel(W, H, M, C, inv_f, walls, wdata, wmeta, wnlev, wtexel,
 
 
 @njit(cache=True)
-def _trace_many(O, D, P, walls, prims, pstart, aabb, pbox, pdist, tstart, tlist, tile, W, H):
+def _trace_many(O, D, P, walls, prims, pstart, qbox, pbox, pdist, tstart, tlist, W, H):
     """First hit (t, kind, index) of rays (n, 3) through pixels P (n, 2) (-1 kind if off image)."""
     n = O.shape[0]
     ts = np.full(n, np.inf)
     kinds = np.full(n, -1, np.int64)
     idxs = np.full(n, -1, np.int64)
-    ntx = (W + tile - 1) // tile
+    ntx = (W + TILE - 1) // TILE
     for k in range(n):
         px, py = P[k, 0], P[k, 1]
         ix = int(math.floor(px + 0.5))
         iy = int(math.floor(py + 0.5))
         if ix < 0 or iy < 0 or ix >= W or iy >= H:
             continue
-        ti = (iy // tile) * ntx + ix // tile
+        ti = (iy // TILE) * ntx + ix // TILE
         t, kind, idx = _trace(O[k, 0], O[k, 1], O[k, 2], D[k, 0], D[k, 1], D[k, 2], px, py, walls, prims,
-                              pstart, aabb, pbox, pdist, tlist, tstart[ti], tstart[ti + 1], -1)
+                              pstart, qbox, pbox, pdist, tlist, tstart[ti], tstart[ti + 1])
         ts[k] = t
         kinds[k] = kind
         idxs[k] = idx
@@ -629,46 +641,46 @@ def _shadow_kernel(prims, pstart, aabb, sun, x0, y0, texel, rows, cols):
 
 # --------------------------------------------------------------------------- python API
 
-def _aabbs(prims: np.ndarray, start: np.ndarray) -> np.ndarray:
+def _aabbs(prims: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned boxes (xmin, ymin, zmin, xmax, ymax, zmax) of each person and primitive."""
     n = start.shape[0] - 1
     out = np.zeros((n, 6))
+    pb = np.zeros((prims.shape[0], 6))
     if n == 0:
-        return out
-    lo = np.zeros((prims.shape[0], 3))
-    hi = np.zeros((prims.shape[0], 3))
+        return out, pb
     ell = prims[:, P_TYPE] == 0
     c, s = prims[:, P_COS], prims[:, P_SIN]
     ax, ay, az = prims[:, P_B], prims[:, P_B + 1], prims[:, P_B + 2]
     ex = np.sqrt((ax * c) ** 2 + (ay * s) ** 2)
     ey = np.sqrt((ax * s) ** 2 + (ay * c) ** 2)
     ext = np.column_stack([ex, ey, az])
-    lo[ell] = prims[ell, P_A:P_A + 3] - ext[ell]
-    hi[ell] = prims[ell, P_A:P_A + 3] + ext[ell]
+    pb[ell, :3] = prims[ell, P_A:P_A + 3] - ext[ell]
+    pb[ell, 3:] = prims[ell, P_A:P_A + 3] + ext[ell]
     cap = ~ell
     a, b, r = prims[cap, P_A:P_A + 3], prims[cap, P_B:P_B + 3], prims[cap, P_R][:, None]
-    lo[cap] = np.minimum(a, b) - r
-    hi[cap] = np.maximum(a, b) + r
+    pb[cap, :3] = np.minimum(a, b) - r
+    pb[cap, 3:] = np.maximum(a, b) + r
+    pb[:, :3] -= 1e-4
+    pb[:, 3:] += 1e-4
     person = prims[:, P_PERSON].astype(np.int64)
     out[:, :3] = np.inf
     out[:, 3:] = -np.inf
-    np.minimum.at(out[:, :3], person, lo)
-    np.maximum.at(out[:, 3:], person, hi)
-    out[:, :3] -= 1e-4
-    out[:, 3:] += 1e-4
-    return out
+    np.minimum.at(out[:, :3], person, pb[:, :3])
+    np.maximum.at(out[:, 3:], person, pb[:, 3:])
+    return out, pb
 
 
 def frame_geometry(world: World, state: PeopleState) -> FrameGeometry:
     """Body primitives, person bounds and the people's shadow raster of one frame."""
     prims, start = body_primitives(world, state)
-    aabb = _aabbs(prims, start)
+    aabb, prim_aabb = _aabbs(prims, start)
     x0, y0, x1, y1 = SHADOW_EXTENT
     cols = int(round((x1 - x0) / SHADOW_TEXEL))
     rows = int(round((y1 - y0) / SHADOW_TEXEL))
     sh = _shadow_kernel(prims, start, aabb, np.ascontiguousarray(world.sun, dtype=np.float64), x0, y0,
                         SHADOW_TEXEL, rows, cols)
     sh = cv2.GaussianBlur(sh, (0, 0), 1.0) * np.float32(0.85)
-    return FrameGeometry(prims=prims, start=start, aabb=aabb, shadow=sh)
+    return FrameGeometry(prims=prims, start=start, aabb=aabb, prim_aabb=prim_aabb, shadow=sh)
 
 
 def camera_response(seed: int, cam_index: int) -> dict:
@@ -709,15 +721,27 @@ def _person_screen(cam: Camera, aabb: np.ndarray, W: int, H: int):
     return box, dist
 
 
+def _scene_params(world: World, cam: Camera) -> np.ndarray:
+    sp = np.zeros(13)
+    sp[0] = 1.0 / math.sqrt(cam.K[0, 0] * cam.K[1, 1])
+    sp[1], sp[2] = world.wall_texel, world.ground_texel
+    sp[3], sp[4] = world.ground_origin
+    sp[5], sp[6], sp[7] = SHADOW_EXTENT[0], SHADOW_EXTENT[1], SHADOW_TEXEL
+    sp[8:11] = world.sun
+    sp[11], sp[12] = world.tex_wall0, world.tex_person0
+    return sp
+
+
 def _view_setup(world, geo, cam):
     W, H = int(cam.width), int(cam.height)
     box, dist = _person_screen(cam, geo.aabb, W, H)
+    qbox, _ = _person_screen(cam, geo.prim_aabb, W, H)
     order = np.argsort(dist, kind="stable").astype(np.int64)
     visible = box[order, 0] < 1e8
     order = order[visible]
-    tstart, tlist = _tile_lists(box, order, W, H, TILE)
+    tstart, tlist = _tile_lists(box, order, W, H)
     M = cam.R.T @ np.linalg.inv(cam.K)
-    return W, H, box, dist, tstart, tlist, np.ascontiguousarray(M)
+    return W, H, box, qbox, dist, tstart, tlist, np.ascontiguousarray(M)
 
 
 def render_view(world: World, state: PeopleState, camera: Camera, frame: int, cam_index: int,
@@ -749,15 +773,14 @@ def render_view(world: World, state: PeopleState, camera: Camera, frame: int, ca
         ``head_visible`` (n,) bool: head top inside the image and not occluded.
     """
     geo = geometry if geometry is not None else frame_geometry(world, state)
-    W, H, box, dist, tstart, tlist, M = _view_setup(world, geo, camera)
+    W, H, box, qbox, dist, tstart, tlist, M = _view_setup(world, geo, camera)
     if W <= 0 or H <= 0:
         raise ValueError(f"camera {camera.id!r} has no image size")
     C = np.ascontiguousarray(camera.center)
     axis = np.ascontiguousarray(camera.R[2])
-    inv_f = 1.0 / math.sqrt(camera.K[0, 0] * camera.K[1, 1])
+    sp = _scene_params(world, camera)
     walls = np.ascontiguousarray(world.walls)
-    wt, gt, pt = world.wall_tex, world.ground_tex, world.person_tex
-    x0, y0 = SHADOW_EXTENT[0], SHADOW_EXTENT[1]
+    tt = world.textures
     pslot = np.ascontiguousarray(state.slot, dtype=np.int64)
     pgid = np.ascontiguousarray(state.person_id, dtype=np.int64)
     rgb = np.empty((H, W, 3), np.float32)
@@ -765,16 +788,11 @@ def render_view(world: World, state: PeopleState, camera: Camera, frame: int, ca
     height = np.empty((H, W), np.float32)
     pid = np.empty((H, W), np.int32)
     depth = np.empty((H, W), np.float32)
-    sun = np.ascontiguousarray(world.sun, dtype=np.float64)
-    common = (walls, wt.data, wt.meta, wt.n_levels, world.wall_texel,
-              gt.data, gt.meta, gt.n_levels, world.ground_texel, float(world.ground_origin[0]),
-              float(world.ground_origin[1]), geo.shadow, x0, y0, SHADOW_TEXEL)
-    _render_kernel(W, H, M, C, axis, inv_f, *common, geo.prims, geo.start, geo.aabb, box, dist, pslot, pgid,
-                   tstart, tlist, TILE, pt.data, pt.meta, pt.n_levels, world.noise3, sun,
-                   rgb, key, height, pid, depth)
+    _render_kernel(W, H, M, C, axis, sp, walls, tt.data, tt.meta, tt.n_levels, geo.shadow, geo.prims, geo.start,
+                   qbox, box, dist, pslot, pgid, tstart, tlist, world.noise3, rgb, key, height, pid, depth)
     lin = np.empty_like(rgb)
-    _edge_kernel(W, H, M, C, inv_f, *common, geo.prims, geo.start, geo.aabb, box, dist, pslot,
-                 tstart, tlist, TILE, pt.data, pt.meta, pt.n_levels, world.noise3, sun, rgb, key, lin)
+    _edge_kernel(W, H, M, C, sp, walls, tt.data, tt.meta, tt.n_levels, geo.shadow, geo.prims, geo.start,
+                 qbox, box, dist, pslot, tstart, tlist, world.noise3, rgb, key, lin)
     # head visibility: the ray to the head top must first hit that person's head near the top
     vis = np.zeros(len(state), bool)
     if len(state):
@@ -785,8 +803,8 @@ def render_view(world: World, state: PeopleState, camera: Camera, frame: int, ca
         inside = ((camera.depth(X) > 0) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= W - 0.5)
                   & (uv[:, 1] >= -0.5) & (uv[:, 1] <= H - 0.5))
         ts, kinds, idxs = _trace_many(np.repeat(C[None], len(state), 0), Dv / dn[:, None],
-                                      np.ascontiguousarray(uv), walls, geo.prims, geo.start, geo.aabb, box,
-                                      dist, tstart, tlist, TILE, W, H)
+                                      np.ascontiguousarray(uv), walls, geo.prims, geo.start, qbox, box,
+                                      dist, tstart, tlist, W, H)
         hit_person = np.where(kinds == KIND_PRIM, geo.prims[np.maximum(idxs, 0), P_PERSON].astype(np.int64), -1)
         vis = inside & (hit_person == np.arange(len(state))) & (np.abs(ts - dn) < 0.02)
     image = apply_response(lin, world.seed, frame, cam_index, noise)
@@ -794,16 +812,54 @@ def render_view(world: World, state: PeopleState, camera: Camera, frame: int, ca
             "head_visible": vis}
 
 
+@njit(cache=True)
+def _splitmix(x):
+    x = (x + np.uint64(0x9E3779B97F4A7C15)) & np.uint64(0xFFFFFFFFFFFFFFFF)
+    z = x
+    z = ((z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)) & np.uint64(0xFFFFFFFFFFFFFFFF)
+    z = ((z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)) & np.uint64(0xFFFFFFFFFFFFFFFF)
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(parallel=True, cache=True)
+def _response_kernel(lin, mult, lut, sigma, key0, out):
+    H, W = lin.shape[0], lin.shape[1]
+    n = lut.shape[0] - 1
+    for y in prange(H):
+        for x in range(W):
+            for c in range(3):
+                v = lin[y, x, c] * mult[c]
+                v = min(max(v, 0.0), 1.0) * n
+                i = min(int(v), n - 1)
+                f = v - i
+                g = lut[i] + f * (lut[i + 1] - lut[i])
+                if sigma > 0.0:
+                    # counter-based noise: the sum of four 16-bit uniforms of a hash of the
+                    # sample index (Irwin-Hall, close to Gaussian), scaled to unit variance
+                    h = _splitmix(key0 ^ np.uint64((y * W + x) * 3 + c))
+                    m16 = np.uint64(0xFFFF)
+                    u = (float(h & m16) + float((h >> np.uint64(16)) & m16) + float((h >> np.uint64(32)) & m16)
+                         + float(h >> np.uint64(48))) * (1.0 / 65536.0)
+                    g += sigma * 1.7320508075688772 * (u - 2.0)
+                q = int(math.floor(g + 0.5))
+                out[y, x, c] = min(max(q, 0), 255)
+
+
 def apply_response(linear: np.ndarray, seed: int, frame: int, cam_index: int, noise: bool = True) -> np.ndarray:
-    """Camera response (gain, colour balance, gamma) and sensor noise -> uint8 RGB."""
+    """Camera response and sensor noise: ``255 * clip(gain * balance * L) ** gamma + noise`` -> uint8 RGB.
+
+    The noise is zero-mean with standard deviation ``sigma`` (about 2 grey levels), nearly
+    Gaussian (a sum of four uniforms), independent per pixel and channel, and a
+    deterministic function of ``(seed, frame, camera, pixel, channel)``.
+    """
     resp = camera_response(seed, cam_index)
-    v = linear * np.float32(resp["gain"]) * resp["balance"].astype(np.float32)[None, None, :]
-    np.clip(v, 0.0, 1.0, out=v)
-    v = np.power(v, np.float32(resp["gamma"])) * np.float32(255.0)
-    if noise:
-        rng = np.random.default_rng([int(seed), 91, int(frame), int(cam_index)])
-        v += rng.standard_normal(v.shape, dtype=np.float32) * np.float32(resp["noise"])
-    return np.clip(np.rint(v), 0, 255).astype(np.uint8)
+    mult = (resp["gain"] * np.asarray(resp["balance"], float)).astype(np.float64)
+    lut = 255.0 * np.linspace(0.0, 1.0, 4097) ** resp["gamma"]
+    key0 = np.uint64(int(np.random.default_rng([int(seed), 91, int(frame), int(cam_index)]).integers(0, 2**63)))
+    out = np.empty(linear.shape, np.uint8)
+    _response_kernel(np.ascontiguousarray(linear, dtype=np.float32), mult, lut,
+                     float(resp["noise"]) if noise else 0.0, key0, out)
+    return out
 
 
 def trace_points(world: World, state: PeopleState, camera: Camera, X: np.ndarray,
@@ -818,13 +874,13 @@ def trace_points(world: World, state: PeopleState, camera: Camera, X: np.ndarray
         Row in ``state`` of the person hit first, -1 for ground / wall / sky / off image.
     """
     geo = geometry if geometry is not None else frame_geometry(world, state)
-    W, H, box, dist, tstart, tlist, _M = _view_setup(world, geo, camera)
+    W, H, box, qbox, dist, tstart, tlist, _M = _view_setup(world, geo, camera)
     X = np.atleast_2d(np.asarray(X, float))
     C = camera.center
     Dv = X - C
     Dv /= np.linalg.norm(Dv, axis=1, keepdims=True)
     ts, kinds, idxs = _trace_many(np.repeat(C[None], len(X), 0), Dv, np.ascontiguousarray(camera.project(X)),
-                                  np.ascontiguousarray(world.walls), geo.prims, geo.start, geo.aabb, box, dist,
-                                  tstart, tlist, TILE, W, H)
+                                  np.ascontiguousarray(world.walls), geo.prims, geo.start, qbox, box, dist,
+                                  tstart, tlist, W, H)
     person = np.where(kinds == KIND_PRIM, geo.prims[np.maximum(idxs, 0), P_PERSON].astype(np.int64), -1)
     return ts, person

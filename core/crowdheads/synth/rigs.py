@@ -2,7 +2,7 @@
 
 The rig imitates the paper's (Regents Park Mosque, section 4): three cameras on an arc
 about 18 m from the centre of the observed area (the world origin), mounted 5.6-6.8 m high
-and pitched about 18-22 degrees below the horizon, the neighbours turned about 30 degrees
+and pitched about 18-23 degrees below the horizon, the neighbours turned about 30 degrees
 around the vertical axis through the area centre, so that the baselines to the reference
 are about 9.3-10 m.  Every camera differs slightly (height, distance, aim point, a roll of
 up to 1 degree, focal length, principal point), all drawn from the seed, never from the

@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 from numba import njit
 
-__all__ = ["TextureSet", "pack_textures", "value_noise", "fbm", "ground_texture",
+__all__ = ["TextureSet", "pack_textures", "concat_textures", "value_noise", "fbm", "ground_texture",
            "facade_texture", "person_texture", "noise_volume", "PERSON_ROWS", "PERSON_COLS",
            "PERSON_TEXEL", "ROWS"]
 
@@ -42,8 +42,8 @@ class TextureSet:
 
     Attributes
     ----------
-    data : (N,) uint8
-        All levels of all textures, row-major RGB.
+    data : (N,) uint32
+        All levels of all textures, row-major, one texel per word (``r | g << 8 | b << 16``).
     meta : (n_textures, n_levels, 3) int64
         ``offset, width, height`` of each level (width 0 past the last level).
     n_levels : (n_textures,) int64
@@ -76,10 +76,26 @@ def pack_textures(images: list, min_size: int = 8) -> TextureSet:
         for k, lev in enumerate(levels):
             h, w = lev.shape[:2]
             meta[i, k] = (off, w, h)
-            chunks.append(lev.reshape(-1))
-            off += lev.size
-    data = np.concatenate(chunks) if chunks else np.zeros(0, np.uint8)
+            word = (lev[..., 0].astype(np.uint32) | (lev[..., 1].astype(np.uint32) << 8)
+                    | (lev[..., 2].astype(np.uint32) << 16))
+            chunks.append(word.reshape(-1))
+            off += h * w
+    data = np.concatenate(chunks) if chunks else np.zeros(0, np.uint32)
     return TextureSet(data, meta, np.array([len(l) for l in levels_all], np.int64))
+
+
+def concat_textures(sets: list) -> TextureSet:
+    """One :class:`TextureSet` with the textures of ``sets`` in order (indices shift by count)."""
+    nl = max(t.meta.shape[1] for t in sets)
+    metas, datas, off = [], [], 0
+    for t in sets:
+        m = np.zeros((t.meta.shape[0], nl, 3), np.int64)
+        m[:, : t.meta.shape[1]] = t.meta
+        m[:, :, 0] += off
+        metas.append(m)
+        datas.append(t.data)
+        off += t.data.shape[0]
+    return TextureSet(np.concatenate(datas), np.concatenate(metas), np.concatenate([t.n_levels for t in sets]))
 
 
 # --------------------------------------------------------------------------- noise
@@ -153,11 +169,6 @@ def _to_u8(img: np.ndarray) -> np.ndarray:
     return np.clip(np.rint(img * 255.0), 0, 255).astype(np.uint8)
 
 
-def _smoothstep(e0, e1, x):
-    t = np.clip((x - e0) / (e1 - e0), 0.0, 1.0)
-    return t * t * (3 - 2 * t)
-
-
 # --------------------------------------------------------------------------- ground
 
 def ground_texture(rng: np.random.Generator, n: int = 2048, texel: float = 0.02) -> np.ndarray:
@@ -179,23 +190,36 @@ def ground_texture(rng: np.random.Generator, n: int = 2048, texel: float = 0.02)
     hue = rng.normal(0, 1, (n_sites, 3)) * np.array([0.035, 0.03, 0.045]) + np.array([1.0, 0.97, 0.9])
     reddish = rng.random(n_sites) < 0.08
     hue[reddish] *= np.array([1.12, 0.93, 0.82])
-    stone = (lum[:, None] * hue)[ids].astype(np.float32)  # (n, n, 3)
-    base = np.array([0.50, 0.47, 0.42], np.float32)
-    img = stone * base
-    # grain inside stones (2-8 cm), stains (1-10 m), speckle (one texel)
+    tint = (lum[:, None] * hue * np.array([0.50, 0.47, 0.42])).astype(np.float32)
+    # grain inside stones (2-8 cm), stains (1-10 m), speckle (one texel), worn / sandy patches
     grain = fbm(rng, n, n, (1.5, 3.0, 6.0), (0.10, 0.08, 0.06))
     stain = fbm(rng, n, n, (60.0, 200.0, 500.0), (0.07, 0.09, 0.10))
-    speck = rng.standard_normal((n, n)).astype(np.float32) * 0.05
-    shade = 1.0 + grain + stain + speck
-    img *= shade[..., None]
-    # joints: dark, about 1.5 cm, with dirt
-    joint = 1.0 - 0.62 * (1.0 - _smoothstep(0.25, 1.1, edge))
-    img *= joint[..., None].astype(np.float32)
-    # a few worn darker patches and lighter sand patches
+    speck = rng.standard_normal((n, n), dtype=np.float32)
     patch = value_noise(rng, n, n, 90.0)
-    img *= (1.0 - 0.18 * _smoothstep(1.2, 2.0, patch))[..., None]
-    img *= (1.0 + 0.15 * _smoothstep(1.3, 2.1, -patch))[..., None]
-    return _to_u8(img)
+    return _compose_ground(ids, edge, tint, grain, stain, speck, patch)
+
+
+@njit(cache=True)
+def _sstep(e0, e1, x):
+    t = min(max((x - e0) / (e1 - e0), 0.0), 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+@njit(cache=True)
+def _compose_ground(ids, edge, tint, grain, stain, speck, patch):
+    h, w = ids.shape
+    out = np.empty((h, w, 3), np.uint8)
+    for i in range(h):
+        for j in range(w):
+            shade = 1.0 + grain[i, j] + stain[i, j] + 0.05 * speck[i, j]
+            joint = 1.0 - 0.62 * (1.0 - _sstep(0.25, 1.1, edge[i, j]))
+            p = patch[i, j]
+            m = shade * joint * (1.0 - 0.18 * _sstep(1.2, 2.0, p)) * (1.0 + 0.15 * _sstep(1.3, 2.1, -p))
+            k = ids[i, j]
+            for c in range(3):
+                v = tint[k, c] * m * 255.0
+                out[i, j, c] = min(max(int(v + 0.5), 0), 255)
+    return out
 
 
 # --------------------------------------------------------------------------- facades
@@ -473,7 +497,6 @@ def person_texture(rng: np.random.Generator, height: float) -> tuple[np.ndarray,
         hm = F > rng.uniform(0.62, 0.72)
         head[hm] = hc * (1 + fbm(rng, hr, C, (1.5, 4.0), (0.1, 0.1)))[..., None][hm]
     img[128:160] = head
-    if short_sleeve:  # marked by the caller: arms use the skin strip for the forearm
-        pass
+    # (short sleeves are drawn by the renderer: the arm's lower half uses the skin rows)
     traits = {"short_sleeve": bool(short_sleeve), "hat": bool(hat), "bald": bool(bald)}
     return _to_u8(np.clip(img, 0, 1)), traits

@@ -18,9 +18,9 @@ People walk at 0.8-1.5 m/s (``FPS = 10`` frames per second, so 8-15 cm per frame
   other one with a new ``person_id`` (the band is periodic behind the walls, never in
   view).  :attr:`World.transit_zone` is a 4 m x 6 m rectangle in the middle of it.
 
-The body of a person is a few quadrics (:func:`body_primitives`): an ellipsoid head whose
-top is the ground-truth head point, a neck, an ellipsoid torso and pelvis, and four
-capsules (legs and arms) that swing with the walking phase.
+The body of a person is nine quadrics (:func:`body_primitives`): an ellipsoid head whose
+top is the ground-truth head point, a neck, ellipsoids for the torso, shoulders and pelvis,
+and four capsules (legs and arms) that swing with the walking phase.
 """
 
 from __future__ import annotations
@@ -78,12 +78,12 @@ class World:
         ``ox, oy, ux, uy, nx, ny, length, height``: origin on the ground, unit direction along
         the wall, unit inward normal (horizontal), size in metres.
     wall_names : tuple of str
-    wall_tex : TextureSet
-        One texture per wall, ``wall_texel`` metres per texel, ``(s, z)`` from the origin.
-    ground_tex : TextureSet
-        One texture, ``ground_texel`` metres per texel, texel (0, 0) at ``ground_origin``.
-    person_tex : TextureSet
-        One texture table per slot (see :mod:`crowdheads.synth.textures`).
+    textures : TextureSet
+        All surface textures: the ground (index 0: ``ground_texel`` metres per texel, texel
+        (0, 0) at ``ground_origin``), one per wall from ``tex_wall0`` (``wall_texel`` metres
+        per texel, ``(s, z)`` from the wall origin), one table per person slot from
+        ``tex_person0`` (see :mod:`crowdheads.synth.textures`).
+    tex_wall0, tex_person0 : int
     noise3 : (n, n, n) float32
         Periodic solid noise used for fine surface detail of people.
     slot_height, slot_bulk : (S,) float64
@@ -115,12 +115,12 @@ class World:
     n_frames: int
     walls: np.ndarray
     wall_names: tuple
-    wall_tex: tx.TextureSet
+    textures: tx.TextureSet
+    tex_wall0: int
+    tex_person0: int
     wall_texel: float
-    ground_tex: tx.TextureSet
     ground_texel: float
     ground_origin: np.ndarray
-    person_tex: tx.TextureSet
     noise3: np.ndarray
     slot_height: np.ndarray
     slot_bulk: np.ndarray
@@ -401,14 +401,15 @@ def make_world(preset: str, seed: int = 0, n_frames: int = 300, fps: float = FPS
                                                  slot_height[:n_free], n_frames + 1, fps)
 
     noise3 = tx.noise_volume(np.random.default_rng([int(seed), 61]), 32)
+    ground_tex = _static_textures(int(seed))
+    wall_tex = _wall_textures(seed, band_cfg)
     walls = np.array([[ox, oy, ux, uy, nx, ny, L, H] for _nm, (ox, oy), (ux, uy), (nx, ny), L, H, _s in WALLS_SPEC])
     return World(
         preset=preset, seed=int(seed), fps=float(fps), n_frames=n_frames,
         walls=walls, wall_names=tuple(w[0] for w in WALLS_SPEC),
-        wall_tex=_wall_textures(seed, band_cfg), wall_texel=0.025,
-        ground_tex=_static_textures(int(seed)), ground_texel=0.02,
-        ground_origin=np.array([-20.48, -20.48]),
-        person_tex=person_tex, noise3=noise3,
+        textures=tx.concat_textures([ground_tex, wall_tex, person_tex]),
+        tex_wall0=1, tex_person0=1 + wall_tex.count, wall_texel=0.025, ground_texel=0.02,
+        ground_origin=np.array([-20.48, -20.48]), noise3=noise3,
         slot_height=slot_height, slot_bulk=slot_bulk, slot_kind=slot_kind, slot_short_sleeve=short,
         speed=speed_all, traj_xy=traj_xy, traj_heading=traj_h, traj_phase=traj_ph, traj_speed=traj_v,
         band_x0=bp[:, 0].copy(), band_y=bp[:, 1].copy(), band_phase0=band_phase0, band=band,
@@ -554,7 +555,7 @@ def body_primitives(world: World, state: PeopleState) -> tuple[np.ndarray, np.nd
         Primitives of person ``i`` are rows ``start[i]:start[i + 1]``.
     """
     n = len(state)
-    per = 8
+    per = 9
     prims = np.zeros((n * per, N_PCOLS))
     if n == 0:
         return prims, np.zeros(1, np.int64)
@@ -601,6 +602,9 @@ def body_primitives(world: World, state: PeopleState) -> tuple[np.ndarray, np.nd
         np.column_stack([0.12 * s * bulk, 0.19 * s * bulk, 0.165 * Hh]), 0.0, 0.12, 0.011)
     put(3, PRIM_ELLIPSOID, 50.0, 64.0, world_pt(z0, z0, 0.53 * Hh - bob),
         np.column_stack([0.11 * s * bulk, 0.16 * s * bulk, 0.065 * Hh]), 0.0, 0.12, 0.012)
+    # shoulders: a flat wide ellipsoid on top of the torso
+    put(8, PRIM_ELLIPSOID, 112.0, 128.0, world_pt(z0, z0, 0.79 * Hh - bob),
+        np.column_stack([0.105 * s * bulk, 0.2 * s * bulk, 0.05 * Hh]), 0.0, 0.12, 0.011)
     # legs: from the foot (ground contact) to the hip
     r_leg = 0.065 * s * bulk
     hip_z = 0.5 * Hh - bob

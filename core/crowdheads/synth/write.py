@@ -22,7 +22,6 @@ camera distances plus a seeded error of 0.5-1.5 cm (either sign).
 from __future__ import annotations
 
 import json
-import math
 import re
 import sys
 import time
@@ -40,7 +39,8 @@ from .render import camera_response, frame_geometry, render_view
 from .rigs import CAMERA_IDS, baselines, make_rig, pitch_deg
 from .world import FPS, PRESETS, World, make_world, people_state
 
-__all__ = ["render_scene", "scene_toml", "overlap_area", "parse_size", "GENERATOR"]
+__all__ = ["render_scene", "scene_toml", "sample_config_text", "overlap_area", "parse_size",
+           "measured_baselines", "GENERATOR"]
 
 GENERATOR = "crowdheads synth"
 
@@ -82,8 +82,12 @@ def measured_baselines(cameras: dict, reference: str, seed: int) -> dict:
     return out
 
 
-def scene_toml(cameras: dict, reference: str, measured: dict, name: str, comment: str = "") -> str:
-    """The scene file text (format of ``sample_configs/real_rig_template.toml``)."""
+def scene_toml(cameras: dict, reference: str, measured: dict, name: str, comment: str = "",
+               frames_prefix: str = "") -> str:
+    """The scene file text (format of ``sample_configs/real_rig_template.toml``).
+
+    ``frames_prefix`` is put before ``frames/<camera id>`` (a folder relative to the file).
+    """
     lines = ["# crowdheads scene file (format version 1), written by `crowdheads synth`."]
     for c in comment.splitlines():
         lines.append(f"# {c}" if c else "#")
@@ -92,12 +96,54 @@ def scene_toml(cameras: dict, reference: str, measured: dict, name: str, comment
     for cid in CAMERA_IDS:
         cam = cameras[cid]
         K = cam.K
-        lines += ["[[camera]]", f'id = "{cid}"', f'frames = "frames/{cid}"',
+        lines += ["[[camera]]", f'id = "{cid}"', f'frames = "{frames_prefix}frames/{cid}"',
                   f"fx = {K[0, 0]:.4f}", f"fy = {K[1, 1]:.4f}", f"cx = {K[0, 2]:.4f}", f"cy = {K[1, 2]:.4f}"]
         if cid != reference:
             lines.append(f"baseline = {measured[cid]:.4f}              # laser-measured distance to the reference, metres")
         lines.append("")
     return "\n".join(lines) + "\n" + _HEIGHTMAP_DEFAULTS
+
+
+PRESET_DOC = {
+    "sparse": """\
+Preset 'sparse': 13 walkers + 2 standing people (15 in all) in the plaza.""",
+    "dense": """\
+Preset 'dense': 28 walkers + 6 standing people, plus a transit band 4 m wide (y = 1..5 m)
+crossing the plaza between doors in the two side walls at 2.4 people/m2, all moving
+together in one direction at 0.95-1.2 m/s (242 people; about 276 in all).  A 4 m x 6 m
+transit zone inside the band (gt/world.json: transit_zone) holds >= 2 people/m2.""",
+}
+
+_COMMON_DOC = """\
+Common to both presets (crowdheads.synth):
+  world      metres, z up, ground z = 0; plaza centred on the origin, closed by three
+             facades with windows: back wall y = 12 (x -14..14, 8.5 m high), side walls
+             x = -12 and x = 12 (y -6..12, 8 and 9 m high), perpendicular to it.
+  people     heights uniform 1.50-1.95 m; walkers 0.8-1.5 m/s towards random way points
+             (turns <= 60 deg/s, >= 0.55 m apart); standing people turn slowly.
+  motion     10 frames per second (8-15 cm per frame for a walker).
+  rig        cameras 'left', 'center' (reference), 'right' on an arc ~18 m from the area
+             centre, 5.6-6.8 m high, pitched 18-23 deg down, neighbours turned ~30 deg:
+             baselines ~9-10 m; 340-390 m2 of ground seen by all three; fx ~ 0.85 * width.
+  cameras    per camera gain 0.8-1.2, gamma 0.85-1.15, colour balance 0.9-1.1 per channel,
+             sensor noise sigma 2 grey levels; views rendered independently (ray casting).
+  baselines  true distance + a seeded 'laser' error of 0.5-1.5 cm."""
+
+
+def sample_config_text(preset: str, seed: int = 0, size=(960, 540), frames: int = 50) -> str:
+    """Text of ``sample_configs/synthetic_<preset>.toml``: the scene file of a rendered scene
+    (frames under ``synthetic_<preset>/``) with the preset documented in its header."""
+    cameras, ref = make_rig(size, seed)
+    measured = measured_baselines(cameras, ref, seed)
+    folder = f"synthetic_{preset}"
+    W, H = size
+    comment = (f"The scene file of the synthetic scene made by (run from sample_configs/):\n"
+               f"    crowdheads synth --preset {preset} --frames {frames} --seed {seed} --size {W}x{H} --out {folder}\n"
+               f"that command writes the frames and the ground truth (gt/) into {folder}/, and an identical\n"
+               f"scene file {folder}/scene.toml whose frame paths are relative to that folder instead.\n"
+               f"The intrinsics and baselines below are exactly those of seed {seed} at {W}x{H}.\n\n"
+               + PRESET_DOC[preset] + "\n\n" + _COMMON_DOC)
+    return scene_toml(cameras, ref, measured, f"synthetic-{preset}-seed{seed}", comment, frames_prefix=f"{folder}/")
 
 
 def overlap_area(cameras: dict, world: World, step: float = 0.1) -> float:

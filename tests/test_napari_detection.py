@@ -1,0 +1,141 @@
+"""The detection / tuning widget on a rendered synthetic scene, with the other widgets.
+
+One tiny sparse scene (320x180, 4 frames) is rendered per module; the rig is the scene's
+known cameras (the `crowdheads calibrate --known` path), BP runs 4 iterations.
+"""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("napari")
+
+from crowdheads.rig import save_rig  # noqa: E402
+from crowdheads_napari import _core  # noqa: E402
+from crowdheads_napari._widgets.annotation import AnnotationWidget  # noqa: E402
+from crowdheads_napari._widgets.detection import DetectionWidget  # noqa: E402
+from crowdheads_napari._widgets.epipolar import EpipolarWidget  # noqa: E402
+
+pytestmark = [pytest.mark.gui, pytest.mark.slow]
+
+N_FRAMES = 4
+
+
+@pytest.fixture(scope="module")
+def scene_file(tmp_path_factory):
+    d = tmp_path_factory.mktemp("synth")
+    p = _core.render_sample("sparse", d / "scene", frames=N_FRAMES, size=(320, 180), seed=1)
+    scene = _core.load_scene(p)
+    save_rig(_core.rig_for_scene(scene, p.parent / "gt" / "cameras.json"), p.parent / "calibration.json")
+    text = p.read_text().replace('reference = "center"',
+                                 'reference = "center"\ncalibration = "calibration.json"')
+    p.write_text(text)
+    return p
+
+
+def _open(make_napari_viewer, scene_file, show=False):
+    viewer = make_napari_viewer(show=show)
+    viewer.open(str(scene_file), plugin="crowdheads")
+    w = DetectionWidget(viewer)
+    viewer.window.add_dock_widget(w)
+    w.bp_iterations.value = 4
+    return viewer, w
+
+
+def _wait(qtbot, w, timeout=60000):
+    qtbot.waitUntil(lambda: not w.busy, timeout=timeout)
+
+
+def test_lam_rerun_changes_heightmap(make_napari_viewer, scene_file, qtbot):
+    viewer, w = _open(make_napari_viewer, scene_file)
+    w.lam.value = 0.05
+    w.run_button.changed.emit(True)  # press "Run current frame"
+    _wait(qtbot, w)
+    layer = viewer.layers["height map"]
+    before = layer.data.copy()
+    assert before.shape == (180, 320) and np.isfinite(before).any()
+    assert len(viewer.layers["detections"].data) > 0
+    f = w.session.frame()
+    mapper = w.session.mapper(w.params())
+    assert mapper.cached_frames() == [f]
+    w.lam.value = 0.8  # auto update: only BP re-runs on the cached cost volume
+    _wait(qtbot, w)
+    after = viewer.layers["height map"].data
+    assert mapper.cached_frames() == [f] and w.session.mapper(w.params()) is mapper
+    assert not np.array_equal(np.nan_to_num(before, nan=-1), np.nan_to_num(after, nan=-1))
+    # stronger regularisation labels fewer pixels with a height (the paper's Table 1 trend)
+    assert np.isfinite(after).sum() < np.isfinite(before).sum()
+
+
+def test_multi_frame_run_gives_tracks(make_napari_viewer, scene_file, qtbot):
+    viewer, w = _open(make_napari_viewer, scene_file)
+    w.theta_l.value = 0
+    assert "tracklets" not in viewer.layers
+    w.run_all_button.changed.emit(True)  # "Run frames" 0..3
+    _wait(qtbot, w)
+    assert sorted(w.session.detections) == list(range(N_FRAMES))
+    tracks = viewer.layers["tracklets"].data
+    ids, counts = np.unique(tracks[:, 0], return_counts=True)
+    assert counts.max() >= 2  # at least one head linked over frames
+    assert set(tracks[:, 1]) <= set(range(N_FRAMES))
+    det = viewer.layers["detections"]
+    assert len(det.data) == len(w.session.tracked) and "track_id" in det.features
+    # a stricter tracklet filter relinks without recomputing: never more tracks
+    n0 = len(ids)
+    w.theta_l.value = 2
+    ids2 = np.unique(viewer.layers["tracklets"].data[:, 0]) if "tracklets" in viewer.layers else []
+    assert len(ids2) <= n0 and not w.busy
+    # the height map layer follows the frame slider
+    viewer.dims.set_point(0, 2)
+    np.testing.assert_array_equal(viewer.layers["height map"].data, w.session.heightmaps[2])
+
+
+def test_cancel_stops_a_run(make_napari_viewer, scene_file, qtbot):
+    viewer, w = _open(make_napari_viewer, scene_file)
+    w.bp_iterations.value = 50
+    w.run_frames()
+    qtbot.wait(20)
+    w.cancel_button.changed.emit(True)
+    _wait(qtbot, w)
+    assert len(w.session.detections) < N_FRAMES
+    assert "cancel" in w.status.value
+
+
+def test_scores_and_inspector_after_run(make_napari_viewer, scene_file, qtbot):
+    viewer, w = _open(make_napari_viewer, scene_file)
+    ann = AnnotationWidget(viewer)
+    viewer.window.add_dock_widget(ann)
+    ann.load(scene_file.parent / "gt" / "heads.csv")  # a synthetic scene's ground truth loads
+    assert len(viewer.layers["annotations"].data) > 0
+    insp = EpipolarWidget(viewer)
+    viewer.window.add_dock_widget(insp)
+    w.run_current()
+    _wait(qtbot, w)
+    assert "precision" in w.scores.value and "recall" in w.scores.value
+    ev = ann.evaluate_current()
+    assert ev is not None and ev.overall["tp"] + ev.overall["fn"] > 0
+    st = set(viewer.layers["detections"].features["status"])
+    assert st <= {"TP", "FP", "ignored", "detection"} and st & {"TP", "FP"}
+    # the inspector plots the data cost along the segment of a clicked pixel
+    hm = w.session.heightmaps[w.session.frame()]
+    v, u = np.argwhere(np.isfinite(hm))[0]
+    insp.inspect(float(u), float(v))
+    total, _ = insp.plotted
+    assert total.shape == (w.params().n_labels + 1,)
+    assert np.all(np.isfinite(total))
+
+
+def test_overlay_screenshot(make_napari_viewer, scene_file, qtbot):
+    viewer, w = _open(make_napari_viewer, scene_file, show=True)
+    viewer.window._qt_viewer.dockLayerList.setVisible(False)
+    w.lam.value = 0.05
+    w.run_current()
+    _wait(qtbot, w)
+    viewer.layers["detections"].visible = False
+    viewer.reset_view()
+    with_overlay = viewer.screenshot(canvas_only=True, flash=False)
+    viewer.layers["height map"].visible = False
+    without = viewer.screenshot(canvas_only=True, flash=False)
+    for shot in (with_overlay, without):
+        assert shot.std() > 10  # not blank
+    diff = np.abs(with_overlay.astype(int) - without.astype(int)).sum(axis=-1)
+    assert (diff > 30).mean() > 0.001  # the overlay changes a visible part of the image
