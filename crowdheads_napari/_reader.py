@@ -73,7 +73,7 @@ def annotation_layer_data(df, layout: Layout, scene_path, source=None, rig=None,
         name=ANNOTATIONS, ndim=3, features=feats, feature_defaults=nan_defaults,
         scale=layout.time_scale(layout.reference), translate=layout.time_translate(layout.reference),
         size=max(4.0, 0.015 * w), face_color="#00ffff", border_color="black", border_width=0.1,
-        symbol="disc", out_of_slice_display=False,
+        symbol="disc",
         metadata=layer_meta(scene_path, layout, "annotations", layout.reference,
                             source=None if source is None else str(source), hidden=hidden),
     )

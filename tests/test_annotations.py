@@ -155,3 +155,12 @@ class TestFillPositions:
         df = pd.DataFrame({"frame": [0], "u": [480.0], "v": [0.0]})
         out = an.fill_positions(df, cam, default_height=1.7)
         assert out["x"].isna().all()
+
+
+class TestFileMode:
+    def test_readable_by_others_and_mode_kept(self, tmp_path):
+        p = an.write_annotations(_table(2), tmp_path / "a.csv")
+        assert os.stat(p).st_mode & 0o777 == 0o644  # not mkstemp's 0600
+        os.chmod(p, 0o640)
+        an.write_annotations(_table(3), p)
+        assert os.stat(p).st_mode & 0o777 == 0o640

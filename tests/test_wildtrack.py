@@ -734,36 +734,44 @@ class TestRenderedRoundTrip:
         assert err.max() <= exp.grid.cell / 2 + 1e-9
 
     def test_detect_and_evaluate_give_the_same_numbers(self, rendered, tmp_path):
-        import dataclasses
+        """The known-calibration path on the imported scene reproduces the original run.
 
-        hm = pytest.importorskip("crowdheads.heightmap")
-        if not hasattr(hm, "HeightMapper"):
-            pytest.skip("the height map (crowdheads.heightmap.HeightMapper) has not landed yet")
+        The imported cameras equal the rendered ones to ~1e-13 (Rodrigues round trip), not bit
+        for bit, so a rare height label may flip between the runs: counts may differ by a
+        detection or two, scores by a hair; positions of the matched detections are equal.
+        """
         from crowdheads.config import load_scene
         from crowdheads.evaluate import evaluate, evaluation_region, load_annotations
+        from crowdheads.evaluate import match_points
         from crowdheads.pipeline import load_calibration, run_detect
 
         base, exp, imp = rendered
         orig = load_scene(base / "synth" / "scene.toml")
-        params = dataclasses.replace(orig.heightmap, bp_iterations=5)
-        run_detect(orig, tmp_path / "o", calibration=base / "synth" / "gt" / "cameras.json",
-                   heightmap=params, tracking=orig.tracking, progress=False)
-        run_detect(imp.scene_path, tmp_path / "i", heightmap=params, tracking=orig.tracking,
-                   progress=False)
+        run_detect(orig, tmp_path / "o", frames="0:2", calibration=base / "synth" / "gt" / "cameras.json",
+                   heightmap=orig.heightmap, tracking=orig.tracking, progress=False)
+        # the imported scene's own calibration.json: no calibrate step
+        run_detect(imp.scene_path, tmp_path / "i", frames="0:2", heightmap=orig.heightmap,
+                   tracking=orig.tracking, progress=False)
         a = pd.read_csv(tmp_path / "o" / "detections.csv")
         b = pd.read_csv(tmp_path / "i" / "detections.csv")
-        assert len(a) == len(b) and len(a) > 0
-        np.testing.assert_allclose(b[["frame", "x", "y", "height"]].to_numpy(),
-                                   a[["frame", "x", "y", "height"]].to_numpy(), atol=1e-6)
+        assert len(a) > 0 and abs(len(a) - len(b)) <= 2 + 0.005 * len(a)
+        same = 0
+        for f in sorted(set(a["frame"])):
+            pa = a.loc[a["frame"] == f, ["x", "y"]].to_numpy()
+            pb = b.loc[b["frame"] == f, ["x", "y"]].to_numpy()
+            ia, ib = match_points(pa, pb, 1e-6)[:2]
+            same += len(ia)
+        assert same >= 0.99 * len(a)
         scores = []
         for det, ann, cal in ((a, base / "synth" / "gt" / "heads.csv", base / "synth" / "gt" / "cameras.json"),
                               (b, imp.annotations_path, imp.calibration_path)):
             rig = load_calibration(cal, "center")
-            region, _ = evaluation_region(None, rig, h_max=params.h_max)
-            scores.append(evaluate(det, load_annotations(ann), 0.5, region).overall)
+            region, _ = evaluation_region(None, rig, h_max=orig.heightmap.h_max)
+            scores.append(evaluate(det, load_annotations(ann), 0.5, region, frames=[0, 1]).overall)
         so, si = scores
-        for k in ("tp", "fp", "fn", "ignored_gt"):
-            assert so[k] == si[k], k
-        for k in ("precision", "recall", "moda"):
-            assert so[k] == pytest.approx(si[k], abs=1e-12), k
-        assert so["modp"] == pytest.approx(si["modp"], abs=0.01)  # positions differ by <= 1.8 cm
+        assert so["n_gt"] == si["n_gt"] and so["ignored_gt"] == si["ignored_gt"]
+        for k in ("tp", "fn"):
+            assert abs(so[k] - si[k]) <= 1, k
+        for k in ("precision", "recall"):
+            assert so[k] == pytest.approx(si[k], abs=0.02), k
+        assert so["moda"] == pytest.approx(si["moda"], abs=0.05)

@@ -20,13 +20,14 @@ Output folder ``OUT`` (a user-facing contract)
 Resuming
     A frame whose ``frames/NNNNNN.csv`` exists (and its height map, when asked for) is not
     computed again, provided ``frames/key.json`` matches the current per-frame parameters
-    (height-map and detector parameters, the calibration, the frame sources, the crowdheads
-    version); otherwise the run stops with an error unless ``overwrite`` is set.  The
-    tracking parameters and the frame range are not part of the key: tracklets are always
-    relinked from the per-frame files, so changing ``theta_l`` or extending the range reuses
-    every finished frame.  The final tables are built from the per-frame files in every run,
-    so a run killed at any point and started again ends with the same files as an
-    uninterrupted one (``run.json`` differs only in its timings).
+    (height-map and detector parameters, the calibration, the frame sources and their lens
+    distortion, the crowdheads version; not the contents of the frame files); otherwise the
+    run stops with an error unless ``overwrite`` is set.  The tracking parameters and the
+    frame range are not part of the key: tracklets are always relinked from the per-frame
+    files, so changing ``theta_l`` or extending the range reuses every finished frame.  The
+    final tables are built from the per-frame files in every run, so a run killed at any
+    point and started again ends with the same files as an uninterrupted one (``run.json``
+    differs only in its timings).
 
 Parallel runs (``dask.distributed``, the optional extra ``crowdheads[dask]``)
     ``workers=N`` starts a ``LocalCluster`` of N single-threaded workers (worker processes by
@@ -307,6 +308,8 @@ def _frame_key(scene, rig, spec: FrameSpec) -> dict:
             "detect": _params_dict(spec.detect),
             "calibration_sha256": _sha256_json(rig.to_dict()),
             "frames": {c.id: str(c.frames) for c in scene.cameras},
+            "distortion": {c.id: None if c.distortion is None else [float(x) for x in c.distortion]
+                           for c in scene.cameras},
             "reference": scene.reference,
             "estimator": None if spec.estimator is None else repr(spec.estimator)}
 
@@ -386,7 +389,7 @@ def _progress(total, initial, enabled, desc="detect"):
 def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect=None, tracking=None,
                save_heightmaps: bool = False, workers: int | None = None, scheduler: str | None = None,
                processes: bool = True, exports=(), overwrite: bool = False, progress: bool = True,
-               command: list | None = None, estimator=None, client=None) -> RunSummary:
+               command=None, estimator=None, client=None) -> RunSummary:
     """Detect heads on a range of frames, link tracklets and write ``out`` (module docstring).
 
     Parameters

@@ -315,7 +315,7 @@ class DetectionWidget(ViewerRef, Container):
                      features=feats, face_color=status_colors(["detection"] * len(data)),
                      ndim=3, scale=lay.time_scale(lay.reference),
                      translate=lay.time_translate(lay.reference), size=max(4.0, 0.015 * lay.ref.size[0]),
-                     border_color="black", border_width=0.1, out_of_slice_display=False)
+                     border_color="black", border_width=0.1)
 
     def _show_tracks(self):
         s = self.session
