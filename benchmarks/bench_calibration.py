@@ -51,6 +51,7 @@ def main(argv=None) -> int:
     p.add_argument("--size", default="960x540")
     p.add_argument("--work", default="/tmp/crowdheads-bench-calibration")
     p.add_argument("--max-frames", type=int, default=None, help="frames matched (default: the calibration's)")
+    p.add_argument("--ground-view-size", type=int, default=None, help="bird's-eye view size (default: the calibration's)")
     p.add_argument("--json", help="also write all numbers to this JSON file")
     args = p.parse_args(argv)
     if not args.scenes and not args.render:
@@ -64,7 +65,9 @@ def main(argv=None) -> int:
     report = {}
     for d in _scene_dir(args):
         scene = load_scene(d / "scene.toml")
-        opt = CalibrationOptions() if args.max_frames is None else CalibrationOptions(max_frames=args.max_frames)
+        kw = {k: v for k, v in (("max_frames", args.max_frames), ("ground_view_size", args.ground_view_size))
+              if v is not None}
+        opt = CalibrationOptions(**kw)
         t0 = time.perf_counter()
         rig = calibrate_from_video(scene, options=opt)
         wall = time.perf_counter() - t0
@@ -85,7 +88,9 @@ def main(argv=None) -> int:
         b = dg["bundle"]
         print(f"  triple matches {dg['triple_matches']}; BA rms {b['rms_before_px']:.3f} -> {b['rms_after_px']:.3f} px "
               f"({b['points']} points, {b['observations']} observations)")
-        for c, v in dg["vanishing"].items():
+        print(f"  vertical fused over views: {dg['vanishing'].get('fused')}")
+        for c in rig.cameras:
+            v = dg["vanishing"][c]
             seg = v.get("segments", {})
             res = v.get("residual_px", {})
             print(f"  {c}: segments {seg}, residual px "

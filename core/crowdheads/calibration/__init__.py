@@ -65,6 +65,8 @@ class CalibrationOptions:
         SIFT features per image and frame.
     ground_view_features : int
         SIFT features of each bird's-eye view of the static ground (0: no such matching).
+    ground_view_size : int
+        Longer side of the bird's-eye views, pixels.
     ratio : float
         Lowe's ratio test.
     f_threshold : float
@@ -99,6 +101,7 @@ class CalibrationOptions:
     max_frames: int = 30
     max_features: int = 2000
     ground_view_features: int = 8000
+    ground_view_size: int = 1600
     ratio: float = 0.8
     f_threshold: float = 1.0
     ba_loss: str = "soft_l1"
@@ -253,7 +256,7 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
     t0 = time.perf_counter()
     if opt.ground_view_features > 0:
         gt = match_ground_views(backgrounds, K, {c: vg[c].up for c in ids}, reference,
-                                opt.ground_view_features, opt.ratio)
+                                opt.ground_view_features, opt.ratio, max_side=opt.ground_view_size)
         diag["ground_view_matches"] = {j: gt.n_pair(j) for j in nbs}
         tracks = concat_tracks(tracks, gt)
     T["ground_views"] = time.perf_counter() - t0
