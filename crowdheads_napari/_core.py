@@ -15,7 +15,7 @@ import numpy as np
 __all__ = ["load_scene", "open_frames", "frame_indices", "load_rig", "save_rig", "rig_for_scene",
            "read_annotations", "write_annotations", "autosave_annotations", "autosave_path",
            "fill_positions", "write_table", "render_sample", "make_mapper", "solve_heightmap",
-           "label_costs", "detect", "track", "evaluate", "evaluation_region", "calibrate",
+           "cost_volume", "label_costs", "detect", "track", "evaluate", "evaluation_region", "calibrate",
            "with_params",
            "UserError"]
 
@@ -171,22 +171,29 @@ def solve_heightmap(mapper, frame: int, images, params, callback=None) -> np.nda
     return np.asarray(res.heights, dtype=np.float32)
 
 
-def label_costs(mapper, frame: int, u: int, v: int):
-    """Data cost ``D_p(l)`` of Eq. (3) at reference pixel ``(u, v)`` of a cached frame.
+def cost_volume(mapper, frame: int):
+    """The cached data cost of Eq. (3) of a frame, (H, W, L + 1) float32 (column L = K_du).
+
+    None when the mapper has no cost volume of this frame.
+    """
+    if int(frame) not in mapper.cached_frames():
+        return None
+    return mapper.cost_volume(int(frame))
+
+
+def label_costs(costs, u: int, v: int):
+    """``D_p(l)`` at reference pixel ``(u, v)`` of a cost volume (from :func:`cost_volume`).
 
     Returns
     -------
     (costs, per_neighbour) or None
         ``costs`` (L + 1,) float32: the mean DAISY dissimilarity over the neighbours for each
         height label, then ``K_du`` (unknown); ``per_neighbour`` is empty (the core keeps only
-        the mean).  None when the frame's cost volume is not cached.
+        the mean).  None outside the image.
     """
-    if int(frame) not in mapper.cached_frames():
+    if costs is None or not (0 <= int(v) < costs.shape[0] and 0 <= int(u) < costs.shape[1]):
         return None
-    D = mapper.cost_volume(int(frame))
-    if not (0 <= int(v) < D.shape[0] and 0 <= int(u) < D.shape[1]):
-        return None
-    return np.array(D[int(v), int(u)], dtype=np.float32), {}
+    return np.array(costs[int(v), int(u)], dtype=np.float32), {}
 
 
 # ------------------------------------------------------------------ detection / evaluation

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import threading
 import weakref
+from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
@@ -81,6 +82,8 @@ class Session:
         self.detections: dict[int, pd.DataFrame] = {}
         self.tracked: pd.DataFrame | None = None
         self.tracklets: pd.DataFrame | None = None
+        # cost volumes (H, W, L+1) of the last frames run (the mapper's cached arrays, no copy)
+        self.costs: "OrderedDict[int, np.ndarray]" = OrderedDict()
 
     # ---------------------------------------------------------------- scene
     @property
@@ -128,7 +131,10 @@ class Session:
             self._sources = None
             self.clear_results()
 
+    COSTS_KEPT = 4
+
     def clear_results(self):
+        self.costs.clear()
         self.heightmaps.clear()
         self.detections.clear()
         self.tracked = None
@@ -204,6 +210,19 @@ class Session:
         if not frames:
             return pd.DataFrame(columns=["frame", "x", "y", "height", "support", "score", "u", "v"])
         return pd.concat([self.detections[f] for f in frames], ignore_index=True)
+
+    def keep_costs(self, frame: int, costs) -> None:
+        """Remember a frame's cost volume (the last :attr:`COSTS_KEPT` frames)."""
+        if costs is None:
+            return
+        self.costs[int(frame)] = costs
+        self.costs.move_to_end(int(frame))
+        while len(self.costs) > self.COSTS_KEPT:
+            self.costs.popitem(last=False)
+
+    def costs_of(self, frame: int):
+        """The cost volume of ``frame`` if it is one of the last frames computed, else None."""
+        return self.costs.get(int(frame))
 
     def shown_detections(self) -> pd.DataFrame:
         """The tracklet-filtered detections after a multi-frame run, else all detections."""

@@ -67,7 +67,7 @@ def main(argv=None) -> int:
 
     viewer, docks = open_viewer(scene_file, widgets=True, show=True)
     app = QApplication.instance()
-    viewer.window._qt_window.resize(2200, 1000)
+    viewer.window._qt_window.resize(2200, 900)
     viewer.window._qt_viewer.dockLayerControls.setVisible(False)
     det, insp, ann = docks["DetectionWidget"], docks["EpipolarWidget"], docks["AnnotationWidget"]
     ann.load(scene_file.parent / "gt" / "heads.csv")
@@ -104,7 +104,10 @@ def main(argv=None) -> int:
 
     import cv2
 
-    def save_png(path, rgba):
+    def save_png(path, rgba, max_width=None):
+        if max_width and rgba.shape[1] > max_width:
+            f = max_width / rgba.shape[1]
+            rgba = cv2.resize(rgba, (max_width, round(rgba.shape[0] * f)), interpolation=cv2.INTER_AREA)
         ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(rgba), cv2.COLOR_RGBA2BGRA))
         if not ok:
             raise RuntimeError(f"cannot encode {path}")
@@ -115,7 +118,7 @@ def main(argv=None) -> int:
     viewer.layers["detections"].visible = False
     if "tracklets" in viewer.layers:
         viewer.layers["tracklets"].visible = False
-    save_png(out / "napari_epipolar.png", viewer.export_figure(flash=False))
+    save_png(out / "napari_epipolar.png", viewer.export_figure(flash=False), max_width=1600)
     insp.figure.savefig(out / "napari_epipolar_cost.png", dpi=150)
     print(f"wrote {out / 'napari_epipolar_cost.png'}")
     print(f"scores: {det.scores.value}")

@@ -107,3 +107,28 @@ class TestImages:
         assert np.all(L >= 50)
         vert = segs[np.abs(segs[:, 2] - segs[:, 0]) < 2]
         assert np.any(np.abs(vert[:, 0] - 49.5) < 1.5) and np.any(np.abs(vert[:, 0] - 250.5) < 1.5)
+
+
+class TestFuseVertical:
+    def test_fused_frame_is_common_and_accurate(self, rig):
+        from crowdheads.calibration.vanishing import from_up, fuse_vertical
+
+        cams, ref = rig
+        views, single = [], {}
+        for k, c in enumerate(["center", "left", "right"]):
+            cam = cams[c]
+            segs = synthetic_segments(cam, n_per_direction=30, noise_px=0.4, n_outliers=60, seed=10 + k)
+            single[c] = vanishing_geometry(segs, cam.K)
+            Rc = cam.R @ cams[ref].R.T                        # reference frame -> camera c
+            views.append((segs, cam.K, Rc))
+        D, info = fuse_vertical(views, single[ref].directions)
+        assert D.shape == (3, 3) and np.allclose(D @ D.T, np.eye(3), atol=1e-9)
+        up_ref_true = cams[ref].R @ np.array([0.0, 0.0, 1.0])
+        err = _angle(D[0], up_ref_true)
+        assert err < 0.1
+        assert D[0] @ up_ref_true > 0
+        assert err <= max(_angle(single[c].up, cams[c].R[:, 2]) for c in single) + 1e-9
+        assert all(info[k]["n_segments"][0] >= 20 for k in info)
+        g = from_up(cams["left"].K, views[1][2] @ D[0])
+        np.testing.assert_allclose(g.v, cm.vertical_vanishing_point(cams["left"]), atol=1e-3)
+        assert g.l @ cm.vanishing_line(cams["left"]) > 0.9999

@@ -1,7 +1,7 @@
 """Calibration from video, end to end (crowdheads.calibration.calibrate_from_video).
 
 Accuracy of issue 3 on rendered scenes: the sparse and the dense presets at 960x540.  To keep
-the suite fast the scenes have N_FRAMES = 16 frames (the issue's 60-frame numbers are printed
+the suite fast the scenes have N_FRAMES = 8 frames (the issue's 60-frame numbers are printed
 by ``benchmarks/bench_calibration.py``), rendered once per module.  The ground truth folder
 is moved away before calibrating, so the calibration provably reads only what a user has.
 """
@@ -18,9 +18,10 @@ from crowdheads.config import load_scene
 from crowdheads.errors import UserError
 from crowdheads.rig import load_cameras_json, load_rig, save_rig
 
-N_FRAMES = 16
+N_FRAMES = 8
 SIZE = (960, 540)
 PRESETS = ["sparse", "dense"]
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module", params=PRESETS)

@@ -42,6 +42,25 @@ class TestEvaluateCommand:
         assert (allrow.tp, allrow.fp, allrow.fn) == (3, 1, 2)
         assert allrow.precision == pytest.approx(0.75)
 
+    def test_only_frames_processed_by_the_run_count(self, main, files, capsys):
+        det, ann, d = files
+        (d / "run.json").write_text(json.dumps({"format": "crowdheads-run", "scene": None,
+                                                "frames": {"first": 0, "last": 0, "step": 1, "count": 1}}))
+        assert main(["evaluate", det, ann, "--no-region", "-o", str(d / "r.csv")]) == 0
+        assert "1 annotated frames were not processed" in capsys.readouterr().out
+        rep = pd.read_csv(d / "r.csv")
+        assert rep["frame"].astype(str).tolist() == ["0", "all"]
+
+    def test_image_space_with_pixel_annotations(self, main, tmp_path, capsys):
+        det = _write(tmp_path / "d.csv", pd.DataFrame({"frame": [0, 0], "x": 0.0, "y": 0.0,
+                                                       "u": [10.0, 50.0], "v": [10.0, 10.0]}))
+        ann = _write(tmp_path / "a.csv", pd.DataFrame({"frame": [0, 0], "u": [12.0, 90.0], "v": [10.0, 10.0]}))
+        assert main(["evaluate", det, ann, "--space", "image", "--radius", "5", "--no-region",
+                     "-o", str(tmp_path / "r.csv")]) == 0
+        assert "within 5 px" in capsys.readouterr().out
+        allrow = pd.read_csv(tmp_path / "r.csv").iloc[-1]
+        assert (allrow.tp, allrow.fp, allrow.fn) == (1, 1, 1)
+
     def test_default_radius_and_output(self, main, files, capsys):
         det, ann, d = files
         assert main(["evaluate", det, ann, "--no-region"]) == 0

@@ -97,3 +97,16 @@ def test_cancel(setup, qtbot, monkeypatch):
     qtbot.waitUntil(lambda: not w.busy, timeout=10000)
     assert w.session.rig is None
     assert "cancel" in w.status.value
+
+
+def test_broken_calibration_file_is_reported(tmp_path, make_napari_viewer):
+    scene = make_tiny_scene(tmp_path, n_frames=1)
+    (tmp_path / "calibration.json").write_text("{not json")
+    viewer = make_napari_viewer()
+    viewer.open(str(scene), plugin="crowdheads")  # the views open anyway
+    w = CalibrationWidget(viewer)
+    viewer.window.add_dock_widget(w)
+    assert w.session.rig is None
+    assert "calibration.json" in w.status.value and "JSON" in w.status.value
+    with pytest.raises(_core.UserError, match="cannot be used"):
+        w.session.require_rig()

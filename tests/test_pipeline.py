@@ -146,7 +146,13 @@ class TestRunDetect:
         assert r["parameters"]["tracking"] == {"theta_d": 0.2, "theta_h": 0.15, "theta_l": 1}
         assert r["parameters"]["detect"]["radius"] == 0.25
         assert {"crowdheads", "numpy", "python"} <= set(r["versions"])
-        assert r["frames"]["count"] == N_FRAMES and r["frames_computed"] == N_FRAMES
+        assert r["frames"] == {"first": 0, "last": N_FRAMES - 1, "step": 1, "count": N_FRAMES}
+        assert r["frames_computed"] == N_FRAMES
+        from crowdheads.pipeline import processed_frames
+
+        assert processed_frames(r) == list(range(N_FRAMES))
+        assert processed_frames({"frames": {"first": 2, "last": 9, "step": 3}}) == [2, 5, 8]
+        assert processed_frames({"frames": {"indices": [1, 4, 5]}}) == [1, 4, 5]
         assert Path(r["scene"]) == (tiny_scene / "scene.toml").resolve()
         assert "detections.csv" in r["outputs"]
 

@@ -67,7 +67,7 @@ from .io import atomic_save_npy, atomic_write_csv, atomic_write_json
 __all__ = ["RUN_FORMAT", "FrameSpec", "FrameResult", "FrameProcessor", "HeightmapEstimator",
            "load_calibration", "resolve_rig", "frame_indices", "process_frame", "run_detect",
            "RunSummary", "read_frame_table", "versions", "dask_client", "run_sweep", "SweepResult",
-           "prepare_annotations", "plot_sweep", "sweep_markdown"]
+           "prepare_annotations", "plot_sweep", "sweep_markdown", "processed_frames"]
 
 RUN_FORMAT = "crowdheads-run"
 OUTPUT_COLUMNS = DETECTION_COLUMNS + ["track_id"]
@@ -448,9 +448,7 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
     run = {"format": RUN_FORMAT, "version": 1, "status": "running",
            "command": command,
            "scene": str(scene.path), "calibration": str(cal_path),
-           "frames": {"first": idx[0], "last": idx[-1], "count": len(idx),
-                      "indices": idx if len(idx) <= 20 else None,
-                      "range": str(frames) if isinstance(frames, str) else None},
+           "frames": _frames_record(idx),
            "parameters": {"heightmap": _params_dict(hm_params), "detect": _params_dict(det_params),
                           "tracking": _params_dict(trk_params)},
            "save_heightmaps": bool(save_heightmaps), "exports": list(exports),
@@ -526,6 +524,29 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
     return summary
 
 
+def _frames_record(idx: list) -> dict:
+    """``first, last, step, count`` of a regular range of frames, else also ``indices``."""
+    step = idx[1] - idx[0] if len(idx) > 1 else 1
+    regular = step > 0 and idx == list(range(idx[0], idx[-1] + 1, step))
+    rec = {"first": idx[0], "last": idx[-1], "step": step if regular else None, "count": len(idx)}
+    if not regular:
+        rec["indices"] = list(idx)
+    return rec
+
+
+def processed_frames(run: dict) -> list | None:
+    """The frame indices a ``run.json`` (as a dict) says were processed, or None."""
+    f = run.get("frames") if isinstance(run, dict) else None
+    if not isinstance(f, dict):
+        return None
+    if f.get("indices") is not None:
+        return [int(i) for i in f["indices"]]
+    try:
+        return list(range(int(f["first"]), int(f["last"]) + 1, int(f.get("step") or 1)))
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
 def key_token(key: dict) -> str:
     """Short hash of a frame key (Dask task names)."""
     return _sha256_json(key)[:12]
@@ -546,15 +567,24 @@ SWEEP_COLUMNS = ["lam", "theta_l", "precision", "recall", "f1", "moda", "modp", 
                  "n_gt", "n_det", "ignored_gt"]
 
 
-def prepare_annotations(annotations: pd.DataFrame, rig, h_default: float) -> pd.DataFrame:
-    """Annotations with ground ``x, y`` (from ``u, v`` at ``z`` or ``h_default`` where missing)."""
+def prepare_annotations(annotations: pd.DataFrame, rig, h_default: float, space: str = "ground",
+                        need_ground: bool = True) -> pd.DataFrame:
+    """Annotations with the positions ``space`` needs, filled from the other pair if missing.
+
+    Ground ``x, y`` come from ``u, v`` (the ground point below the head at ``z``, or
+    ``h_default`` where ``z`` is missing) and ``u, v`` from ``x, y`` with the reference camera
+    of ``rig`` (:func:`crowdheads.annotations.fill_positions`).  ``need_ground``: ``x, y``
+    are needed even in image space (an evaluation region is a ground polygon).
+    """
     from .annotations import fill_positions
 
-    if {"x", "y"} <= set(annotations.columns) and annotations[["x", "y"]].notna().all().all():
+    need = (["x", "y"] if need_ground or space == "ground" else []) + (["u", "v"] if space == "image" else [])
+    if set(need) <= set(annotations.columns) and annotations[need].notna().all().all():
         return annotations
     if rig is None:
-        raise UserError("the annotations give only image positions u, v: a calibration is needed "
-                        "to put them on the ground (give --scene or --calibration, or use --space image)")
+        have = "u, v" if "u" in annotations.columns else "x, y"
+        raise UserError(f"the annotations give only {have} positions: a calibration is needed to "
+                        "convert them (give --scene or --calibration)")
     return fill_positions(annotations, rig.ref.camera, h_default)
 
 

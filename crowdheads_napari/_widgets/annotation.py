@@ -21,7 +21,7 @@ from magicgui.widgets import CheckBox, ComboBox, Container, FileEdit, FloatSpinB
 from .. import _core
 from .._layers import status_colors
 from .._reader import ANNOTATIONS, annotation_layer_data
-from .._session import find_layer, session_for
+from .._session import session_for
 from .._writer import annotations_table
 from ._common import ViewerRef, notify_error
 

@@ -151,6 +151,8 @@ class CalibrationWidget(ViewerRef, Container):
             rig = None
         if rig is not None:
             self._on_rig(rig)
+        elif self.session.rig_error is not None:
+            notify_error(self.session.rig_error, self.status)
         else:
             self.status.value = "no calibration yet: load one or calibrate from the videos"
 

@@ -60,7 +60,8 @@ def _work(session, frames, params, runner):
         except Cancelled:
             return None
         det = _core.detect(hm, rig, f)
-        yield (k + 1, n, f"frame {f}: {len(det)} heads ({k + 1}/{n})", (f, hm, det))
+        costs = _core.cost_volume(mapper, f)  # for the epipolar inspector's plot
+        yield (k + 1, n, f"frame {f}: {len(det)} heads ({k + 1}/{n})", (f, hm, det, costs))
     return list(frames)
 
 
@@ -215,6 +216,7 @@ class DetectionWidget(ViewerRef, Container):
         self._start([self.session.frame()])
 
     def _on_rig(self, rig):
+        self.runner.cancel()  # results of the old rig must not arrive after the change
         self._ran_with = None
         self._drop_results(keep=())
 
@@ -231,9 +233,10 @@ class DetectionWidget(ViewerRef, Container):
 
     # ------------------------------------------------------------------ results -> layers
     def _on_result(self, payload):
-        f, hm, det = payload
+        f, hm, det, costs = payload
         s = self.session
         s.heightmaps[f] = hm
+        s.keep_costs(f, costs)
         s.detections[f] = det
         if len(s.detections) < 2:
             s.tracked, s.tracklets = None, None

@@ -43,6 +43,7 @@ class EpipolarWidget(ViewerRef, Container):
         self._make_plot()
         self.viewer.mouse_drag_callbacks.append(self._on_mouse)
         self.session.results_changed.connect(self._on_results)
+        self.viewer.dims.events.current_step.connect(lambda e: self._on_results(-1))
 
     # ------------------------------------------------------------------ plot
     def _make_plot(self):
@@ -62,7 +63,7 @@ class EpipolarWidget(ViewerRef, Container):
         ax.set_xlabel("height (m)")
         ax.set_ylabel("DAISY dissimilarity")
         if costs is None:
-            ax.text(0.5, 0.5, "run detection on this frame\nto see the data cost",
+            ax.text(0.5, 0.5, "run detection on this frame\n(Detection widget) to see\nthe data cost",
                     ha="center", va="center", transform=ax.transAxes, fontsize=8)
         else:
             total, per = costs
@@ -173,13 +174,9 @@ class EpipolarWidget(ViewerRef, Container):
         scene = self.session.scene
         costs = None
         chosen = None
-        if scene is not None and self.session.has_mapper:
+        if scene is not None:
             frame = self.session.frame()
-            try:
-                costs = _core.label_costs(self.session.mapper(scene.heightmap), frame,
-                                          int(round(u)), int(round(v)))
-            except (_core.UserError, IndexError, KeyError, ValueError):
-                costs = None
+            costs = _core.label_costs(self.session.costs_of(frame), int(round(u)), int(round(v)))
             hm = self.session.heightmaps.get(frame)
             if hm is not None and 0 <= int(round(v)) < hm.shape[0] and 0 <= int(round(u)) < hm.shape[1]:
                 chosen = float(hm[int(round(v)), int(round(u))])

@@ -101,7 +101,7 @@ class CalibrationOptions:
     max_frames: int = 30
     max_features: int = 2000
     ground_view_features: int = 8000
-    ground_view_size: int = 1600
+    ground_view_size: int = 1200
     ratio: float = 0.8
     f_threshold: float = 1.0
     ba_loss: str = "soft_l1"

@@ -14,7 +14,8 @@ above the camera away from the ground cluster.
 Clustering (:func:`robust_em`): a 1-D Gaussian mixture plus a uniform outlier component over
 the data range, fitted by EM (in the spirit of Gebru et al. 2016, robust EM with an outlier
 class), numpy only.  The ground cluster is the Gaussian component of highest peak density
-``pi_k / sigma_k``: all ground points share one label, bodies and facades spread theirs.
+``pi_k / sigma_k``: all ground points share one label, bodies and facades spread theirs;
+components centred on it (heavy tails of the same cluster) are merged with it.
 
 ``H_ij^0`` (:func:`fit_ground_homography`) is fitted on the ground cluster with
 ``cv2.findHomography`` (RANSAC, then least squares on its inliers).
@@ -190,13 +191,14 @@ class GroundCluster:
     Attributes
     ----------
     mask : (N,) bool
-        Matches of the ground cluster (posterior > 0.5, within 3 sigma).
+        Matches of the ground cluster: posterior of the ground component (merged with the
+        components centred on it) above 0.5, and within 5 robust sigmas of its median.
     labels : (N,) float
         ``h~`` of each match (NaN above a horizon).
     camera_height : float
-        Mean label of the cluster: the reference camera's height, metres.
+        Median label of the cluster: the reference camera's height, metres.
     sigma : float
-        Its standard deviation, metres.
+        Its robust standard deviation (1.4826 MAD), metres.
     em : EMResult or None
     """
 
@@ -229,13 +231,24 @@ def identify_ground(labels: np.ndarray, n_components: int = 3, min_points: int =
                         f"to identify the ground plane; {tip}")
     em = robust_em(labels[ok], n_components)
     k = em.ground
-    r = em.resp[:, k]
+    # the ground labels are heavy-tailed: other components centred on the ground's (within
+    # two of their own sigmas) model the same cluster and are merged with it
+    merged = [j for j in range(len(em.means)) if j == k or abs(em.means[j] - em.means[k]) <= 2 * em.sigmas[j]]
+    r = em.resp[:, merged].sum(axis=1)
+    y = labels[ok]
+    sel = r > 0.5
+    if sel.sum() >= 3:
+        mu = float(np.median(y[sel]))
+        sg = float(max(1.4826 * np.median(np.abs(y[sel] - mu)), 1e-4))
+        sel &= np.abs(y - mu) < 5.0 * sg
+    else:
+        mu, sg = float(em.means[k]), float(em.sigmas[k])
     m = np.zeros(labels.size, bool)
-    m[np.flatnonzero(ok)] = (r > 0.5) & (np.abs(labels[ok] - em.means[k]) < 3 * em.sigmas[k])
+    m[np.flatnonzero(ok)] = sel
     if m.sum() < min_points:
         raise UserError(f"calibration: cameras {pair}: only {int(m.sum())} matches on the ground "
                         f"plane (need {min_points}); {tip}")
-    return GroundCluster(m, labels, float(em.means[k]), float(em.sigmas[k]), em)
+    return GroundCluster(m, labels, mu, sg, em)
 
 
 def fit_ground_homography(xi: np.ndarray, xj: np.ndarray, threshold: float = 1.0,

@@ -12,14 +12,16 @@ Method (documented substitute for Lezama et al. 2014, which the paper uses):
    second, orthogonal one, the cross product the third.  The consistency of a segment with
    a direction is the distance (pixels) of its end points to the line joining its midpoint
    to the vanishing point ``K d`` (works for finite and infinite vanishing points).
-   Hypotheses are scored by the total length of the consistent segments.
-3. Least-squares refinement of the rotation (3 parameters) on the consistent segments,
-   robust loss ``soft_l1`` with a 1 px scale, re-assigning segments between rounds.
+   Hypotheses are scored MSAC-style: the sum over segments of length times
+   ``max(0, 1 - (r / threshold)^2)`` with ``r`` the residual to the closest direction.
+3. The best few hypotheses are refined by least squares on the rotation (3 parameters): each
+   segment assigned to its closest direction, a redescending (Cauchy) loss with half the
+   threshold as scale, a direction with too little support left out, 4 rounds of
+   re-assignment; the refined frame of highest score is kept.
 4. The vertical is the frame direction closest to the image "up" (``up_hint``, default the
    camera's ``-y`` axis: cameras with a pitch below 45 degrees and small roll), with the sign
    of up: ``v ~ K d_up``.  The horizon is the line through the two horizontal vanishing points
    ``K d_2 x K d_3``; with a known ``K`` it equals the polar of ``v``, ``l ~ K^-T K^-1 v``.
-
 5. Once the relative rotations are known (bundle adjustment), :func:`fuse_vertical` refines
    one Manhattan frame on the segments of all views together: the vertical of each view is
    then the common one rotated into it, its error averaged over the views.

@@ -56,7 +56,7 @@ def run(args) -> int:
 
     from ..evaluate import evaluate, evaluation_region, format_report, load_annotations, load_detections
     from ..io import atomic_write_csv
-    from ..pipeline import load_calibration, prepare_annotations
+    from ..pipeline import load_calibration, prepare_annotations, processed_frames
 
     det_path = Path(args.detections)
     det = load_detections(det_path)
@@ -93,8 +93,7 @@ def run(args) -> int:
         if args.space == "image":
             raise UserError("--space image needs --radius in pixels")
         radius = 0.5
-    if args.space == "ground" or region is not None:
-        ann = prepare_annotations(ann, rig, h_mid)
+    ann = prepare_annotations(ann, rig, h_mid, args.space, need_ground=region is not None)
 
     frames, note = None, ""
     annotated = np.unique(ann["frame"].to_numpy())
@@ -104,12 +103,8 @@ def run(args) -> int:
         fr = FrameRange.parse(args.frames)
         stop = fr.stop if fr.stop is not None else int(max(annotated.max(initial=0), det["frame"].max() if len(det) else 0)) + 1
         frames = list(range(fr.start, stop, fr.step))
-    elif meta is not None and meta.get("frames"):
-        f = meta["frames"]
-        processed = set(f["indices"]) if f.get("indices") else None
-        if processed is None:
-            lo, hi = int(f["first"]), int(f["last"])
-            processed = set(int(a) for a in annotated if lo <= a <= hi)
+    elif meta is not None and processed_frames(meta) is not None:
+        processed = set(processed_frames(meta))
         frames = sorted(int(a) for a in annotated if int(a) in processed)
         skipped = len(annotated) - len(frames)
         if skipped:
