@@ -100,3 +100,55 @@ class TestAccumulateMatches:
     def test_missing_reference_raises(self):
         with pytest.raises(KeyError):
             accumulate_matches([(0, {"l": _texture()})], "c")
+
+
+class TestGroundViews:
+    @pytest.fixture(scope="class")
+    def ground_images(self):
+        from crowdheads import camera as cm
+        from crowdheads.calibration.synthetic import synthetic_rig
+
+        cams, ref = synthetic_rig(size=(480, 270), f=450.0)
+        tex = _texture(1000, 1000, seed=7)                       # 4 cm per texel
+        S = np.array([[0.04, 0, -20.0], [0, 0.04, -10.0], [0, 0, 1.0]])   # texel -> ground (X, Y)
+        imgs = {}
+        for c, cam in cams.items():
+            H = cm.plane_to_image(cam, 0.0) @ S
+            imgs[c] = cv2.warpPerspective(tex, H, (cam.width, cam.height), flags=cv2.INTER_LINEAR)
+        return cams, ref, imgs
+
+    def test_rectifier_maps_ground_by_a_similarity(self, ground_images):
+        from crowdheads import camera as cm
+        from crowdheads.calibration.matches import ground_rectifier
+
+        cams, ref, _ = ground_images
+        for c, cam in cams.items():
+            H, out = ground_rectifier(cam.K, cam.R[:, 2], (cam.width, cam.height), max_side=800)
+            assert 800 <= max(out) <= 802
+            # ground (X, Y) -> rectified pixels must be a similarity: compose with plane_to_image
+            A = H @ cm.plane_to_image(cam, 0.0)
+            A = A / A[2, 2]
+            np.testing.assert_allclose(A[2, :2], 0.0, atol=1e-9)
+            M = A[:2, :2]
+            np.testing.assert_allclose(M @ M.T, np.eye(2) * abs(np.linalg.det(M)), rtol=1e-6, atol=1e-9)
+
+    def test_ground_matches_follow_the_ground_homography(self, ground_images):
+        from crowdheads import camera as cm
+        from crowdheads.calibration.matches import match_ground_views
+
+        cams, ref, imgs = ground_images
+        tr = match_ground_views(imgs, {c: cam.K for c, cam in cams.items()},
+                                {c: cam.R[:, 2] for c, cam in cams.items()}, ref, max_features=3000,
+                                max_side=800)
+        assert tr.ids[0] == ref and np.all(tr.frame == -1)
+        for j in ("left", "right"):
+            xi, xj, _ = tr.pair(j)
+            e = np.linalg.norm(cm.apply_homography(cm.plane_homography(cams[ref], cams[j], 0.0), xi) - xj, axis=1)
+            assert len(xi) > 200
+            assert np.mean(e < 1.5) > 0.9
+        # plain SIFT on the oblique views finds far fewer correct ground matches
+        p0, d0 = detect_features(imgs[ref], 3000)
+        p1, d1 = detect_features(imgs["left"], 3000)
+        i0, i1 = match_descriptors(d0, d1)
+        e = np.linalg.norm(cm.apply_homography(cm.plane_homography(cams[ref], cams["left"], 0.0), p0[i0]) - p1[i1], axis=1)
+        assert np.sum(e < 1.5) < 0.7 * tr.n_pair("left")

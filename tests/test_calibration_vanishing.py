@@ -128,7 +128,9 @@ class TestFuseVertical:
         assert err < 0.1
         assert D[0] @ up_ref_true > 0
         assert err <= max(_angle(single[c].up, cams[c].R[:, 2]) for c in single) + 1e-9
-        assert all(info[k]["n_segments"][0] >= 20 for k in info)
+        assert all(info["views"][k]["n_segments"][0] >= 20 for k in range(3))
+        sd = np.degrees(np.sqrt(np.trace(info["up_cov"]) / 2))       # predicted error, degrees
+        assert 0.001 < sd < 0.2
         g = from_up(cams["left"].K, views[1][2] @ D[0])
         np.testing.assert_allclose(g.v, cm.vertical_vanishing_point(cams["left"]), atol=1e-3)
         assert g.l @ cm.vanishing_line(cams["left"]) > 0.9999

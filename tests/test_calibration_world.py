@@ -41,3 +41,15 @@ def test_world_cameras_reproduce_the_true_rig_up_to_the_rule():
     np.testing.assert_allclose(H / H[2, 2], Ht / Ht[2, 2], atol=1e-9)
     # and maps points to world coordinates consistently
     np.testing.assert_allclose(wf.to_world(np.zeros((1, 3))), [[0, 0, ci.center[2]]], atol=1e-9)
+
+
+def test_ground_normal_is_robust():
+    from crowdheads.calibration.world import ground_normal
+
+    rng = np.random.default_rng(0)
+    P = np.column_stack([rng.uniform(-10, 10, 500), rng.uniform(0, 20, 500), rng.normal(0, 0.01, 500)])
+    P[:50, 2] += rng.uniform(0.5, 2.0, 50)                  # people points above the ground
+    n, cov, s = ground_normal(P, np.array([0.0, 0.0, 1.0]))
+    assert n[2] > 0 and np.degrees(np.arccos(n[2])) < 0.1
+    assert s == pytest.approx(0.01, rel=0.2)
+    assert np.all(np.isfinite(cov)) and np.trace(cov) < 1e-5

@@ -452,7 +452,7 @@ class Scene:
 
 # --------------------------------------------------------------------------- parsing
 
-_TOP = ("scene", "frames", "camera", "heightmap", "tracking")
+_TOP = ("scene", "frames", "camera", "heightmap", "tracking", "evaluation")  # [evaluation] is checked by crowdheads.evaluate
 _SCENE_KEYS = ("version", "name", "reference", "calibration", "annotations")
 _CAMERA_KEYS = ("id", "frames", "fx", "fy", "cx", "cy", "distortion", "intrinsics", "baseline")
 _FRAMES_KEYS = tuple(f.name for f in dataclasses.fields(FrameRange))

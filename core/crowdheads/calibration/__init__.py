@@ -3,26 +3,39 @@
 One module per step, each a function from plain data to plain data:
 
 =====================  ==========================================================
-:mod:`.matches`        SIFT matches accumulated over synchronized frames, triples
+:mod:`.matches`        SIFT matches accumulated over synchronized frames, triples;
+                       the static ground matched in bird's-eye views
 :mod:`.fundamental`    ``F_ij`` by MAGSAC++ and its inlier set ``S_ij``
-:mod:`.pose`           ``E = K_j^T F K_i``, SVD, cheirality, laser scale
+:mod:`.pose`           ``E = K_j^T F K_i``, SVD, cheirality, refinement, laser scale
 :mod:`.bundle`         common scale from triple matches, bundle adjustment
-:mod:`.vanishing`      ``v`` and ``l`` per view from LSD segments (Manhattan)
+:mod:`.vanishing`      ``v`` and ``l`` per view from LSD segments (Manhattan),
+                       then one vertical fused over the views
 :mod:`.ground`         camera-height labels, robust EM, ``H_ij^0``
 :mod:`.alpha`          Eq. (1) votes and LMedS for ``alpha``
 :mod:`.world`          world frame (z up, ground z = 0) from poses and ground
+:mod:`.accuracy`       errors against known cameras (tests, benchmarks only)
 =====================  ==========================================================
 
 :func:`calibrate_from_video` runs them on a scene and returns a
 :class:`crowdheads.rig.Rig` (``source="video"``) with a diagnostics block;
 :func:`calibrate_from_images` is the same on frames already in memory.
 
+Order of the steps: (1) per-frame matches of the frames (a few frames are also kept for the
+static background); (5) vanishing points of each view's background; (1b) the ground of the
+backgrounds matched in bird's-eye views (which need each view's vertical); (2) ``F``;
+(3) pose; (4) scale and bundle adjustment; (5b) the vertical refined on the segments of all
+views with the adjusted rotations; (6) ground and ``H0``; (7) ``alpha``; world frame.
+
 The rig's ``v, l`` come from the vanishing points, ``H0`` from the ground cluster, ``alpha``
-from the votes (the paper's path, independent of ``K, R, t``); ``K, R, t`` are the bundle
-adjusted poses in the world frame of :mod:`.world`; ``F`` is computed from those poses
-(``F = K_j^-T [t]_x R K_i^-1``, the refined version of the MAGSAC estimate).  The
-diagnostics compare both paths (``alpha`` from the metric cameras, ``H0`` from the metric
-ground plane).
+from the votes (the paper's path; ``v`` of the neighbours uses the relative rotations only to
+average the vertical over the views); ``K, R, t`` are the bundle-adjusted poses in the world
+frame of :mod:`.world`; ``F`` is computed from those poses (``F = K_j^-T [t]_x R K_i^-1``,
+the refined version of the MAGSAC estimate).  The diagnostics compare both paths (``alpha``
+from the metric cameras, ``H0`` from the metric ground plane).
+
+Manual vanishing geometry: ``manual={camera_id: {"vertical_vp": [x, y], "horizon": [a, b,
+c]}}`` (or the scene's per-camera fields ``vertical_vp`` / ``horizon`` when the scene file
+has them) replaces the segment-based estimate of that camera.
 """
 
 from __future__ import annotations
@@ -331,14 +344,18 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
     vg_single = dict(vg)
     auto = [c for c in ids if c in segs]
     fused = None
+    up_cov = np.full((3, 3), np.nan)
+    Rrel = {c: (np.eye(3) if c == reference else ba.poses[c][0]) for c in ids}
     if opt.fuse_vertical and reference in segs and len(auto) >= 2:
-        Rrel = {c: (np.eye(3) if c == reference else ba.poses[c][0]) for c in auto}
         D0 = vg[reference].directions
         D, finfo = fuse_vertical([(segs[c], K[c], Rrel[c]) for c in auto], D0, opt.vp_threshold_px)
-        fused = {"views": auto, "change_deg": _angle(D[0], D0[0])}
+        up_cov = finfo["up_cov"]
+        fused = {"views": auto, "change_deg": _angle(D[0], D0[0]),
+                 "vertical_sigma_deg": (float(np.degrees(np.sqrt(max(np.trace(up_cov), 0.0) / 2)))
+                                        if np.all(np.isfinite(up_cov)) else None)}
         for k, c in enumerate(auto):
             vg[c] = from_up(K[c], Rrel[c] @ D[0], "segments, fused over views", D @ Rrel[c].T,
-                            finfo[k]["n_segments"], finfo[k]["residual_px"])
+                            finfo["views"][k]["n_segments"], finfo["views"][k]["residual_px"])
     T["vanishing"] += time.perf_counter() - t0
     up_ref = vg[reference].up
     diag["vanishing"] = {"fused": fused}

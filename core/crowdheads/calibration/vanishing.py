@@ -303,7 +303,9 @@ def fuse_vertical(views: list, D0: np.ndarray, threshold_px: float = 1.0, rounds
     D : (3, 3) array
         Refined rows (vertical first, sign of ``D0``).
     info : dict
-        ``n_segments`` and ``residual_px`` per view index.
+        ``"views"``: per view index ``n_segments`` and ``residual_px``; ``"up_cov"``: (3, 3) covariance of
+        the vertical (rank 2, from the Jacobian of the consistent segments' residuals and
+        their robust spread).
     """
     D = _orthonormal(np.asarray(D0, float))
     segs = [np.asarray(s, float).reshape(-1, 4) for s, _, _ in views]
@@ -329,13 +331,38 @@ def fuse_vertical(views: list, D0: np.ndarray, threshold_px: float = 1.0, rounds
         Dn = _orthonormal(D @ Rotation.from_rotvec(sol.x).as_matrix().T)
         Dn = Dn * np.sign(np.sum(Dn * D, axis=1))[:, None]
         D = Dn
-    info = {}
+    # covariance of the vertical from the Jacobian of the consistent segments' residuals
+    sel = []
+    for k, (s, K, Rc) in enumerate(views):
+        r = segment_residuals(segs[k], (D @ Rc.T) @ K.T)
+        a = np.argmin(r, axis=1)
+        ok = r[np.arange(len(a)), a] < threshold_px
+        sel.append((segs[k][ok], a[ok], K, Rc))
+
+    def res(w):
+        Dw = D @ Rotation.from_rotvec(w).as_matrix().T
+        out = [segment_residuals(sg, (Dw @ Rc.T) @ K.T)[np.arange(len(sg)), asg] for sg, asg, K, Rc in sel if len(sg)]
+        return np.concatenate(out) if out else np.zeros(0)
+
+    r0 = res(np.zeros(3))
+    cov_up = np.full((3, 3), np.nan)
+    if r0.size > 6:
+        h = 1e-6
+        J = np.column_stack([(res(h * e) - res(-h * e)) / (2 * h) for e in np.eye(3)])
+        s2 = (1.4826 * np.median(np.abs(r0))) ** 2
+        try:
+            cov_w = s2 * np.linalg.inv(J.T @ J)
+            dx = np.array([[0, -D[0, 2], D[0, 1]], [D[0, 2], 0, -D[0, 0]], [-D[0, 1], D[0, 0], 0]])
+            cov_up = dx @ cov_w @ dx.T
+        except np.linalg.LinAlgError:
+            pass
+    info = {"up_cov": cov_up, "views": {}}
     for k, (s, K, Rc) in enumerate(views):
         r = segment_residuals(segs[k], (D @ Rc.T) @ K.T)
         a = np.argmin(r, axis=1)
         ra = r[np.arange(len(a)), a]
         ok = ra < threshold_px
-        info[k] = {"n_segments": [int(np.sum(ok & (a == i))) for i in range(3)],
+        info["views"][k] = {"n_segments": [int(np.sum(ok & (a == i))) for i in range(3)],
                    "residual_px": [float(np.sqrt(np.mean(ra[ok & (a == i)] ** 2))) if np.any(ok & (a == i))
                                    else float("nan") for i in range(3)]}
     return D, info

@@ -30,7 +30,7 @@ import numpy as np
 from .. import camera as cm
 from ..errors import UserError
 
-__all__ = ["WorldFrame", "world_frame", "world_cameras", "plane_fit"]
+__all__ = ["WorldFrame", "world_frame", "world_cameras", "plane_fit", "ground_normal"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,6 +68,42 @@ def plane_fit(P: np.ndarray) -> tuple[np.ndarray, float]:
     return n, float(n @ c)
 
 
+def ground_normal(P: np.ndarray, up: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np.ndarray, float]:
+    """Robust plane through 3D ground points (N, 3): normal (3,) (sign of ``up``), its covariance.
+
+    Least-squares plane, re-fitted on the points within 3 robust sigmas of it.  The
+    covariance of the normal is ``s^2 / N`` times the inverse spread of the points along the
+    two in-plane axes (``s`` the robust residual spread, metres).
+
+    Returns
+    -------
+    n : (3,) array
+    cov : (3, 3) array
+    sigma : float
+        Robust spread of the points about the plane, metres.
+    """
+    P = np.atleast_2d(np.asarray(P, float))
+    P = P[np.all(np.isfinite(P), axis=1)]
+    up = np.asarray(up, float)
+    keep = np.ones(len(P), bool)
+    n, d, s = up / np.linalg.norm(up), 0.0, np.inf
+    for _ in range(rounds):
+        if keep.sum() < 3:
+            break
+        n, d = plane_fit(P[keep])
+        if n @ up < 0:
+            n, d = -n, -d
+        r = P @ n - d
+        s = max(1.4826 * float(np.median(np.abs(r[keep]))), 1e-9)
+        keep = np.abs(r) < 3.0 * s
+    Q = P[keep] - P[keep].mean(axis=0)
+    w, V = np.linalg.eigh(Q.T @ Q / max(len(Q), 1))
+    cov = np.zeros((3, 3))
+    for k in (1, 2):                       # the two in-plane axes (largest spreads)
+        cov += np.outer(V[:, k], V[:, k]) * s ** 2 / (max(len(Q), 1) * max(w[k], 1e-12))
+    return n, cov, float(s)
+
+
 def world_frame(up: np.ndarray, ground_points: np.ndarray) -> WorldFrame:
     """World frame from the up direction (3,) and 3D ground points (N, 3), reference frame."""
     up = np.asarray(up, float)
@@ -81,9 +117,7 @@ def world_frame(up: np.ndarray, ground_points: np.ndarray) -> WorldFrame:
     if not H > 0:
         raise UserError(f"calibration: the ground points are not below the reference camera "
                         f"(height {H:.3g} m); check the vanishing point of the reference camera")
-    # robust plane check on the points near the median plane
-    near = np.abs(hs - H) < 3 * 1.4826 * np.median(np.abs(hs - H)) + 1e-9
-    n, _ = plane_fit(P[near]) if near.sum() >= 3 else plane_fit(P)
+    n, _, _ = ground_normal(P, up)     # a check of the vertical against the reconstruction
     ang = float(np.degrees(np.arccos(min(1.0, abs(n @ up)))))
     ex = np.array([1.0, 0.0, 0.0])
     x = ex - (ex @ up) * up

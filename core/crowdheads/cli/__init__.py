@@ -16,7 +16,7 @@ from .. import __version__
 from ..errors import UserError
 
 # subcommand modules, in the order --help lists them
-COMMANDS = ["demo", "synth", "validate", "calibrate", "detect", "evaluate", "sweep", "import_wildtrack",
+COMMANDS = ["demo", "synth", "validate", "calibrate", "heightmap", "detect", "evaluate", "sweep", "import_wildtrack",
             "export_wildtrack", "gui"]
 
 

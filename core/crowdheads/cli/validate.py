@@ -116,6 +116,14 @@ def run(args) -> int:
             status = f"present, source {rig.source!r}, matches the scene"
         else:
             status = "not there yet: crowdheads calibrate writes it"
+    from ..evaluate import load_evaluation_settings
+
+    ev = load_evaluation_settings(scene.path)  # [evaluation] is validated there
     print(summarize(scene, status))
+    if ev.region is not None or ev.radius is not None:
+        region = "default (ground seen by all cameras)" if ev.region is None else \
+            f"polygon of {len(ev.region)} points"
+        radius = "default" if ev.radius is None else f"{ev.radius:g} m"
+        print(f"evaluation: region {region}, radius {radius}")
     print(f"{args.scene}: ok")
     return 0

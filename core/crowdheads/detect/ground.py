@@ -72,12 +72,16 @@ def ground_points(geom, pixels: np.ndarray, h: np.ndarray) -> np.ndarray:
     array([[1., 2.]])
     """
     v, l, alpha, G0 = _geometry(geom)
-    p = cm.to_homogeneous(pixels)
-    h = np.broadcast_to(np.asarray(h, dtype=np.float64), (p.shape[0],))
-    c = alpha * h / (1.0 + alpha * h * float(l @ v))
-    g = p - (c * (p @ l))[:, None] * v[None, :]
-    w = np.linalg.solve(G0, g.T).T
-    return w[:, :2] / w[:, 2:3]
+    pixels = np.atleast_2d(np.asarray(pixels, dtype=np.float64))
+    x, y = pixels[:, 0], pixels[:, 1]
+    h = np.asarray(h, dtype=np.float64)
+    # g = (B^h)^-1 p = p - c (l . p) v, then w = G0^-1 g (element-wise: no BLAS call per frame)
+    s = (alpha * h / (1.0 + alpha * h * float(l @ v))) * (l[0] * x + l[1] * y + l[2])
+    g0, g1, g2 = x - s * v[0], y - s * v[1], 1.0 - s * v[2]
+    M = np.linalg.inv(G0)
+    w2 = M[2, 0] * g0 + M[2, 1] * g1 + M[2, 2] * g2
+    return np.column_stack([(M[0, 0] * g0 + M[0, 1] * g1 + M[0, 2] * g2) / w2,
+                            (M[1, 0] * g0 + M[1, 1] * g1 + M[1, 2] * g2) / w2])
 
 
 def head_pixels(geom, xy: np.ndarray, h: np.ndarray) -> np.ndarray:

@@ -146,6 +146,27 @@ def _disc(radius_cells: float) -> np.ndarray:
     return (xx * xx + yy * yy) <= radius_cells * radius_cells + 1e-9
 
 
+@njit(cache=True)
+def _peak_mask(grid, dy, dx):
+    """Cells (finite) with no strictly higher cell at the offsets ``(dy, dx)`` (a disc)."""
+    ny, nx = grid.shape
+    out = np.zeros((ny, nx), dtype=np.bool_)
+    for i in range(ny):
+        for j in range(nx):
+            g = grid[i, j]
+            if not np.isfinite(g):
+                continue
+            ok = True
+            for k in range(dy.shape[0]):
+                ii = i + dy[k]
+                jj = j + dx[k]
+                if 0 <= ii < ny and 0 <= jj < nx and grid[ii, jj] > g:
+                    ok = False
+                    break
+            out[i, j] = ok
+    return out
+
+
 def local_maxima(xy: np.ndarray, h: np.ndarray, cell: float = 0.05, radius: float = 0.25):
     """Local maxima of height on the ground plane (temporal filtering step 2).
 
@@ -172,9 +193,11 @@ def local_maxima(xy: np.ndarray, h: np.ndarray, cell: float = 0.05, radius: floa
     if len(xy) == 0:
         return np.zeros((0, 2)), np.zeros(0)
     grid, origin, _ = rasterize_max(xy, h, cell)
-    fp = _disc(radius / cell)
-    mx = ndimage.maximum_filter(grid, footprint=fp, mode="constant", cval=-np.inf)
-    peak = np.isfinite(grid) & (grid >= mx)
+    dy, dx = np.nonzero(_disc(radius / cell))
+    r = int(np.floor(radius / cell))
+    # nearest offsets first: a higher neighbour is usually close, so the scan stops early
+    order = np.argsort((dy - r) ** 2 + (dx - r) ** 2, kind="stable")
+    peak = _peak_mask(grid, (dy[order] - r).astype(np.int64), (dx[order] - r).astype(np.int64))
     lab, n = ndimage.label(peak, structure=np.ones((3, 3), bool))
     if n == 0:
         return np.zeros((0, 2)), np.zeros(0)
@@ -196,7 +219,7 @@ def cluster_points(xy: np.ndarray, peaks: np.ndarray) -> np.ndarray:
     """Index (N,) of the closest peak of each ground point (temporal filtering step 3)."""
     if len(peaks) == 0:
         return np.full(len(xy), -1, dtype=np.int64)
-    _, idx = cKDTree(peaks).query(np.asarray(xy, dtype=np.float64), k=1)
+    _, idx = cKDTree(peaks).query(np.asarray(xy, dtype=np.float64), k=1, workers=-1)
     return np.asarray(idx, dtype=np.int64)
 
 

@@ -1,0 +1,165 @@
+"""Tests of crowdheads.heightmap.cost (Eq. 3 cost volume)."""
+
+import cv2
+import numpy as np
+import pytest
+
+from crowdheads import camera as cm
+from crowdheads.heightmap.cost import (INVALID_COST, cost_volume, cost_volume_reference, label_heights,
+                                       label_homographies, visibility_factors)
+from crowdheads.heightmap.daisy import DaisyParams, daisy_maps, expand
+from crowdheads.rig import rig_from_cameras
+
+WALL_Y = 10.0   # the textured wall of the test scene is the plane y = WALL_Y, metres
+
+
+def wall_rig(w=160, h=120):
+    """Three parallel cameras 3 m high looking horizontally at a textured wall 10 m away.
+
+    The wall is fronto-parallel, so the views differ by a translation (DAISY matches it
+    well); the true height of a reference pixel is the height of its wall point.
+    """
+    K = cm.intrinsics(1.1 * w, 1.1 * w, (w - 1) / 2, (h - 1) / 2)
+    # odd positions: no neighbour point falls exactly half-way between two pixels
+    cams = {cid: cm.look_at(K, eye=(ex, 0.0, 3.0), target=(ex, WALL_Y, 3.0), width=w, height=h, id=cid)
+            for cid, ex in (("left", -1.0137), ("center", 0.0), ("right", 1.1071))}
+    return cams, rig_from_cameras(cams, "center")
+
+
+def texture(n=512, seed=0):
+    rng = np.random.default_rng(seed)
+    t = sum(cv2.GaussianBlur(rng.random((n, n)).astype(np.float32), (0, 0), s) * s for s in (1, 2, 4))
+    t = (t - t.min()) / (t.max() - t.min())
+    return (255 * t).astype(np.uint8)
+
+
+def render_wall(cam, tex, extent=12.0, gain=1.0):
+    """RGB image of the wall y = WALL_Y carrying ``tex`` over ``extent`` metres (x and z)."""
+    s = extent / tex.shape[0]
+    A = np.array([[s, 0, -extent / 2], [0, -s, extent / 2], [0, 0, 1]])   # texel -> (X, Z)
+    P = cam.P
+    M = np.column_stack([P[:, 0], P[:, 2], P[:, 1] * WALL_Y + P[:, 3]]) @ A
+    img = cv2.warpPerspective(tex, M, (cam.width, cam.height), flags=cv2.INTER_LINEAR)
+    img = np.clip(img.astype(np.float32) * gain, 0, 255).astype(np.uint8)
+    return np.repeat(img[..., None], 3, axis=2)
+
+
+def wall_heights(cam):
+    """True height (H, W) of the wall point seen at each pixel of ``cam``."""
+    ys, xs = np.mgrid[0:cam.height, 0:cam.width]
+    d = cam.rays(np.stack([xs.ravel(), ys.ravel()], 1).astype(float))
+    s = (WALL_Y - cam.center[1]) / d[:, 1]
+    return (cam.center[2] + s * d[:, 2]).reshape(cam.height, cam.width)
+
+
+@pytest.fixture(scope="module")
+def wall():
+    cams, rig = wall_rig()
+    tex = texture()
+    imgs = {c: render_wall(cams[c], tex, gain=g) for c, g in zip(cams, (0.8, 1.0, 1.15))}
+    p = DaisyParams(radius=5, rings=2)
+    maps = {c: daisy_maps(imgs[c], p) for c in cams}
+    hs = label_heights(1.4, 2.0, 0.025)
+    Hs = label_homographies(rig, rig.neighbours, hs)
+    return cams, rig, imgs, maps, hs, Hs
+
+
+def _visible_3d(cams, ref, nbs, hs):
+    """(J, L, H, W) visibility from the true 3D geometry (independent of l, v, alpha)."""
+    c = cams[ref]
+    H, W = c.height, c.width
+    ys, xs = np.mgrid[0:H, 0:W]
+    x = np.stack([xs.ravel(), ys.ravel()], 1).astype(float)
+    d = c.rays(x)
+    out = np.zeros((len(nbs), len(hs), H, W), bool)
+    for k, h in enumerate(hs):
+        s = (h - c.center[2]) / d[:, 2]
+        X = c.center + s[:, None] * d
+        for j, nb in enumerate(nbs):
+            out[j, k] = ((s > 0) & (cams[nb].depth(X) > 0)).reshape(H, W)
+    return out
+
+
+class TestLabels:
+    def test_label_heights_paper_defaults(self):
+        hs = label_heights(1.40, 2.00, 0.025)
+        assert len(hs) == 25 and hs[0] == pytest.approx(1.40) and hs[-1] == pytest.approx(2.00)
+
+    def test_label_homographies_are_rig_H(self):
+        _, rig = wall_rig()
+        hs = np.array([1.4, 1.7])
+        Hs = label_homographies(rig, rig.neighbours, hs)
+        assert Hs.shape == (2, 2, 3, 3)
+        np.testing.assert_allclose(Hs[1, 1], rig.H(rig.neighbours[1], 1.7))
+
+    def test_visibility_factor_sign_is_depth_sign(self):
+        cams, rig = wall_rig()
+        g = rig.ref
+        l, f = visibility_factors(g, np.array([1.0, 100.0]))   # below / above the camera
+        X = np.array([[0.5, 10.0, 1.0], [0.5, 10.0, 100.0]])
+        x = cams["center"].project(X)
+        sign = (l @ np.array([x[0, 0], x[0, 1], 1.0])) * f[0]
+        assert sign > 0 and cams["center"].depth(X[:1])[0] > 0
+
+
+class TestCostVolume:
+    def test_equals_numpy_reference(self, wall):
+        cams, rig, imgs, maps, hs, Hs = wall
+        nbs = rig.neighbours
+        D = cost_volume(maps["center"], [maps[j] for j in nbs], Hs, rig.ref,
+                        [rig.cameras[j] for j in nbs], hs, 0.35, "nearest")
+        vis = _visible_3d(cams, "center", nbs, hs)
+        R = cost_volume_reference(expand(maps["center"]), [expand(maps[j]) for j in nbs], Hs, vis, 0.35)
+        assert D.shape == (120, 160, 26) and D.dtype == np.float32
+        np.testing.assert_allclose(D, R, atol=1e-5)
+        assert np.all(D[..., -1] == np.float32(0.35))
+
+    def test_true_height_is_the_cost_minimum(self, wall):
+        cams, rig, imgs, maps, hs, Hs = wall
+        nbs = rig.neighbours
+        D = cost_volume(maps["center"], [maps[j] for j in nbs], Hs, rig.ref,
+                        [rig.cameras[j] for j in nbs], hs, 0.35, "nearest")
+        best = hs[D[..., :-1].argmin(axis=2)]
+        Z = wall_heights(cams["center"])
+        xs = np.arange(Z.shape[1])[None, :].repeat(Z.shape[0], 0)
+        sel = (Z > 1.45) & (Z < 1.95) & (np.abs(xs - 80) < 65)
+        assert sel.sum() > 500
+        # labels are ~0.75 px apart here and the cost is read at the nearest pixel
+        assert np.mean(np.abs(best[sel] - Z[sel]) <= 0.051) > 0.8
+
+    def test_bilinear_interpolates_pixel_costs(self, wall):
+        """Integer shifts: bilinear == nearest; half-pixel shift: mean of the two neighbours."""
+        cams, rig, imgs, maps, hs, Hs = wall
+        g = rig.ref
+        nb = maps["left"]
+        T = lambda dx, dy: np.array([[1.0, 0, dx], [0, 1, dy], [0, 0, 1]])
+        Hs2 = np.array([[T(2, 1), T(3, 1), T(2.5, 1)]])
+        h3 = np.array([1.5, 1.6, 1.7])
+        Db = cost_volume(maps["center"], [nb], Hs2, g, [g], h3, 0.3, "bilinear")
+        Dn = cost_volume(maps["center"], [nb], Hs2, g, [g], h3, 0.3, "nearest")
+        ok = (Dn[..., :3] < INVALID_COST).all(axis=2)
+        assert ok.mean() > 0.3   # rows below the horizon
+        np.testing.assert_allclose(Db[..., :2][ok], Dn[..., :2][ok], atol=1e-5)
+        np.testing.assert_allclose(Db[..., 2][ok], 0.5 * (Dn[..., 0] + Dn[..., 1])[ok], atol=1e-5)
+
+    def test_pixels_above_the_horizon_are_invalid(self):
+        """A camera looking at the horizon: rows above the vanishing line get INVALID_COST."""
+        w, h = 64, 48
+        K = cm.intrinsics(60.0, 60.0, (w - 1) / 2, (h - 1) / 2)
+        cams = {c: cm.look_at(K, eye=(ex, -10.0, 2.5), target=(ex, 10.0, 2.5), width=w, height=h, id=c)
+                for c, ex in (("center", 0.0), ("left", -1.0))}
+        rig = rig_from_cameras(cams, "center")
+        img = (np.random.default_rng(0).random((h, w, 3)) * 255).astype(np.uint8)
+        p = DaisyParams(radius=4, rings=1)
+        m = daisy_maps(img, p)
+        hs = np.array([1.5, 2.0])
+        D = cost_volume(m, [m], label_homographies(rig, ["left"], hs), rig.ref, [rig.cameras["left"]],
+                        hs, 0.4, "nearest")
+        # the plane z = 2.0 (below the 2.5 m camera) is seen only below the horizon (row 23.5)
+        assert np.all(D[:23, :, :2] == INVALID_COST)
+        assert np.all(D[25:29, 16:48, :2] < INVALID_COST)   # far points just below it
+
+    def test_bad_sampling_name(self, wall):
+        cams, rig, imgs, maps, hs, Hs = wall
+        with pytest.raises(ValueError, match="sampling"):
+            cost_volume(maps["center"], [maps["left"]], Hs[:1], rig.ref, [rig.cameras["left"]], hs, 0.3, "cubic")
