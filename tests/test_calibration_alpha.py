@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from scipy.optimize import least_squares
 
 from crowdheads import camera as cm
 from crowdheads.calibration.alpha import (alpha_from_points, alpha_votes, ground_projection,

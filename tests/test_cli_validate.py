@@ -224,8 +224,9 @@ class TestCalibrateKnown:
 
 
 class TestCalibrateFromVideo:
-    def test_not_implemented_yet_exit_2(self, tmp_path, capsys):
+    def test_frames_without_lines_exit_2_and_say_what_to_try(self, tmp_path, capsys):
+        """Random-noise frames have no line segments: a clear error pointing at vertical_vp."""
         p = make_scene(tmp_path)
         code, _, err = run_cli(["calibrate", p, "-o", tmp_path / "c.json"], capsys)
-        assert code == 2 and "not implemented yet" in err and "--known" in err
+        assert code == 2 and "vertical_vp" in err and "Traceback" not in err
         assert not (tmp_path / "c.json").exists()

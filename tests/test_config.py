@@ -199,9 +199,9 @@ class TestLoadScene:
 
     def test_template_parses(self):
         tpl = Path(__file__).resolve().parents[1] / "sample_configs" / "real_rig_template.toml"
-        with pytest.raises(SceneError) as e:  # its intrinsics XML does not exist here
-            load_scene(tpl, check_frames=False)
-        assert "camera 'center'.intrinsics" in str(e.value) and "does not exist" in str(e.value)
+        s = load_scene(tpl, check_frames=False)  # its intrinsics XML ships beside it
+        assert s.camera("center").intrinsics_file.name == "center.xml"
+        assert s.camera("center").fx == 1400.0
 
     def test_template_fields_are_all_known(self, tmp_path):
         import tomllib
@@ -584,3 +584,48 @@ class TestScene:
         with pytest.raises(ParameterError, match="unknown"):
             s.frame_indices()
         assert s.frame_indices(3) == range(3)
+
+
+class TestManualVanishingGeometry:
+    """Optional per-camera ``vertical_vp`` / ``horizon`` (scenes without buildings)."""
+
+    def _scene(self, tmp_path, extra: str) -> Path:
+        import cv2
+
+        lines = ["[scene]", "version = 1", 'reference = "b"', ""]
+        for i, cid in enumerate("abc"):
+            d = tmp_path / cid
+            d.mkdir()
+            for k in range(2):
+                cv2.imwrite(str(d / f"{k:03d}.png"), np.zeros((8, 10, 3), np.uint8))
+            lines += ["[[camera]]", f'id = "{cid}"', f'frames = "{cid}"',
+                      "fx = 10.0", "fy = 10.0", "cx = 4.5", "cy = 3.5"]
+            if cid != "b":
+                lines.append("baseline = 9.0")
+            if cid == "a":
+                lines.append(extra)
+            lines.append("")
+        p = tmp_path / "scene.toml"
+        p.write_text("\n".join(lines))
+        return p
+
+    def test_values_are_read(self, tmp_path):
+        s = load_scene(self._scene(tmp_path, "vertical_vp = [5.0, 400.0]\nhorizon = [0.0, 1.0, 20.0]"))
+        a = s.camera("a")
+        np.testing.assert_array_equal(a.vertical_vp, [5.0, 400.0])
+        np.testing.assert_array_equal(a.horizon, [0.0, 1.0, 20.0])
+        assert s.camera("b").vertical_vp is None and s.camera("b").horizon is None
+
+    @pytest.mark.parametrize("extra, field", [
+        ("vertical_vp = [1.0]", "vertical_vp"),
+        ("vertical_vp = 3.0", "vertical_vp"),
+        ("horizon = [0.0, 0.0, 1.0]", "horizon"),
+        ('horizon = [1.0, "x", 2.0]', "horizon[1]"),
+        ("vertical_vp = [nan, 1.0]", "vertical_vp[0]"),
+    ])
+    def test_bad_values_name_the_field(self, tmp_path, extra, field):
+        p = self._scene(tmp_path, extra)
+        with pytest.raises(SceneError) as e:
+            load_scene(p)
+        msg = str(e.value)
+        assert "scene.toml" in msg and f"camera 'a'.{field}" in msg

@@ -331,6 +331,11 @@ class CameraSpec:
         Frame size ``(width, height)`` (idem).
     intrinsics_file : Path or None
         The OpenCV FileStorage file K came from, if any.
+    vertical_vp : (2,) or (3,) float64 array or None
+        Vertical vanishing point given by hand, pixels ``[x, y]`` or homogeneous ``[x, y, w]``
+        (``w = 0`` for a point at infinity); for scenes without buildings.
+    horizon : (3,) float64 array or None
+        Ground vanishing line given by hand, ``[a, b, c]`` with ``a x + b y + c = 0``.
     """
 
     id: str
@@ -341,8 +346,22 @@ class CameraSpec:
     n_frames: int | None = None
     size: tuple[int, int] | None = None
     intrinsics_file: Path | None = None
+    vertical_vp: np.ndarray | None = None
+    horizon: np.ndarray | None = None
 
     def __post_init__(self):
+        for name, sizes in (("vertical_vp", (2, 3)), ("horizon", (3,))):
+            val = getattr(self, name)
+            if val is None:
+                continue
+            a = np.asarray(val, dtype=np.float64).ravel()
+            if a.size not in sizes or not np.all(np.isfinite(a)) or not np.any(a):
+                raise ParameterError(f"camera {self.id!r}.{name}",
+                                     f"expected {' or '.join(map(str, sizes))} finite numbers, not all 0")
+            if name == "horizon" and np.hypot(a[0], a[1]) == 0:
+                raise ParameterError(f"camera {self.id!r}.horizon", "a and b of [a, b, c] are both 0: "
+                                                                   "that is not a line")
+            _set(self, name, _readonly(a))
         K = np.asarray(self.K, dtype=np.float64)
         if K.shape != (3, 3) or not np.all(np.isfinite(K)):
             raise ParameterError(f"camera {self.id!r}.K", "expected a finite 3x3 matrix")
@@ -454,7 +473,8 @@ class Scene:
 
 _TOP = ("scene", "frames", "camera", "heightmap", "tracking", "evaluation")  # [evaluation] is checked by crowdheads.evaluate
 _SCENE_KEYS = ("version", "name", "reference", "calibration", "annotations")
-_CAMERA_KEYS = ("id", "frames", "fx", "fy", "cx", "cy", "distortion", "intrinsics", "baseline")
+_CAMERA_KEYS = ("id", "frames", "fx", "fy", "cx", "cy", "distortion", "intrinsics", "baseline",
+                "vertical_vp", "horizon")
 _FRAMES_KEYS = tuple(f.name for f in dataclasses.fields(FrameRange))
 _HEIGHTMAP_KEYS = tuple(f.name for f in dataclasses.fields(HeightmapParams))
 _TRACKING_KEYS = tuple(f.name for f in dataclasses.fields(TrackingParams))
@@ -592,7 +612,17 @@ class _Parser:
                                                         f"distance to the reference camera "
                                                         f"{reference!r}, metres (> 0)")
                 baseline = self.number(c, "baseline", f"{pre}.baseline", gt=0)
-            out.append(CameraSpec(cid, frames, K, dist, baseline, intrinsics_file=xml))
+            manual = {}
+            for name, what in (("vertical_vp", "[x, y] pixels (or [x, y, w])"), ("horizon", "[a, b, c]")):
+                if name in c:
+                    v = c[name]
+                    if not isinstance(v, list):
+                        raise self.error(f"{pre}.{name}", f"expected a list {what}, got {_describe(v)}")
+                    manual[name] = [self.number({"v": x}, "v", f"{pre}.{name}[{k}]") for k, x in enumerate(v)]
+            try:
+                out.append(CameraSpec(cid, frames, K, dist, baseline, intrinsics_file=xml, **manual))
+            except ParameterError as e:
+                raise self.error(e.field, e.detail) from None
         return out
 
     def camera(self, c: dict, cid: str):

@@ -53,7 +53,7 @@ from .alpha import alpha_votes, lmeds_alpha, refine_alphas
 from .bundle import bundle_adjust, propagate_scale
 from .fundamental import estimate_fundamental, sampson_distance
 from .ground import below_horizon, camera_height_labels, fit_ground_homography, identify_ground
-from .matches import Tracks, accumulate_matches, concat_tracks, match_ground_views, to_gray
+from .matches import accumulate_matches, concat_tracks, match_ground_views, to_gray
 from .pose import relative_pose, triangulate_pair
 from .vanishing import (VanishingGeometry, detect_segments, from_up, fuse_vertical, manual_vanishing,
                         static_background, vanishing_geometry)

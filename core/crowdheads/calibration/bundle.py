@@ -33,7 +33,6 @@ from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
 from scipy.spatial.transform import Rotation
 
-from .. import camera as cm
 from ..errors import UserError
 from .matches import Tracks
 from .pose import RelativePose, triangulate_pair

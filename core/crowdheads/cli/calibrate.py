@@ -139,6 +139,30 @@ def calibrate_from_video(scene, **options) -> tuple:
     return rig, list(rig.diagnostics.get("warnings", []))
 
 
+def _from_video_with_progress(scene, enabled: bool = True) -> tuple:
+    """:func:`calibrate_from_video` with a tqdm bar on stderr (one bar, the current step in its label)."""
+    from tqdm import tqdm
+
+    with tqdm(total=100, desc="calibrate", unit="%", file=sys.stderr, disable=not enabled,
+              bar_format="{desc} {percentage:3.0f}%|{bar}| {elapsed}<{remaining}") as bar:
+        # share of the total time per step (measured: matching is ~80 % of a 60-frame run)
+        weights = {"matches": 80, "vanishing": 3, "ground_views": 8, "fundamental": 1, "pose": 1,
+                   "bundle": 4, "ground": 1, "alpha": 1, "world": 1}
+        order = list(weights)
+
+        def progress(step: str, fraction: float) -> None:
+            i = order.index(step) if step in order else len(order) - 1
+            done = sum(weights[k] for k in order[:i]) + weights[order[i]] * max(0.0, min(1.0, fraction))
+            bar.set_description(f"calibrate [{step}]", refresh=False)
+            bar.n = max(bar.n, min(99.0, done))
+            bar.refresh()
+
+        rig, warnings = calibrate_from_video(scene, progress=progress)
+        bar.n = 100
+        bar.refresh()
+    return rig, warnings
+
+
 def _summary(rig, scene, out) -> str:
     lines = [f"wrote {out} (source {rig.source!r}, reference {rig.reference!r}, "
              f"{len(rig.cameras)} cameras)"]
@@ -164,7 +188,7 @@ def run(args) -> int:
     if args.known:
         rig, warnings = calibrate_known(scene, args.known)
     else:
-        rig, warnings = calibrate_from_video(scene)
+        rig, warnings = _from_video_with_progress(scene, enabled=not getattr(args, "no_progress", False))
     for w in warnings:
         print(f"warning: {w}", file=sys.stderr)
     save_rig(rig, out)

@@ -5,7 +5,8 @@ they run), so the demo is also a tour of the command line:
 
 1. ``crowdheads synth``      render a three-camera scene with ground truth;
 2. ``crowdheads validate``   check the scene file the renderer wrote;
-3. ``crowdheads calibrate --known gt/cameras.json``   write ``calibration.json``;
+3. ``crowdheads calibrate``   infer ``calibration.json`` from the videos alone (paper section 2;
+   ``--known gt/cameras.json`` would use the true cameras instead);
 4. ``crowdheads detect``     height maps, heads and tracklets for every frame;
 5. ``crowdheads evaluate``   precision / recall against ``gt/heads.csv``.
 """
@@ -25,7 +26,7 @@ __all__ = ["add_parser", "run", "demo_commands"]
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "demo", help="render a synthetic scene and run the whole pipeline on it (no data needed)",
-        description="Render a synthetic scene and run synth -> validate -> calibrate --known -> "
+        description="Render a synthetic scene and run synth -> validate -> calibrate (from the videos) -> "
                     "detect -> evaluate on it, printing each command as it runs.")
     p.add_argument("--out", default="crowdheads-demo", help="folder for the scene and the results "
                                                           "(default: ./crowdheads-demo)")
@@ -48,8 +49,7 @@ def demo_commands(out: Path, preset: str, frames: int, size: str, seed: int,
     return [
         synth,
         ["validate", scene],
-        ["calibrate", scene, "--known", str(out / "gt" / "cameras.json"),
-         "-o", str(out / "calibration.json")],
+        ["calibrate", scene, "-o", str(out / "calibration.json")],
         ["detect", scene, "--calibration", str(out / "calibration.json"),
          "-o", str(out / "results"), "--overwrite"],
         ["evaluate", str(out / "results" / "detections.csv"), str(out / "gt" / "heads.csv"),

@@ -1,0 +1,164 @@
+"""Tests of crowdheads.heightmap.bp (min-sum loopy BP, O(L) messages)."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from crowdheads.heightmap._jit import slp_vectorized
+from crowdheads.heightmap.bp import (_half_step, bp_solve, energy, message, message_reference,
+                                     pairwise_matrix)
+
+
+class TestMessage:
+    def test_linear_time_equals_brute_force(self):
+        """Random beliefs, fractional / integer / large offsets, truncation and the unknown."""
+        rng = np.random.default_rng(1)
+        worst = 0.0
+        for _ in range(1500):
+            L = int(rng.integers(1, 30))
+            h = (rng.random(L + 1) * rng.choice([0.1, 1.0, 5.0])).astype(np.float32)
+            if rng.random() < 0.3:
+                h[rng.integers(0, L + 1, 3)] = 100.0           # invalid labels
+            m = float(rng.normal(0, 3) if rng.random() < 0.8 else rng.normal(0, 40))
+            if rng.random() < 0.2:
+                m = float(np.round(m))                         # integer offsets
+            g = float(abs(rng.normal(0, 0.3))) if rng.random() < 0.7 else 0.0
+            lam, K, Kvu = float(rng.random() * 0.5), float(rng.random() * 10), float(rng.random() * 10)
+            a = message(h, m, g, lam, K, Kvu)
+            b = message_reference(h, np.float32(m), np.float32(g), np.float32(lam), np.float32(K),
+                                  np.float32(Kvu))
+            worst = max(worst, float(np.abs(a - b).max()))
+        assert worst < 1e-4
+
+    def test_normalised_and_unknown_rules(self):
+        h = np.array([0.5, 0.2, 0.9, 3.0], np.float32)      # L = 3 heights + unknown (3.0)
+        out = message(h, 0.0, 0.0, 0.1, 2.0, 1.5)
+        assert out.min() == pytest.approx(0.0)
+        # unknown: min(min_a h(a) + lam K_vu, h(u)) = min(0.2 + 0.15, 3.0) = 0.35, minus min(out) = 0.2
+        assert out[3] == pytest.approx(0.35 - 0.2)
+
+    def test_pairwise_matrix_eq7(self):
+        V = pairwise_matrix(3, 0.5, 0.1, 2.0, 1.5)
+        assert V[0, 0] == pytest.approx(0.6) and V[2, 0] == pytest.approx(1.6)
+        assert V[0, 2] == 2.0 and V[3, 1] == 1.5 and V[1, 3] == 1.5 and V[3, 3] == 0.0
+
+
+def _ref_half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu):
+    H, W, _ = D.shape
+    new = msg.copy()
+    for y in range(H):
+        for x in range(W):
+            if (x + y) % 2 != c:
+                continue
+            bel = D[y, x].astype(np.float64)
+            bel[-1] = Kdu
+            bel = bel + msg[:, y, x].sum(0)
+            if x + 1 < W:
+                new[0, y, x + 1] = message_reference(bel - msg[1, y, x], mr[y, x], gr[y, x], lam, K, Kvu)
+            if x > 0:
+                new[1, y, x - 1] = message_reference(bel - msg[0, y, x], -mr[y, x - 1], gr[y, x - 1], lam, K, Kvu)
+            if y + 1 < H:
+                new[2, y + 1, x] = message_reference(bel - msg[3, y, x], md[y, x], gd[y, x], lam, K, Kvu)
+            if y > 0:
+                new[3, y - 1, x] = message_reference(bel - msg[2, y, x], -md[y - 1, x], gd[y - 1, x], lam, K, Kvu)
+    return new
+
+
+def test_grid_half_step_equals_reference():
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(25):
+        H, W, L = int(rng.integers(2, 7)), int(rng.integers(2, 8)), int(rng.integers(1, 12))
+        D = rng.random((H, W, L + 1)).astype(np.float32)
+        mr = rng.normal(0, 3, (H, W)).astype(np.float32)
+        md = rng.normal(0, 3, (H, W)).astype(np.float32)
+        sel = rng.random((H, W)) < 0.2
+        mr[sel] = np.round(mr[sel])
+        gr = np.abs(rng.normal(0, 0.3, (H, W))).astype(np.float32)
+        gd = np.abs(rng.normal(0, 0.3, (H, W))).astype(np.float32)
+        msg = (rng.random((4, H, W, L + 1)) * 0.5).astype(np.float32)
+        lam, K, Kvu, Kdu = (np.float32(v) for v in (rng.random() * 0.5, rng.random() * 8 + 0.1,
+                                                    rng.random() * 8, rng.random()))
+        for c in (0, 1):
+            exp = _ref_half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu)
+            with slp_vectorized():
+                _half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu)
+            worst = max(worst, float(np.abs(exp - msg).max()))
+    assert worst < 1e-4
+
+
+def _brute_energy(D, lab, edges, lam, K, Kvu, Kdu):
+    mr, gr, md, gd = edges
+    H, W, L1 = D.shape
+    L = L1 - 1
+    e = 0.0
+    for y in range(H):
+        for x in range(W):
+            a = lab[y, x]
+            e += Kdu if a == L else D[y, x, a]
+            if x + 1 < W:
+                e += lam * pairwise_matrix(L, mr[y, x], gr[y, x], K, Kvu)[a, lab[y, x + 1]]
+            if y + 1 < H:
+                e += lam * pairwise_matrix(L, md[y, x], gd[y, x], K, Kvu)[a, lab[y + 1, x]]
+    return e
+
+
+@pytest.mark.parametrize("shape", [(1, 3), (3, 1)])
+def test_chain_of_three_is_exact(shape):
+    """BP on a tree is exact: the MAP of a 3-pixel chain equals brute-force enumeration."""
+    rng = np.random.default_rng(7)
+    L = 6
+    for trial in range(20):
+        D = rng.random(shape + (L + 1,)).astype(np.float32)
+        edges = tuple(a.astype(np.float32) for a in (rng.normal(0, 1.5, shape), rng.random(shape) * 0.2,
+                                                      rng.normal(0, 1.5, shape), rng.random(shape) * 0.2))
+        lam, K, Kvu, Kdu = 0.3, 3.0, 2.0, float(rng.random())
+        lab, E, conv, _ = bp_solve(D, edges, lam, K, Kvu, Kdu, iterations=6)
+        best, best_e = None, np.inf
+        for combo in itertools.product(range(L + 1), repeat=3):
+            cand = np.array(combo).reshape(shape)
+            e = _brute_energy(D, cand, edges, lam, K, Kvu, Kdu)
+            if e < best_e:
+                best, best_e = cand, e
+        assert energy(D, lab, edges, lam, K, Kvu, Kdu) == pytest.approx(best_e, abs=1e-5)
+        np.testing.assert_array_equal(lab, best)
+
+
+def test_energy_matches_brute_force():
+    rng = np.random.default_rng(3)
+    D = rng.random((4, 5, 8)).astype(np.float32)
+    edges = tuple(a.astype(np.float32) for a in (rng.normal(0, 1, (4, 5)), rng.random((4, 5)) * 0.2,
+                                                  rng.normal(0, 1, (4, 5)), rng.random((4, 5)) * 0.2))
+    lab = rng.integers(0, 8, (4, 5))
+    assert energy(D, lab, edges, 0.2, 3.0, 1.5, 0.4) == pytest.approx(
+        _brute_energy(D, lab, edges, 0.2, 3.0, 1.5, 0.4), rel=1e-5)
+
+
+class TestBpSolve:
+    def test_smooths_a_noisy_ramp_and_stops(self):
+        """A vertical ramp (the prior's favourite) with noisy data: BP recovers it."""
+        rng = np.random.default_rng(5)
+        H, W, L = 30, 20, 12
+        truth = (np.arange(H)[:, None] * -0.5 + 11).round().clip(0, L - 1).astype(int) * np.ones((1, W), int)
+        D = rng.random((H, W, L + 1)).astype(np.float32) * 0.6
+        D[np.arange(H)[:, None], np.arange(W)[None, :], truth] -= 0.3
+        edges = (np.zeros((H, W), np.float32), np.zeros((H, W), np.float32),
+                 np.full((H, W), 0.5, np.float32), np.zeros((H, W), np.float32))
+        lab, E, conv, msg = bp_solve(np.clip(D, 0, None), edges, 0.3, 4.0, 4.0, 0.9, iterations=40)
+        wta = D[..., :L].argmin(2)
+        assert np.mean(lab == truth) > 0.95 > np.mean(wta == truth)
+        assert E.ndim == 1 and E.dtype == np.float64 and len(E) <= 40
+        assert conv and len(E) < 40
+        assert E.min() == pytest.approx(energy(np.clip(D, 0, None), lab, edges, 0.3, 4.0, 4.0, 0.9))
+        assert msg.shape == (4, H, W, L + 1) and msg.dtype == np.float32
+
+    def test_unknown_wins_where_every_height_is_expensive(self):
+        D = np.full((6, 6, 5), 2.0, np.float32)
+        z = np.zeros((6, 6), np.float32)
+        lab, E, _, _ = bp_solve(D, (z, z, z, z), 0.1, 3.0, 3.0, 0.5, iterations=5)
+        assert np.all(lab == 4)
+
+    def test_rejects_bad_edges(self):
+        with pytest.raises(ValueError, match="edge arrays"):
+            bp_solve(np.zeros((3, 3, 4), np.float32), (np.zeros((2, 2)),) * 4, 0.1, 1, 1, 1)

@@ -1,0 +1,59 @@
+"""Tests of ``crowdheads heightmap`` (crowdheads.cli.heightmap)."""
+
+import cv2
+import numpy as np
+import pytest
+
+from crowdheads.cli import main
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    from crowdheads.synth import render_scene
+
+    out = tmp_path_factory.mktemp("hm_cli") / "scene"
+    render_scene("sparse", 1, seed=1, size=(320, 180), out=out, progress=False)
+    assert main(["calibrate", str(out / "scene.toml"), "--known", str(out / "gt" / "cameras.json"),
+                 "-o", str(out / "calibration.json")]) == 0
+    return out
+
+
+def test_writes_heights_and_preview(scene, tmp_path, capsys):
+    out = tmp_path / "hm" / "f0.npy"
+    rc = main(["heightmap", str(scene / "scene.toml"), "--frame", "0", "--calibration",
+               str(scene / "calibration.json"), "-o", str(out), "--iterations", "3", "--lam", "0.1",
+               "--K", "4", "--K-du", "0.45", "--K-vu", "1"])
+    assert rc == 0
+    h = np.load(out)
+    assert h.shape == (180, 320) and h.dtype == np.float32
+    known = np.isfinite(h)
+    assert known.any() and (~known).any()
+    assert np.nanmin(h) >= 1.4 - 1e-6 and np.nanmax(h) <= 2.0 + 1e-6
+    png = cv2.imread(str(out.with_suffix(".png")))
+    assert png.shape == (180, 320, 3)
+    ref = cv2.imread(str(scene / "frames" / "center" / "000000.png"))
+    # unknown pixels show the reference image, known ones the colour map
+    assert np.array_equal(png[~known], ref[~known]) and not np.array_equal(png[known], ref[known])
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_missing_calibration_is_a_user_error(scene, tmp_path, capsys):
+    rc = main(["heightmap", str(scene / "scene.toml"), "--frame", "0", "-o", str(tmp_path / "x.npy")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "crowdheads calibrate" in err and "--known gt/cameras.json" in err
+    rc = main(["heightmap", str(scene / "scene.toml"), "--frame", "0", "--calibration",
+               str(tmp_path / "nope.json"), "-o", str(tmp_path / "x.npy")])
+    assert rc == 2 and "not found" in capsys.readouterr().err
+
+
+def test_bad_frame_and_parameter(scene, tmp_path, capsys):
+    cal = str(scene / "calibration.json")
+    assert main(["heightmap", str(scene / "scene.toml"), "--frame", "5", "--calibration", cal,
+                 "-o", str(tmp_path / "x.npy")]) == 2
+    assert "--frame 5" in capsys.readouterr().err
+    assert main(["heightmap", str(scene / "scene.toml"), "--frame", "0", "--calibration", cal,
+                 "--lam", "-1", "-o", str(tmp_path / "x.npy")]) == 2
+    assert "lam" in capsys.readouterr().err
+    assert main(["heightmap", str(scene / "scene.toml"), "--frame", "0", "--calibration", cal,
+                 "-o", str(tmp_path / "x.txt")]) == 2

@@ -1,0 +1,91 @@
+"""Tests of crowdheads.heightmap.solve (HeightMapper, caching, result)."""
+
+import dataclasses
+
+import cv2
+import numpy as np
+import pytest
+
+from crowdheads.config import HeightmapParams
+from crowdheads.heightmap import HeightMapper, HeightMapResult, compute_heightmap, labels_to_heights
+from crowdheads.rig import load_cameras_json, rig_from_cameras
+
+
+@pytest.fixture(scope="module")
+def small_scene(tmp_path_factory):
+    from crowdheads.synth import render_scene
+
+    out = tmp_path_factory.mktemp("hm_solve") / "scene"
+    render_scene("dense", 1, seed=3, size=(320, 180), out=out, progress=False)
+    cams, ref = load_cameras_json(out / "gt" / "cameras.json")
+    rig = rig_from_cameras(cams, ref or "center")
+    imgs = {c: cv2.cvtColor(cv2.imread(str(out / "frames" / c / "000000.png")), cv2.COLOR_BGR2RGB)
+            for c in cams}
+    return rig, imgs, out
+
+
+def test_labels_to_heights():
+    h = labels_to_heights(np.array([[0, 2], [3, 1]]), np.array([1.4, 1.5, 1.6]))
+    assert h.dtype == np.float32
+    np.testing.assert_allclose(h, [[1.4, 1.6], [np.nan, 1.5]])
+
+
+class TestHeightMapper:
+    def test_result_contract(self, small_scene):
+        rig, imgs, _ = small_scene
+        hm = HeightMapper(rig, HeightmapParams(bp_iterations=5))
+        res = hm.solve(0, imgs)
+        assert isinstance(res, HeightMapResult)
+        assert res.labels.shape == (180, 320) and res.labels.dtype == np.int16
+        assert res.heights.shape == (180, 320) and res.heights.dtype == np.float32
+        assert res.labels.min() >= 0 and res.labels.max() <= hm.n_labels == 25
+        unknown = res.labels == hm.n_labels
+        assert np.all(np.isnan(res.heights[unknown])) and np.all(np.isfinite(res.heights[~unknown]))
+        known = res.heights[~unknown]
+        assert known.size == 0 or (known.min() >= 1.4 - 1e-6 and known.max() <= 2.0 + 1e-6)
+        assert res.energies.dtype == np.float64 and res.iterations == len(res.energies) <= 5
+        assert res.energy == pytest.approx(res.energies.min())
+        assert set(res.timings) >= {"descriptors", "cost", "bp"}
+        assert hm.homographies.shape == (2, 25, 3, 3)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            res.iterations = 3
+
+    def test_retuning_reuses_the_cost_volume(self, small_scene):
+        rig, imgs, _ = small_scene
+        hm = HeightMapper(rig, HeightmapParams(bp_iterations=8))
+        r1 = hm.solve(7, imgs, lam=0.02)
+        D = hm.cost_volume(7)
+        r2 = hm.solve(7, lam=0.5, K=3.0, K_vu=1.0, K_du=0.5)       # no images: cached
+        assert hm.cost_volume(7) is D
+        assert r1.timings["cost"] > 0 and r2.timings["cost"] == 0.0 and r2.timings["descriptors"] == 0.0
+        assert r2.params["lam"] == 0.5 and r2.params["K_vu"] == 1.0 and r1.params["K_vu"] == 5.0
+        assert not np.array_equal(r1.labels, r2.labels)
+        assert hm.cached_frames() == [7]
+        with pytest.raises(KeyError):
+            hm.solve(8)                                             # not cached, no images
+
+    def test_lru_cache_size(self, small_scene):
+        rig, imgs, _ = small_scene
+        hm = HeightMapper(rig, HeightmapParams(bp_iterations=1), cache_frames=2)
+        for k in (1, 2, 3):
+            hm.solve(k, imgs)
+        assert hm.cached_frames() == [2, 3]
+        hm.clear()
+        assert hm.cached_frames() == []
+
+    def test_warm_start_continues(self, small_scene):
+        rig, imgs, _ = small_scene
+        hm = HeightMapper(rig, HeightmapParams(bp_iterations=4))
+        a = hm.solve(0, imgs, warm_start=True)
+        b = hm.solve(0, warm_start=True)
+        assert b.energies[0] <= a.energies[0]
+
+    def test_missing_camera(self, small_scene):
+        rig, imgs, _ = small_scene
+        with pytest.raises(ValueError, match="lack cameras"):
+            HeightMapper(rig).solve(0, {"center": imgs["center"]})
+
+    def test_compute_heightmap_one_call(self, small_scene):
+        rig, imgs, _ = small_scene
+        res = compute_heightmap(rig, imgs, HeightmapParams(bp_iterations=2))
+        assert res.heights.shape == (180, 320) and res.iterations <= 2
