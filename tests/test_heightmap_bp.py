@@ -44,7 +44,7 @@ class TestMessage:
         assert V[0, 2] == 2.0 and V[3, 1] == 1.5 and V[1, 3] == 1.5 and V[3, 3] == 0.0
 
 
-def _ref_half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu):
+def _ref_half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu, labels):
     H, W, _ = D.shape
     new = msg.copy()
     for y in range(H):
@@ -54,6 +54,7 @@ def _ref_half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu):
             bel = D[y, x].astype(np.float64)
             bel[-1] = Kdu
             bel = bel + msg[:, y, x].sum(0)
+            labels[y, x] = int(np.argmin(bel))
             if x + 1 < W:
                 new[0, y, x + 1] = message_reference(bel - msg[1, y, x], mr[y, x], gr[y, x], lam, K, Kvu)
             if x > 0:
@@ -80,11 +81,14 @@ def test_grid_half_step_equals_reference():
         msg = (rng.random((4, H, W, L + 1)) * 0.5).astype(np.float32)
         lam, K, Kvu, Kdu = (np.float32(v) for v in (rng.random() * 0.5, rng.random() * 8 + 0.1,
                                                     rng.random() * 8, rng.random()))
+        lab = np.full((H, W), -1, np.int32)
+        lab_ref = lab.copy()
         for c in (0, 1):
-            exp = _ref_half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu)
+            exp = _ref_half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu, lab_ref)
             with slp_vectorized():
-                _half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu)
+                _half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu, lab)
             worst = max(worst, float(np.abs(exp - msg).max()))
+        np.testing.assert_array_equal(lab, lab_ref)
     assert worst < 1e-4
 
 

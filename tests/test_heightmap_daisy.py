@@ -15,7 +15,7 @@ def _image(h=48, w=64, seed=0):
 
 
 class TestDaisyMaps:
-    @pytest.mark.parametrize("p", [DaisyParams(), DaisyParams(radius=6, rings=2),
+    @pytest.mark.parametrize("p", [DaisyParams(), DaisyParams(radius=15, rings=3), DaisyParams(radius=6, rings=2),
                                    DaisyParams(radius=5, rings=1, histograms=4, orientations=8)])
     def test_equals_skimage_on_padded_image(self, p):
         img = _image()

@@ -35,6 +35,13 @@ O(L) message update
     -- three passes over the labels instead of L^2 pairs.  :func:`message_reference` is
     the O(L^2) brute force; the tests check equality on random inputs.
 
+    The grid kernel (:func:`_half_step`) uses the same envelope in the equivalent form
+    ``G(t) = min(P[i] + lam t, S[i + 1] - lam t)`` with the prefix minimum
+    ``P[i] = min_{a <= i} (h(a) - lam a)`` and the suffix minimum
+    ``S[i] = min_{a >= i} (h(a) + lam a)``: the sequential part is then a chain of ``min``
+    only, and the four messages of a pixel run their eight chains in one loop.  It is
+    checked against a numpy implementation built on :func:`message_reference`.
+
 Schedule
     Checkerboard ("red-black", Felzenszwalb & Huttenlocher 2006): one iteration updates the
     messages sent by all pixels with ``(x + y)`` even, from the current messages, then those
@@ -44,15 +51,15 @@ Schedule
 
 Stopping rule and output
     After every iteration the MAP labelling ``argmin_l (D_p(l) + sum incoming)`` and its true
-    energy ``E(l)`` (Eq. 2, float64) are computed.  BP stops after ``iterations`` iterations,
+    energy ``E(l)`` (Eq. 2, float64) are computed; the label of a pixel is taken when its
+    colour is updated (its belief then holds every message the other colour has sent; this
+    saves a pass over the messages).  BP stops after ``iterations`` iterations,
     or earlier (``converged``) when at most ``change_tol`` (fraction) of the pixels changed
     label in the last iteration and the energy changed by at most ``energy_tol`` (relative).
     The labelling returned is the one of lowest energy seen (loopy BP is not monotone).
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 from numba import njit, prange
@@ -67,6 +74,13 @@ FROM_LEFT, FROM_RIGHT, FROM_UP, FROM_DOWN = 0, 1, 2, 3
 
 
 # ----------------------------------------------------------------------------- the message
+
+@njit(cache=True, inline="always")
+def _floor(m):
+    """``floor(m)`` as int64 without a libm call (truncation, then one step down if negative)."""
+    i = np.int64(m)
+    return i - 1 if np.float32(i) > m else i
+
 
 @njit(cache=True, inline="always", fastmath=True)
 def _message(h, L, m, g, lam, K, Kvu, F, B, out):
@@ -182,13 +196,6 @@ def message_reference(h: np.ndarray, m: float, g: float, lam: float, K: float,
 PAD = 4
 
 
-@njit(cache=True, inline="always")
-def _floor(m):
-    """``floor(m)`` as int64 without a libm call (truncation, then one step down if negative)."""
-    i = np.int64(m)
-    return i - 1 if np.float32(i) > m else i
-
-
 @njit(cache=True, inline="always", fastmath=True)
 def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn, y, x):
     """Last pass of the O(L) message for direction ``d``, normalised, into ``msg[dirn, y, x]``.
@@ -235,8 +242,11 @@ def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu):
+def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels):
     """Update the messages sent by the pixels of one colour (``(x + y) % 2 == colour``).
+
+    ``labels[y, x]`` of these pixels receives the argmin of their belief (computed here
+    anyway), i.e. the MAP label given every message the other colour has sent so far.
 
     Per pixel the four outgoing messages are computed together: the one-sided passes are
     written as a prefix minimum of ``h(a) - lam a`` and a suffix minimum of ``h(a) + lam a``
@@ -261,6 +271,13 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu):
             for k in range(L):
                 bel[k] = D[y, x, k] + ((msg[0, y, x, k] + msg[1, y, x, k]) + (msg[2, y, x, k] + msg[3, y, x, k]))
             bel[L] = Kdu + ((msg[0, y, x, L] + msg[1, y, x, L]) + (msg[2, y, x, L] + msg[3, y, x, L]))
+            bk = L
+            bv = bel[L]
+            for k in range(L):
+                if bel[k] < bv:
+                    bv = bel[k]
+                    bk = k
+            labels[y, x] = bk
             n0 = inf
             n1 = inf
             n2 = inf
@@ -488,9 +505,8 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=1e-4, energ
     n = H * W
     with slp_vectorized():
         for it in range(int(iterations)):
-            _half_step(D, msg, mr, gr, md, gd, 0, lam32, K32, Kvu32, Kdu32)
-            _half_step(D, msg, mr, gr, md, gd, 1, lam32, K32, Kvu32, Kdu32)
-            _labels_kernel(D, msg, Kdu32, labels)
+            _half_step(D, msg, mr, gr, md, gd, 0, lam32, K32, Kvu32, Kdu32, labels)
+            _half_step(D, msg, mr, gr, md, gd, 1, lam32, K32, Kvu32, Kdu32, labels)
             e = float(_energy_kernel(D, labels, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32))
             energies.append(e)
             if callback is not None:

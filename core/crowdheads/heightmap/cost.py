@@ -9,9 +9,14 @@ paper's ``B_j^h H_ij^0 (B_i^h)^-1`` from ``v, l, alpha, H0`` only), and the tota
 ``D_p(k)`` is the mean of ``D_p^{i,j}(k)`` over the neighbours ``j`` that *see* the point.
 
 Sampling between pixels
-    ``H_ij^h p`` is not a pixel centre.  ``sampling="bilinear"`` (default) interpolates each
-    histogram of the neighbour descriptor bilinearly between the four surrounding pixels
-    (the interpolated histogram is not renormalised); ``"nearest"`` takes the nearest pixel.
+    ``H_ij^h p`` is not a pixel centre.  ``sampling="nearest"`` (the default) reads the
+    neighbour descriptor at the nearest pixel; ``"bilinear"`` evaluates Eq. (3) at the four
+    surrounding pixels and interpolates these costs bilinearly (the corners shared by
+    consecutive labels are computed once).  On the synthetic scenes at 960x540 consecutive
+    labels are 1.6-3.5 px apart along the epipolar segment, and bilinear sampling changed
+    neither the winner-take-all accuracy nor the costs at the true heights (measured:
+    69.7 % / 0.328 both ways, DAISY radius 6) while costing about 2.4x the time; at lower
+    resolutions (labels < 1 px apart) it removes the staircase of equal costs.
 
 Which neighbours see the point (documented rule)
     A neighbour ``j`` contributes to label ``k`` only if
@@ -114,7 +119,10 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
     L = Hs.shape[1]
     S = row_off_ref.shape[0]
     D = np.empty((Hh, Ww, L + 1), dtype=np.float32)
-    for y in prange(Hh):
+    for iy in prange(Hh):
+        # rows interleaved top / bottom: the threads' static chunks then get the same mix of
+        # cheap rows (above the horizon, all invalid) and expensive ones
+        y = iy // 2 if iy % 2 == 0 else Hh - 1 - iy // 2
         rbuf = np.empty((S, 8), dtype=np.float32)
         acc = np.empty(L, dtype=np.float32)
         cnt = np.empty(L, dtype=np.int32)
@@ -209,7 +217,7 @@ def _rows(maps: DaisyMaps) -> tuple[np.ndarray, np.ndarray, int]:
 
 def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_geometry,
                 neighbour_geometries: list, heights: np.ndarray, K_du: float,
-                sampling: str = "bilinear") -> np.ndarray:
+                sampling: str = "nearest") -> np.ndarray:
     """Data cost ``D_p(l)`` of Eq. (3) for every reference pixel and label, plus the unknown.
 
     Parameters
@@ -226,8 +234,8 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
         Label heights, metres.
     K_du : float
         Data cost of the unknown label.
-    sampling : {"bilinear", "nearest"}
-        How a neighbour descriptor is read at the non-integer point ``H p``.
+    sampling : {"nearest", "bilinear"}
+        How Eq. (3) is read at the non-integer point ``H p`` (module docstring).
 
     Returns
     -------

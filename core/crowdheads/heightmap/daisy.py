@@ -23,10 +23,14 @@ assembles the full ``(H, W, S * O)`` array, which equals
 Borders: the grey image is padded by ``r`` pixels with half-sample symmetric reflection
 (``np.pad(mode="symmetric")``), so every pixel of the image has a descriptor.
 
-Default layout for 960x540 frames: ``radius=15, rings=3, histograms=8, orientations=8``
-(S = 25 histograms of 8 bins, ring radii 5, 10, 15 px, smoothing sigmas 2.5, 2.5, 5, 7.5 px)
--- the defaults of both skimage and Tola et al.; at other sizes :func:`default_radius`
-scales the radius with the image width.
+Default layout: ``radius=4, rings=2, histograms=8, orientations=8`` at 960x540 (S = 17
+histograms of 8 bins, ring radii 2 and 4 px, smoothing sigmas 1, 1, 2 px); at other sizes
+:func:`default_radius` scales the radius with the image width (8 px at 1920).  Measured on
+the synthetic dense scene at 960x540 (true cameras, winner-take-all over the 25 heights,
+head-top pixels within 5 cm): radius 15 / 3 rings (the skimage and Tola et al. default)
+53 %, radius 10 / 2 rings 54 %, 8 / 2: 62 %, 6 / 2: 70 %, 5 / 2: 73 %, 4 / 2: 75 %,
+4 / 1: 64 %, 3 / 1: 71 %.  Heads are ~10 px wide there and a large window is dominated by
+the background, which differs between wide-baseline views.
 """
 
 from __future__ import annotations
@@ -58,8 +62,8 @@ class DaisyParams:
         Orientation bins ``O`` per histogram.
     """
 
-    radius: int = 15
-    rings: int = 3
+    radius: int = 4
+    rings: int = 2
     histograms: int = 8
     orientations: int = 8
 
@@ -80,8 +84,8 @@ class DaisyParams:
 
 
 def default_radius(width: int) -> int:
-    """DAISY radius for an image ``width`` pixels wide: 15 px at 960, scaled linearly (>= 6)."""
-    return max(6, int(round(15 * width / 960.0)))
+    """DAISY radius for an image ``width`` pixels wide: 4 px at 960, scaled linearly (>= 2)."""
+    return max(2, int(round(4 * width / 960.0)))
 
 
 @dataclass(frozen=True, eq=False)

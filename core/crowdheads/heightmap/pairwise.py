@@ -30,7 +30,6 @@ unknowns (Eq. 7).  Since ``c_qp ~ -c_pq``, ``m ~ c_pq / dh`` and ``g ~ 0``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

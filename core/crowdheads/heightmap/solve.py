@@ -24,14 +24,15 @@ import numpy as np
 
 from .bp import bp_solve
 from .cost import cost_volume, label_heights, label_homographies
-from .daisy import DaisyMaps, DaisyParams, daisy_maps, default_radius
+from .daisy import DaisyParams, daisy_maps, default_radius
 from .pairwise import PairwiseTerm, pairwise_term
 
 __all__ = ["HeightMapResult", "HeightMapper", "compute_heightmap", "labels_to_heights",
            "DEFAULTS"]
 
-#: parameter defaults used when ``params`` lacks a field (the paper's / the scene template's)
-DEFAULTS = dict(h_min=1.40, h_max=2.00, dh=0.025, lam=0.15, K=5.0, K_du=0.35, K_vu=None,
+#: parameters tuned on the synthetic scenes (960x540, true cameras, DAISY radius 4 / 2 rings);
+#: used for every field ``params`` lacks.  See the issue note for the sweep.
+DEFAULTS = dict(h_min=1.40, h_max=2.00, dh=0.025, lam=0.6, K=5.0, K_du=0.70, K_vu=0.5,
                 head_length=0.25, bp_iterations=30)
 
 
@@ -78,8 +79,12 @@ def labels_to_heights(labels: np.ndarray, heights: np.ndarray) -> np.ndarray:
 
 
 def _get(params, name):
-    v = getattr(params, name, None) if params is not None else None
-    return DEFAULTS[name] if v is None and name != "K_vu" else v
+    if params is None:
+        return DEFAULTS[name]
+    v = getattr(params, name, None)
+    if name == "K_vu":
+        return v      # None = K (the paper's K_vu = K) when params are given
+    return DEFAULTS[name] if v is None else v
 
 
 class HeightMapper:

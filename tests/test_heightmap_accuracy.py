@@ -1,0 +1,126 @@
+"""Accuracy of the height map on rendered scenes with the true cameras (issue 4).
+
+The scenes are rendered once per session (``crowdheads.synth``); the height map uses only
+the rig built from the true cameras (``v, l, alpha, H0``) and the images; ground truth is
+read only here, to score the result.
+"""
+
+import json
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+
+from crowdheads.config import HeightmapParams
+from crowdheads.heightmap import HeightMapper
+from crowdheads.heightmap.solve import DEFAULTS
+
+#: the tuned parameters (crowdheads.heightmap.solve.DEFAULTS) as scene parameters
+TUNED = HeightmapParams(**DEFAULTS)
+from crowdheads.rig import load_cameras_json, rig_from_cameras
+
+pytestmark = pytest.mark.slow
+
+
+def _render(tmp_path_factory, preset, size, seed=0):
+    from crowdheads.synth import render_scene
+
+    out = tmp_path_factory.mktemp(f"hm_{preset}") / "scene"
+    render_scene(preset, 1, seed=seed, size=size, out=out, progress=False)
+    cams, ref = load_cameras_json(out / "gt" / "cameras.json")
+    ref = ref or "center"
+    imgs = {c: cv2.cvtColor(cv2.imread(str(out / "frames" / c / "000000.png")), cv2.COLOR_BGR2RGB)
+            for c in cams}
+    return out, cams, ref, imgs
+
+
+def _masks(out, cams, ref, frame=0):
+    """Head-top pixels and visible ground pixels of the reference view (ground truth)."""
+    gt = np.load(out / "gt" / "height" / f"{frame:06d}.npy")
+    pid = np.load(out / "gt" / "person_id" / f"{frame:06d}.npy")
+    heads = pd.read_csv(out / "gt" / "heads.csv")
+    heads = heads[(heads.frame == frame) & (heads.n_views == 3)]
+    ztop = np.full(max(int(pid.max()), int(heads.person_id.to_numpy().max(initial=0))) + 2, np.nan)
+    ztop[heads.person_id.to_numpy()] = heads.z.to_numpy()
+    zt = np.where(pid >= 0, ztop[np.clip(pid, 0, None)], np.nan)
+    head = np.isfinite(gt) & np.isfinite(zt) & (gt >= zt - 0.25)
+    # ground: no person, the ray meets z = 0 in front of the camera inside the walls
+    cam = cams[ref]
+    H, W = gt.shape
+    ys, xs = np.mgrid[0:H, 0:W]
+    x = np.stack([xs.ravel(), ys.ravel()], 1).astype(float)
+    d = cam.rays(x)
+    s = -cam.center[2] / d[:, 2]
+    X = cam.center + s[:, None] * d
+    walls = json.loads((out / "gt" / "world.json").read_text())["walls"]
+    x_lo = max(w["origin"][0] for w in walls if w["name"] == "left")
+    x_hi = min(w["origin"][0] for w in walls if w["name"] == "right")
+    y_hi = min(w["origin"][1] for w in walls if w["name"] == "back")
+    inside = (s > 0) & (X[:, 0] > x_lo + 0.1) & (X[:, 0] < x_hi - 0.1) & (X[:, 1] < y_hi - 0.1)
+    ground = ~np.isfinite(gt) & inside.reshape(H, W)
+    return gt, head, ground
+
+
+@pytest.fixture(scope="module")
+def dense(tmp_path_factory):
+    out, cams, ref, imgs = _render(tmp_path_factory, "dense", (960, 540))
+    rig = rig_from_cameras(cams, ref)
+    hm = HeightMapper(rig, TUNED)
+    res = hm.solve(0, imgs)
+    return res, _masks(out, cams, ref)
+
+
+@pytest.fixture(scope="module")
+def sparse(tmp_path_factory):
+    out, cams, ref, imgs = _render(tmp_path_factory, "sparse", (480, 270))
+    hm = HeightMapper(rig_from_cameras(cams, ref), TUNED)
+    return hm, imgs, _masks(out, cams, ref)
+
+
+def _head_accuracy(res, masks):
+    gt, head, _ = masks
+    e = res.heights[head]
+    return float(np.mean(np.isfinite(e) & (np.abs(e - gt[head]) <= 0.05)))
+
+
+def _ground_unknown(res, masks):
+    return float(np.mean(~np.isfinite(res.heights[masks[2]])))
+
+
+def test_masks_are_meaningful(dense):
+    res, (gt, head, ground) = dense
+    assert head.sum() > 5000 and ground.sum() > 100000
+
+
+def test_head_tops_within_5cm(dense):
+    res, masks = dense
+    acc = _head_accuracy(res, masks)
+    print(f"head-top pixels within 5 cm: {100 * acc:.1f}%")
+    assert acc >= 0.80
+
+
+def test_visible_ground_is_unknown(dense):
+    res, masks = dense
+    unk = _ground_unknown(res, masks)
+    print(f"visible ground pixels labelled unknown: {100 * unk:.1f}%")
+    assert unk >= 0.95
+
+
+def test_energy_decreases(dense):
+    res, _ = dense
+    E = res.energies
+    assert len(E) >= 5 and E[-1] < E[0]
+    # loopy BP is not monotone in general; here it is, within 0.1 %, after 3 iterations
+    assert np.all(np.diff(E[3:]) <= 1e-3 * np.abs(E[3:-1]))
+
+
+def test_sparse_raising_lambda_removes_ground_heights(sparse):
+    """The paper's Table 1 effect: a larger lambda leaves fewer ground pixels with a height."""
+    hm, imgs, (gt, head, ground) = sparse
+    counts = []
+    for lam in (0.5 * TUNED.lam, TUNED.lam, 2.0 * TUNED.lam):
+        res = hm.solve(0, imgs, lam=lam)
+        counts.append(int(np.isfinite(res.heights[ground]).sum()))
+    print("ground pixels with a height for lam x0.5, x1, x2:", counts)
+    assert counts[0] > counts[1] > counts[2]
