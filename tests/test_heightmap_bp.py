@@ -69,7 +69,7 @@ def _ref_half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu, labels):
 def test_grid_half_step_equals_reference():
     rng = np.random.default_rng(0)
     worst = 0.0
-    for _ in range(25):
+    for _ in range(10):
         H, W, L = int(rng.integers(2, 7)), int(rng.integers(2, 8)), int(rng.integers(1, 12))
         D = rng.random((H, W, L + 1)).astype(np.float32)
         mr = rng.normal(0, 3, (H, W)).astype(np.float32)

@@ -54,8 +54,11 @@ Stopping rule and output
     energy ``E(l)`` (Eq. 2, float64) are computed; the label of a pixel is taken when its
     colour is updated (its belief then holds every message the other colour has sent; this
     saves a pass over the messages).  BP stops after ``iterations`` iterations,
-    or earlier (``converged``) when at most ``change_tol`` (fraction) of the pixels changed
-    label in the last iteration and the energy changed by at most ``energy_tol`` (relative).
+    or earlier (``converged``) when at most ``change_tol`` (fraction, default 0.5 %) of the
+    pixels changed label in the last iteration and the energy changed by at most
+    ``energy_tol`` (relative, default 2.5e-4).  On the synthetic dense scene at 960x540 this
+    stops after 17-20 iterations; the energy then still drops by < 0.1 % in 10 more
+    iterations and the head / ground scores move by < 1 point.
     The labelling returned is the one of lowest energy seen (loopy BP is not monotone).
 """
 
@@ -222,7 +225,8 @@ def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn
             v1 = P[d, o + ub] + t
             v2 = S[d, o + ub + np.uint64(1)] - t
             v = (v1 if v1 < v2 else v2) + lg
-            out[b] = v if v < trunc else trunc
+            v = v if v < trunc else trunc
+            out[b] = v
     else:
         for b in range(L):
             i = min(max(b + fmi, -1), L)
@@ -230,11 +234,12 @@ def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn
             v1 = P[d, PAD + i] + t
             v2 = S[d, PAD + i + 1] - t
             v = (v1 if v1 < v2 else v2) + lg
-            out[b] = v if v < trunc else trunc
+            v = v if v < trunc else trunc
+            out[b] = v
     vu = minh + lam * Kvu
     vu = vu if vu < hu else hu
     mn = vu
-    for b in range(L):
+    for b in range(L):      # separate reduction: faster than fusing it into the loop above
         mn = out[b] if out[b] < mn else mn
     for b in range(L):
         msg[dirn, y, x, b] = out[b] - mn
@@ -452,7 +457,7 @@ def map_labels(D, msg, K_du) -> np.ndarray:
     return beliefs(D, msg, K_du).argmin(axis=2).astype(np.int32)
 
 
-def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=1e-4, energy_tol=1e-6,
+def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energy_tol=2.5e-4,
              messages=None, callback=None):
     """Loopy min-sum BP for Eq. (2) (checkerboard schedule, O(L) messages).
 

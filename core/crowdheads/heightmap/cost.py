@@ -119,10 +119,7 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
     L = Hs.shape[1]
     S = row_off_ref.shape[0]
     D = np.empty((Hh, Ww, L + 1), dtype=np.float32)
-    for iy in prange(Hh):
-        # rows interleaved top / bottom: the threads' static chunks then get the same mix of
-        # cheap rows (above the horizon, all invalid) and expensive ones
-        y = iy // 2 if iy % 2 == 0 else Hh - 1 - iy // 2
+    for y in prange(Hh):
         rbuf = np.empty((S, 8), dtype=np.float32)
         acc = np.empty(L, dtype=np.float32)
         cnt = np.empty(L, dtype=np.int32)

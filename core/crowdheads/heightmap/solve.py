@@ -95,9 +95,11 @@ class HeightMapper:
     rig : crowdheads.rig.Rig
         Calibrated rig; only ``v, l, alpha`` of each camera and ``H0`` per neighbour are used.
     params : crowdheads.config.HeightmapParams or any object with its fields, optional
-        ``h_min, h_max, dh, lam, K, K_du, K_vu (None = K), head_length, bp_iterations``.
+        ``h_min, h_max, dh, lam, K, K_du, K_vu (None = K), head_length, bp_iterations``;
+        without it, :data:`DEFAULTS` (the values tuned on the synthetic scenes).
     daisy : DaisyParams, optional
-        Descriptor layout; default radius 15 px at 960 px width, scaled with the width.
+        Descriptor layout; default 2 rings of 8 histograms of 8 orientations, radius 4 px
+        at 960 px width, scaled with the width (:func:`.daisy.default_radius`).
     sampling : {"nearest", "bilinear"}
         How the cost of Eq. (3) is read at the non-integer ``H p`` (:mod:`.cost`).
     cache_frames : int
