@@ -490,9 +490,11 @@ class TestFrameChecks:
 # --------------------------------------------------------------------------- dataclasses
 
 class TestHeightmapParams:
-    def test_paper_defaults_and_labels(self):
+    def test_defaults_and_labels(self):
         p = HeightmapParams()
-        assert (p.h_min, p.h_max, p.dh, p.lam, p.K, p.K_du) == (1.40, 2.00, 0.025, 0.15, 5.0, 0.35)
+        # the paper's search interval and step; lam, K, K_du, K_vu tuned on the synthetic scenes
+        assert (p.h_min, p.h_max, p.dh) == (1.40, 2.00, 0.025)
+        assert (p.lam, p.K, p.K_du, p.K_vu) == (0.6, 5.0, 0.70, 0.5)
         # (2.00 - 1.40) / 0.025 = 24 steps -> 25 labels 1.400, 1.425, ..., 2.000
         assert p.n_labels == 25 and p.unknown_label == 25
         h = p.heights
@@ -500,8 +502,8 @@ class TestHeightmapParams:
         np.testing.assert_allclose(h[[0, 1, 24]], [1.40, 1.425, 2.00], atol=1e-6)
         assert p.h_mid == pytest.approx(1.70)
 
-    def test_K_vu_defaults_to_K(self):
-        assert HeightmapParams(K=3.0).K_vu_effective == 3.0
+    def test_K_vu_none_means_K(self):
+        assert HeightmapParams(K=3.0, K_vu=None).K_vu_effective == 3.0
         assert HeightmapParams(K=3.0, K_vu=1.0).K_vu_effective == 1.0
 
     def test_label_heights(self):

@@ -29,7 +29,7 @@ Examples
 --------
 >>> p = HeightmapParams()
 >>> p.n_labels, float(p.heights[-1]), p.K_vu_effective
-(25, 2.0, 5.0)
+(25, 2.0, 0.5)
 >>> import dataclasses
 >>> dataclasses.replace(p, lam=-1)
 Traceback (most recent call last):
@@ -184,7 +184,14 @@ class FrameRange:
 
 @dataclass(frozen=True)
 class HeightmapParams:
-    """Height-map parameters (paper section 3), defaults from the paper.
+    """Height-map parameters (paper section 3).
+
+    ``h_min, h_max, dh`` are the paper's; the paper gives no values for ``K``, ``K_du`` and
+    ``K_vu`` and several for ``lam``: the defaults here were tuned on the synthetic scenes
+    (960x540, true cameras, the DAISY layout of :mod:`crowdheads.heightmap.daisy`; sweep in
+    the height-map issue note).  ``K_vu`` defaults to 0.5, well below the paper's ``K_vu = K``,
+    which labels far more ground pixels on these scenes; ``K_vu = None`` here (or the same
+    number as ``K`` in the scene file) restores ``K_vu = K``.
 
     Attributes
     ----------
@@ -210,10 +217,10 @@ class HeightmapParams:
     h_min: float = 1.40
     h_max: float = 2.00
     dh: float = 0.025
-    lam: float = 0.15
+    lam: float = 0.6
     K: float = 5.0
-    K_du: float = 0.35
-    K_vu: float | None = None
+    K_du: float = 0.70
+    K_vu: float | None = 0.5
     head_length: float = 0.25
     bp_iterations: int = 30
 

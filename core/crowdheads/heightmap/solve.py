@@ -15,6 +15,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections import OrderedDict
@@ -22,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..config import HeightmapParams
 from .bp import bp_solve
 from .cost import cost_volume, label_heights, label_homographies
 from .daisy import DaisyParams, daisy_maps, default_radius
@@ -32,8 +34,7 @@ __all__ = ["HeightMapResult", "HeightMapper", "compute_heightmap", "labels_to_he
 
 #: parameters tuned on the synthetic scenes (960x540, true cameras, DAISY radius 4 / 2 rings);
 #: used for every field ``params`` lacks.  See the issue note for the sweep.
-DEFAULTS = dict(h_min=1.40, h_max=2.00, dh=0.025, lam=0.6, K=5.0, K_du=0.70, K_vu=0.5,
-                head_length=0.25, bp_iterations=30)
+DEFAULTS = dataclasses.asdict(HeightmapParams())
 
 
 @dataclass(frozen=True, eq=False)

@@ -22,6 +22,7 @@ camera distances plus a seeded error of 0.5-1.5 cm (either sign).
 from __future__ import annotations
 
 import json
+import dataclasses
 import re
 import sys
 import time
@@ -44,21 +45,18 @@ __all__ = ["render_scene", "scene_toml", "sample_config_text", "overlap_area", "
 
 GENERATOR = "crowdheads synth"
 
-_HEIGHTMAP_DEFAULTS = """[heightmap]                     # paper defaults
-h_min = 1.40
-h_max = 2.00
-dh = 0.025
-lam = 0.15
-K = 5.0
-K_du = 0.35
-head_length = 0.25
-bp_iterations = 30
+def _parameter_tables() -> str:
+    """``[heightmap]`` and ``[tracking]`` with the library's defaults (one source of truth)."""
+    from ..config import HeightmapParams, TrackingParams
 
-[tracking]                      # paper defaults
-theta_d = 0.20
-theta_h = 0.15
-theta_l = 1
-"""
+    hm, tr = HeightmapParams(), TrackingParams()
+    lines = ["[heightmap]                     # crowdheads defaults"]
+    lines += [f"{f.name} = {getattr(hm, f.name)!r}" for f in dataclasses.fields(hm)
+              if getattr(hm, f.name) is not None]
+    lines += ["", "[tracking]                      # paper defaults"]
+    lines += [f"{f.name} = {getattr(tr, f.name)!r}" for f in dataclasses.fields(tr)]
+    return "\n".join(lines) + "\n"
+
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -101,7 +99,7 @@ def scene_toml(cameras: dict, reference: str, measured: dict, name: str, comment
         if cid != reference:
             lines.append(f"baseline = {measured[cid]:.4f}              # laser-measured distance to the reference, metres")
         lines.append("")
-    return "\n".join(lines) + "\n" + _HEIGHTMAP_DEFAULTS
+    return "\n".join(lines) + "\n" + _parameter_tables()
 
 
 PRESET_DOC = {
