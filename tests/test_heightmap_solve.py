@@ -52,7 +52,7 @@ class TestHeightMapper:
 
     def test_retuning_reuses_the_cost_volume(self, small_scene):
         rig, imgs, _ = small_scene
-        hm = HeightMapper(rig, HeightmapParams(bp_iterations=8, K_vu=None)  # K_vu = K (the paper))
+        hm = HeightMapper(rig, HeightmapParams(bp_iterations=8, K_vu=None))  # K_vu = K (the paper)
         r1 = hm.solve(7, imgs, lam=0.02)
         D = hm.cost_volume(7)
         r2 = hm.solve(7, lam=0.5, K=3.0, K_vu=1.0, K_du=0.5)       # no images: cached
