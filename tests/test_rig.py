@@ -176,3 +176,39 @@ class TestCamerasJson:
         p.write_text(json.dumps({"cameras": cams}))
         with pytest.raises(RigFileError, match="cameras.left.R is not a rotation"):
             load_cameras_json(p)
+
+
+class TestCheckRigMatchesScene:
+    """One check, used by `validate` and by every stage that loads a calibration."""
+
+    def _scene(self, ids=("left", "center", "right"), ref="center", size=(960, 540)):
+        from types import SimpleNamespace
+
+        cams = tuple(SimpleNamespace(id=i, size=size) for i in ids)
+        return SimpleNamespace(camera_ids=tuple(ids), reference=ref, cameras=cams, path="scene.toml")
+
+    def _rig(self):
+        from crowdheads.camera import intrinsics, look_at
+        from crowdheads.rig import rig_from_cameras
+
+        K = intrinsics(800, 800, 479.5, 269.5)
+        cams = {cid: look_at(K, eye=(x, -18, 6), target=(0, 0, 0), width=960, height=540, id=cid)
+                for cid, x in (("left", -9), ("center", 0), ("right", 9))}
+        return rig_from_cameras(cams, "center")
+
+    def test_matching_scene_passes(self):
+        from crowdheads.rig import check_rig_matches_scene
+
+        check_rig_matches_scene(self._rig(), self._scene(), "calibration.json")
+
+    @pytest.mark.parametrize("kw, words", [
+        (dict(ids=("left", "center", "other")), "do not match"),
+        (dict(ref="left"), "reference"),
+        (dict(size=(640, 360)), "640x360"),
+    ])
+    def test_mismatch_names_the_file_and_the_problem(self, kw, words):
+        from crowdheads.rig import RigFileError, check_rig_matches_scene
+
+        with pytest.raises(RigFileError) as e:
+            check_rig_matches_scene(self._rig(), self._scene(**kw), "calibration.json")
+        assert "calibration.json" in str(e.value) and words in str(e.value)

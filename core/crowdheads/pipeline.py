@@ -63,6 +63,7 @@ from .detect.maxima import DETECTION_COLUMNS
 from .detect.tracklets import TRACKLET_COLUMNS
 from .errors import UserError
 from .io import atomic_save_npy, atomic_write_csv, atomic_write_json
+from .rig import check_rig_matches_scene
 
 __all__ = ["RUN_FORMAT", "FrameSpec", "FrameResult", "FrameProcessor", "HeightmapEstimator",
            "load_calibration", "resolve_rig", "frame_indices", "process_frame", "run_detect",
@@ -114,18 +115,7 @@ def resolve_rig(scene, calibration=None):
         raise UserError(f"{scene.path}: no calibration: give --calibration calibration.json or set "
                         "[scene] calibration (run `crowdheads calibrate` to make one)")
     rig = load_calibration(path, scene.reference)
-    ids = set(scene.camera_ids)
-    if set(rig.cameras) != ids:
-        raise UserError(f"{path}: cameras {sorted(rig.cameras)} do not match the scene's {sorted(ids)} "
-                        f"({scene.path})")
-    if rig.reference != scene.reference:
-        raise UserError(f"{path}: reference camera is {rig.reference!r} but the scene's is "
-                        f"{scene.reference!r} ({scene.path})")
-    for c in scene.cameras:
-        cam = rig.cameras[c.id].camera
-        if c.size is not None and cam.width and tuple(c.size) != (cam.width, cam.height):
-            raise UserError(f"{path}: camera {c.id!r} is calibrated for {cam.width}x{cam.height} "
-                            f"images but its frames are {c.size[0]}x{c.size[1]}")
+    check_rig_matches_scene(rig, scene, path)
     return rig, Path(path).resolve()
 
 

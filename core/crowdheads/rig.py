@@ -42,7 +42,7 @@ from .errors import UserError
 from .io import atomic_write_json
 
 __all__ = ["CameraGeometry", "Rig", "RigFileError", "rig_from_cameras", "load_rig", "save_rig",
-           "load_cameras_json", "save_cameras_json", "FORMAT", "VERSION"]
+           "load_cameras_json", "save_cameras_json", "check_rig_matches_scene", "FORMAT", "VERSION"]
 
 FORMAT = "crowdheads-calibration"
 VERSION = 1
@@ -223,6 +223,25 @@ def load_rig(path) -> Rig:
         F[j] = _matrix(neigh[j], "F", (3, 3), f"neighbours.{j}", path)
         H0[j] = _matrix(neigh[j], "H0", (3, 3), f"neighbours.{j}", path)
     return Rig(ref, geo, F, H0, str(d.get("source", "known")), dict(diag))
+
+
+def check_rig_matches_scene(rig, scene, rig_file) -> None:
+    """Raise :class:`UserError` if a loaded :class:`~crowdheads.rig.Rig` does not fit ``scene``.
+
+    Checks the camera ids, the reference and (where both are known) the image sizes.
+    """
+    if set(rig.cameras) != set(scene.camera_ids):
+        raise RigFileError(f"{rig_file}: cameras {sorted(rig.cameras)} do not match the cameras "
+                        f"{sorted(scene.camera_ids)} of {scene.path}; re-run crowdheads calibrate")
+    if rig.reference != scene.reference:
+        raise RigFileError(f"{rig_file}: field 'reference' is {rig.reference!r} but the scene "
+                        f"{scene.path} has reference {scene.reference!r}; re-run crowdheads calibrate")
+    for c in scene.cameras:
+        cam = rig.cameras[c.id].camera
+        if c.size is not None and cam.width and cam.height and (cam.width, cam.height) != c.size:
+            raise RigFileError(f"{rig_file}: cameras.{c.id} is {cam.width}x{cam.height} but the frames "
+                            f"of camera {c.id!r} are {c.size[0]}x{c.size[1]}; re-run crowdheads "
+                            f"calibrate")
 
 
 def save_rig(rig: Rig, path) -> Path:

@@ -10,9 +10,8 @@ from __future__ import annotations
 
 import os
 
-from ..errors import UserError
 
-__all__ = ["add_parser", "run", "summarize", "check_rig_matches_scene"]
+__all__ = ["add_parser", "run", "summarize"]
 
 
 def add_parser(subparsers) -> None:
@@ -32,25 +31,6 @@ def _rel(path, base) -> str:
     except ValueError:  # another drive
         return str(path)
     return str(path) if r.startswith(".." + os.sep + "..") else r
-
-
-def check_rig_matches_scene(rig, scene, rig_file) -> None:
-    """Raise :class:`UserError` if a loaded :class:`~crowdheads.rig.Rig` does not fit ``scene``.
-
-    Checks the camera ids, the reference and (where both are known) the image sizes.
-    """
-    if set(rig.cameras) != set(scene.camera_ids):
-        raise UserError(f"{rig_file}: cameras {sorted(rig.cameras)} do not match the cameras "
-                        f"{sorted(scene.camera_ids)} of {scene.path}; re-run crowdheads calibrate")
-    if rig.reference != scene.reference:
-        raise UserError(f"{rig_file}: field 'reference' is {rig.reference!r} but the scene "
-                        f"{scene.path} has reference {scene.reference!r}; re-run crowdheads calibrate")
-    for c in scene.cameras:
-        cam = rig.cameras[c.id].camera
-        if c.size is not None and cam.width and cam.height and (cam.width, cam.height) != c.size:
-            raise UserError(f"{rig_file}: cameras.{c.id} is {cam.width}x{cam.height} but the frames "
-                            f"of camera {c.id!r} are {c.size[0]}x{c.size[1]}; re-run crowdheads "
-                            f"calibrate")
 
 
 def summarize(scene, rig_status: str | None = None) -> str:
@@ -105,7 +85,7 @@ def summarize(scene, rig_status: str | None = None) -> str:
 
 def run(args) -> int:
     from ..config import load_scene
-    from ..rig import load_rig
+    from ..rig import check_rig_matches_scene, load_rig
 
     scene = load_scene(args.scene, check_frames=not args.no_frames)
     status = None
