@@ -9,6 +9,9 @@ from crowdheads.detect.maxima import (DetectParams, cluster_points, detect_heads
                                       rasterize_max)
 from crowdheads.rig import rig_from_cameras
 
+# the clustering itself, without the head-size filters (min_score, min_head_px)
+NOFILTER = DetectParams(min_score=0.0, min_head_px=0.0)
+
 
 def make_rig(w=480, h=270, f=400.0):
     K = intrinsics(f, f, (w - 1) / 2, (h - 1) / 2)
@@ -116,7 +119,7 @@ class TestDetectHeads:
 
     def test_finds_every_head_near_its_position(self, scene):
         rig, people, hm = scene
-        det = detect_heads(hm, rig.ref, frame=7)
+        det = detect_heads(hm, rig.ref, NOFILTER, frame=7)
         assert list(det.columns) == ["frame", "x", "y", "height", "support", "score", "u", "v"]
         assert (det["frame"] == 7).all()
         d, idx = cKDTree(people[:, :2]).query(det[["x", "y"]].to_numpy())
@@ -132,7 +135,7 @@ class TestDetectHeads:
 
     def test_support_and_score(self, scene):
         rig, _, hm = scene
-        det = detect_heads(hm, rig.ref)
+        det = detect_heads(hm, rig.ref, NOFILTER)
         assert det["support"].sum() == np.isfinite(hm).sum()
         assert ((det["score"] > 0) & (det["score"] < 1)).all()
         # the score is about metric area, so it does not depend on distance: far heads have
@@ -144,9 +147,9 @@ class TestDetectHeads:
 
     def test_min_support_and_min_score_filter(self, scene):
         rig, _, hm = scene
-        det = detect_heads(hm, rig.ref)
+        det = detect_heads(hm, rig.ref, NOFILTER)
         k = int(det["support"].median())
-        assert (detect_heads(hm, rig.ref, DetectParams(min_support=k))["support"] >= k).all()
+        assert (detect_heads(hm, rig.ref, DetectParams(min_support=k, min_score=0.0))["support"] >= k).all()
         s = float(det["score"].median())
         assert len(detect_heads(hm, rig.ref, DetectParams(min_score=s))) < len(det)
 
@@ -154,10 +157,31 @@ class TestDetectHeads:
         _, people, _ = scene
         rig2 = make_rig(640, 360, 400.0 * 640 / 480)
         hm2 = render_heads(rig2.ref.camera, people)
-        det = detect_heads(hm2, rig2.ref)
+        det = detect_heads(hm2, rig2.ref, NOFILTER)
         d, idx = cKDTree(people[:, :2]).query(det[["x", "y"]].to_numpy())
         assert len(det) == len(people) and len(np.unique(idx)) == len(people)
         assert np.percentile(d, 95) < 0.15
+
+    def test_head_size_filters(self, scene):
+        rig, people, hm = scene
+        all_ = detect_heads(hm, rig.ref, NOFILTER)
+        # min_score: the score of a cluster with the frontal area of a head disc
+        a = np.pi * 0.1 ** 2
+        s = a / (a + DetectParams().score_area)
+        assert DetectParams().min_score == pytest.approx(s, abs=0.002)
+        det = detect_heads(hm, rig.ref, DetectParams(min_head_px=0.0))
+        assert len(det) == (all_["score"] >= DetectParams().min_score).sum()
+        # min_head_px: head width 0.2 f / depth in pixels, scaled to a 960-px-wide image
+        cam = rig.ref.camera
+        f = float(np.sqrt(abs(np.linalg.det(cam.K[:2, :2]))))
+        px = 0.2 * f / cam.depth(all_[["x", "y", "height"]].to_numpy()) * 960 / hm.shape[1]
+        t = float(np.median(px))
+        det = detect_heads(hm, rig.ref, DetectParams(min_score=0.0, min_head_px=t))
+        assert len(det) == (px >= t).sum() and 0 < len(det) < len(all_)
+        with pytest.raises(ValueError):
+            DetectParams(min_head_px=-1)
+        with pytest.raises(ValueError):
+            DetectParams(head_diameter=0)
 
     def test_empty_map(self, scene):
         rig, _, hm = scene

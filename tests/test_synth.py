@@ -308,7 +308,7 @@ class TestSceneFolder:
             assert img.shape == (H, W, 3) and img.dtype == np.uint8
         assert len(list((out / "gt" / "height").glob("*.npy"))) == 3
         heads = pd.read_csv(out / "gt" / "heads.csv", keep_default_na=False)
-        assert list(heads.columns) == ["frame", "person_id", "x", "y", "z", "n_views", "views"]
+        assert list(heads.columns) == ["frame", "person_id", "x", "y", "z", "u", "v", "n_views", "views"]
         nv = heads["views"].apply(lambda v: len([c for c in v.split(";") if c]))
         assert np.array_equal(nv, heads["n_views"])
         assert set(";".join(heads["views"]).split(";")) <= set(CAMERA_IDS) | {""}

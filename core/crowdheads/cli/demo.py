@@ -8,7 +8,9 @@ they run), so the demo is also a tour of the command line:
 3. ``crowdheads calibrate``   infer ``calibration.json`` from the videos alone (paper section 2;
    ``--known gt/cameras.json`` would use the true cameras instead);
 4. ``crowdheads detect``     height maps, heads and tracklets for every frame;
-5. ``crowdheads evaluate``   precision / recall against ``gt/heads.csv``.
+5. ``crowdheads evaluate --from-image``   precision / recall against ``gt/heads.csv``, whose
+   heads are placed on the ground from their reference-image position (the inferred
+   calibration has a world frame of its own, as it would on real videos).
 """
 
 from __future__ import annotations
@@ -53,7 +55,7 @@ def demo_commands(out: Path, preset: str, frames: int, size: str, seed: int,
         ["detect", scene, "--calibration", str(out / "calibration.json"),
          "-o", str(out / "results"), "--overwrite"],
         ["evaluate", str(out / "results" / "detections.csv"), str(out / "gt" / "heads.csv"),
-         "--scene", scene, "--calibration", str(out / "calibration.json")],
+         "--scene", scene, "--calibration", str(out / "calibration.json"), "--from-image"],
     ]
 
 

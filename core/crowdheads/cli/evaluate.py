@@ -33,6 +33,11 @@ def add_parser(subparsers) -> None:
     p.add_argument("--calibration", metavar="JSON", help="calibration for the default region")
     p.add_argument("--frames", metavar="A:B[:S]",
                    help="frames to evaluate (default: the annotated frames that were processed)")
+    p.add_argument("--from-image", action="store_true",
+                   help="place the annotations on the ground from their reference-image position "
+                        "u, v (at their height z, else the middle of [h_min, h_max]) with the "
+                        "calibration, ignoring their x, y: for a calibration inferred from the "
+                        "videos, whose world frame is its own")
     p.add_argument("--no-region", action="store_true", help="count every annotation")
     p.add_argument("--per-frame", action="store_true", help="print a row per frame too")
     p.add_argument("-o", "--output", metavar="CSV", help="report CSV (default: evaluation.csv next to "
@@ -49,6 +54,30 @@ def _run_json(det_path: Path) -> dict | None:
     except ValueError:
         return None
     return d if isinstance(d, dict) and d.get("format") == "crowdheads-run" else None
+
+
+def annotations_from_image(ann, rig, source) -> tuple:
+    """Annotations re-placed from their reference-image ``u, v``: ``x, y`` dropped (refilled later).
+
+    Rows whose ``u, v`` is missing or outside the reference image are dropped (an annotator
+    clicking on the reference view could not have made them); returns ``(annotations, note)``.
+    """
+    import numpy as np
+
+    if rig is None:
+        raise UserError("--from-image needs the calibration (--calibration or --scene)")
+    if not {"u", "v"} <= set(ann.columns):
+        raise UserError(f"{source}: --from-image needs the columns u, v (reference-image pixels)")
+    cam = rig.ref.camera
+    u, v = ann["u"].to_numpy(float), ann["v"].to_numpy(float)
+    ok = np.isfinite(u) & np.isfinite(v)
+    if cam.width and cam.height:
+        ok &= (u >= -0.5) & (u <= cam.width - 0.5) & (v >= -0.5) & (v <= cam.height - 0.5)
+    dropped = int((~ok).sum())
+    ann = ann.loc[ok].drop(columns=[c for c in ("x", "y") if c in ann.columns]).reset_index(drop=True)
+    note = (f"annotations placed on the ground from u, v with {rig.source!r} calibration; "
+            f"{dropped} rows outside the reference image dropped")
+    return ann, note
 
 
 def run(args) -> int:
@@ -93,6 +122,9 @@ def run(args) -> int:
         if args.space == "image":
             raise UserError("--space image needs --radius in pixels")
         radius = 0.5
+    note_img = ""
+    if args.from_image:
+        ann, note_img = annotations_from_image(ann, rig, args.annotations)
     ann = prepare_annotations(ann, rig, h_mid, args.space, need_ground=region is not None)
 
     frames, note = None, ""
@@ -118,8 +150,9 @@ def run(args) -> int:
     print(f"region:      {source}")
     o = ev.overall
     print(f"ignored:     {o['ignored_gt']} annotations and {o['ignored_det']} detections outside the region")
-    if note:
-        print(f"note:        {note}")
+    for n in (note_img, note):
+        if n:
+            print(f"note:        {n}")
     print()
     print(format_report(ev, per_frame=args.per_frame))
     out = Path(args.output) if args.output else det_path.parent / "evaluation.csv"

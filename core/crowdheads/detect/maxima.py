@@ -25,6 +25,19 @@ ground, step 3 of the paper); each cluster gives one detection:
   cluster's frontal area in m^2 at its depth from the reference camera (independent of the
   distance and the image resolution); ``score_area`` = 0.05 m^2 gives 0.5;
 * ``u, v``: reference-image position of the point ``height`` above ``(x, y)``.
+
+Two filters drop clusters that cannot be heads (both from the geometry of the reference
+camera, never from ground truth; defaults tuned on the synthetic dense scene, seed 0):
+
+* ``min_score`` (default 0.385): the cluster's frontal area is smaller than that of a disc of
+  ``head_diameter`` (0.2 m, area 0.0314 m^2, score ``0.0314 / (0.0314 + 0.05) = 0.386``);
+  a person seen by the three views fills at least his head top.  On height maps estimated
+  with the default parameters most phantom blobs of the ground are smaller;
+* ``min_head_px`` (default 5): a head of ``head_diameter`` at the detection's depth would be
+  narrower than this many pixels of a 960-pixel-wide reference image (scaled with the image
+  width, like the DAISY radius of :func:`crowdheads.heightmap.daisy.default_radius`).  The
+  descriptors (radius 4 px at 960, two rings) cannot match such a head, and far ground near
+  the horizon gives many phantoms (at 960x540 with f = 840 px: beyond about 34 m).
 """
 
 from __future__ import annotations
@@ -66,7 +79,14 @@ class DetectParams:
     min_support : int
         Clusters with fewer pixels are dropped.
     min_score : float
-        Clusters with a lower score are dropped (0 keeps all).
+        Clusters with a lower score are dropped (0 keeps all); the default 0.385 is the
+        score of a cluster with the frontal area of a disc of ``head_diameter``.
+    head_diameter : float
+        Diameter of a head, metres (for ``min_head_px``).
+    min_head_px : float
+        Detections where a head of ``head_diameter`` would be narrower than this many
+        pixels of a 960-pixel-wide reference image (scaled with the image width) are
+        dropped (0 keeps all).
     """
 
     cell: float = 0.05
@@ -75,7 +95,9 @@ class DetectParams:
     score_area: float = 0.05
     head_depth: float = 0.10
     min_support: int = 1
-    min_score: float = 0.0
+    min_score: float = 0.385
+    head_diameter: float = 0.20
+    min_head_px: float = 5.0
 
     def __post_init__(self):
         if not self.cell > 0:
@@ -88,6 +110,10 @@ class DetectParams:
             raise ValueError(f"head_depth must be >= 0 m, got {self.head_depth}")
         if not self.score_area > 0:
             raise ValueError(f"score_area must be > 0 m^2, got {self.score_area}")
+        if not self.head_diameter > 0:
+            raise ValueError(f"head_diameter must be > 0 m, got {self.head_diameter}")
+        if not self.min_head_px >= 0:
+            raise ValueError(f"min_head_px must be >= 0 px, got {self.min_head_px}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -294,5 +320,8 @@ def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, 
     df = pd.DataFrame({"frame": np.full(len(cx), int(frame), dtype=np.int64), "x": cx, "y": cy,
                        "height": hq, "support": support.astype(np.int64), "score": score,
                        "u": uv[:, 0], "v": uv[:, 1]})
-    df = df[(df["support"] >= params.min_support) & (df["score"] >= params.min_score)]
+    width = np.asarray(heights).shape[1] if np.ndim(heights) == 2 else (cam.width or 960)
+    head_px = params.head_diameter * f / np.maximum(depth, 1e-6)
+    big = head_px >= params.min_head_px * width / 960.0
+    df = df[(df["support"] >= params.min_support) & (df["score"] >= params.min_score) & big]
     return df.sort_values(["x", "y"], kind="stable").reset_index(drop=True)

@@ -5,7 +5,9 @@ Layout of ``DIR``::
     scene.toml                    the scene file, exactly as a user writes one (no ground truth)
     frames/<camera id>/NNNNNN.png 8-bit RGB frames, NNNNNN = zero-padded frame index
     gt/cameras.json               true cameras (crowdheads.rig.save_cameras_json format)
-    gt/heads.csv                  frame, person_id, x, y, z (head top, metres), n_views, views
+    gt/heads.csv                  frame, person_id, x, y, z (head top, metres), u, v (head top
+                                  in the reference image, pixels; what an annotator clicks),
+                                  n_views, views
     gt/people.csv                 frame, person_id, x, y (body axis on the ground), height,
                                   heading, vx, vy, standing, transit
     gt/height/NNNNNN.npy          reference view: float32 height (m) of the person surface seen
@@ -288,15 +290,17 @@ def render_scene(preset: str, frames: int, seed: int = 0, size=(960, 540), out="
             n_people.append(len(state))
             views = [";".join(c for c in CAMERA_IDS if vis[c][i]) for i in range(len(state))]
             nv = [sum(int(vis[c][i]) for c in CAMERA_IDS) for i in range(len(state))]
+            uv = cameras[ref].project(np.column_stack([state.x, state.y, state.top]))
             heads.append(pd.DataFrame({"frame": k, "person_id": state.person_id, "x": state.x, "y": state.y,
-                                       "z": state.top, "n_views": nv, "views": views}))
+                                       "z": state.top, "u": uv[:, 0], "v": uv[:, 1], "n_views": nv,
+                                       "views": views}))
             people.append(pd.DataFrame({"frame": k, "person_id": state.person_id, "x": state.x, "y": state.y,
                                         "height": state.height, "heading": state.heading, "vx": state.vx,
                                         "vy": state.vy, "standing": state.standing,
                                         "transit": world.slot_kind[state.slot] == 2}))
         for p in pending:
             p.result()
-    hd = pd.concat(heads, ignore_index=True).round({"x": 5, "y": 5, "z": 5})
+    hd = pd.concat(heads, ignore_index=True).round({"x": 5, "y": 5, "z": 5, "u": 3, "v": 3})
     pp = pd.concat(people, ignore_index=True).round({"x": 5, "y": 5, "height": 5, "heading": 5, "vx": 5, "vy": 5})
     atomic_write_csv(out / "gt" / "heads.csv", hd)
     atomic_write_csv(out / "gt" / "people.csv", pp)
