@@ -13,7 +13,9 @@ size runs the same number).  The peak resident memory of that subprocess
 (``resource.getrusage(RUSAGE_SELF).ru_maxrss``; tracemalloc does not see numba's
 allocations) and its resident size before the frame (Python, numpy, numba, kernels) are
 reported.  BP speed is also given in milliseconds per megapixel x label x iteration.
-Timings are wall-clock on a shared machine: run it when the machine is quiet.
+Timings are wall-clock on a shared machine: run it when the machine is quiet; the process
+CPU time of each stage (all threads, ``time.process_time``) is printed too: wall close to
+CPU / threads means the cores were free, wall close to CPU means only one was.
 """
 
 from __future__ import annotations
@@ -50,26 +52,27 @@ def _child(scene: str, iterations: int) -> dict:
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
     hm = HeightMapper(rig, cache_frames=1)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     descs = hm.descriptors(0, imgs)
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     from crowdheads.heightmap.cost import cost_volume
     D = cost_volume(descs[rig.reference], [descs[j] for j in hm.neighbours], hm.homographies, rig.ref,
                     [rig.cameras[j] for j in hm.neighbours], hm.heights, 0.35, hm.sampling)
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.process_time()
     desc_mb = sum(d.nbytes for d in descs.values()) / 2**20
     del descs
     pw = hm.pairwise(D.shape[:2])
-    t3 = time.perf_counter()
+    t3, c3 = time.perf_counter(), time.process_time()
     lab, E, conv, msg = bp_solve(D, pw.edges, 0.15, 5.0, 5.0, 0.35, iterations, change_tol=-1,
                                  energy_tol=-1)
-    t4 = time.perf_counter()
+    t4, c4 = time.perf_counter(), time.process_time()
     H, W, L1 = D.shape
     return {"size": f"{W}x{H}", "labels": L1, "descriptors_s": t1 - t0, "cost_s": t2 - t1,
             "pairwise_s": t3 - t2, "bp_s": t4 - t3, "bp_iterations": len(E),
             "bp_ms_per_it": 1e3 * (t4 - t3) / len(E),
             "bp_ms_per_mpx_label_it": 1e3 * (t4 - t3) / len(E) / (H * W / 1e6 * L1),
-            "total_s": t4 - t0, "rss_start_mb": rss0,
+            "total_s": t4 - t0, "descriptors_cpu_s": c1 - c0, "cost_cpu_s": c2 - c1, "bp_cpu_s": c4 - c3,
+            "total_cpu_s": c4 - c0, "rss_start_mb": rss0,
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
             "descriptors_mb": desc_mb, "cost_volume_mb": D.nbytes / 2**20, "messages_mb": msg.nbytes / 2**20,
             "energy_first_last": [float(E[0]), float(E[-1])]}
@@ -103,13 +106,14 @@ def main(argv=None) -> int:
             return 1
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
     hdr = ("size", "desc 3 views s", "cost vol s", "BP s", "BP it", "BP ms/it", "ms/(Mpx*lab*it)",
-           "total s", "RSS start MB", "peak RSS MB")
+           "total s", "CPU s desc/cost/BP/total", "RSS start MB", "peak RSS MB")
     print(" | ".join(hdr))
     print(" | ".join("-" * len(x) for x in hdr))
     for r in rows:
         print(" | ".join([r["size"], f"{r['descriptors_s']:.2f}", f"{r['cost_s']:.2f}", f"{r['bp_s']:.2f}",
                           str(r["bp_iterations"]), f"{r['bp_ms_per_it']:.1f}",
                           f"{r['bp_ms_per_mpx_label_it']:.2f}", f"{r['total_s']:.2f}",
+                          f"{r['descriptors_cpu_s']:.2f}/{r['cost_cpu_s']:.2f}/{r['bp_cpu_s']:.2f}/{r['total_cpu_s']:.2f}",
                           f"{r['rss_start_mb']:.0f}", f"{r['peak_rss_mb']:.0f}"]))
     print()
     for r in rows:

@@ -64,7 +64,6 @@ Stopping rule and output
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from numba import njit, prange
 
@@ -223,8 +222,8 @@ def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn
         for b in range(L):
             ub = np.uint64(b)
             t = lamk[b] + lm
-            v1 = P[o + ub, d] + t
-            v2 = S[o + ub + np.uint64(1), d] - t
+            v1 = P[d, o + ub] + t
+            v2 = S[d, o + ub + np.uint64(1)] - t
             v = (v1 if v1 < v2 else v2) + lg
             v = v if v < trunc else trunc
             out[b] = v
@@ -232,8 +231,8 @@ def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn
         for b in range(L):
             i = min(max(b + fmi, -1), L)
             t = lamk[b] + lm
-            v1 = P[PAD + i, d] + t
-            v2 = S[PAD + i + 1, d] - t
+            v1 = P[d, PAD + i] + t
+            v2 = S[d, PAD + i + 1] - t
             v = (v1 if v1 < v2 else v2) + lg
             v = v if v < trunc else trunc
             out[b] = v
@@ -245,126 +244,6 @@ def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn
     for b in range(L):
         msg[dirn, y, x, b] = out[b] - mn
     msg[dirn, y, x, L] = vu - mn
-
-
-@njit(cache=True, inline="always", fastmath=True)
-def _pixel(D, msg, mr, gr, md, gd, lam, K, Kvu, Kdu, labels, y, x, bel, hh, P, S, out, lamk):
-    """Update the four messages sent by pixel ``(y, x)`` and its MAP label (see :func:`_half_step`)."""
-    H, W, L1 = D.shape
-    L = L1 - 1
-    inf = np.float32(np.inf)
-    for k in range(L):
-        bel[k] = D[y, x, k] + ((msg[0, y, x, k] + msg[1, y, x, k]) + (msg[2, y, x, k] + msg[3, y, x, k]))
-    bel[L] = Kdu + ((msg[0, y, x, L] + msg[1, y, x, L]) + (msg[2, y, x, L] + msg[3, y, x, L]))
-    bk = L
-    bv = bel[L]
-    for k in range(L):
-        if bel[k] < bv:
-            bv = bel[k]
-            bk = k
-    labels[y, x] = bk
-    n0 = inf
-    n1 = inf
-    n2 = inf
-    n3 = inf
-    for k in range(L):
-        h0 = bel[k] - msg[FROM_RIGHT, y, x, k]
-        h1 = bel[k] - msg[FROM_LEFT, y, x, k]
-        h2 = bel[k] - msg[FROM_DOWN, y, x, k]
-        h3 = bel[k] - msg[FROM_UP, y, x, k]
-        n0 = h0 if h0 < n0 else n0
-        n1 = h1 if h1 < n1 else n1
-        n2 = h2 if h2 < n2 else n2
-        n3 = h3 if h3 < n3 else n3
-        hh[k, 0] = h0
-        hh[k, 1] = h1
-        hh[k, 2] = h2
-        hh[k, 3] = h3
-    hu0 = bel[L] - msg[FROM_RIGHT, y, x, L]
-    hu1 = bel[L] - msg[FROM_LEFT, y, x, L]
-    hu2 = bel[L] - msg[FROM_DOWN, y, x, L]
-    hu3 = bel[L] - msg[FROM_UP, y, x, L]
-    lL = lamk[L - 1]
-    p0 = hh[0, 0]
-    p1 = hh[0, 1]
-    p2 = hh[0, 2]
-    p3 = hh[0, 3]
-    s0 = hh[L - 1, 0] + lL
-    s1 = hh[L - 1, 1] + lL
-    s2 = hh[L - 1, 2] + lL
-    s3 = hh[L - 1, 3] + lL
-    P[PAD, 0] = p0
-    P[PAD, 1] = p1
-    P[PAD, 2] = p2
-    P[PAD, 3] = p3
-    S[PAD + L - 1, 0] = s0
-    S[PAD + L - 1, 1] = s1
-    S[PAD + L - 1, 2] = s2
-    S[PAD + L - 1, 3] = s3
-    for i in range(1, L):
-        j = L - 1 - i
-        li = lamk[i]
-        lj = lamk[j]
-        p0 = min(p0, hh[i, 0] - li)
-        p1 = min(p1, hh[i, 1] - li)
-        p2 = min(p2, hh[i, 2] - li)
-        p3 = min(p3, hh[i, 3] - li)
-        s0 = min(s0, hh[j, 0] + lj)
-        s1 = min(s1, hh[j, 1] + lj)
-        s2 = min(s2, hh[j, 2] + lj)
-        s3 = min(s3, hh[j, 3] + lj)
-        P[PAD + i, 0] = p0
-        P[PAD + i, 1] = p1
-        P[PAD + i, 2] = p2
-        P[PAD + i, 3] = p3
-        S[PAD + j, 0] = s0
-        S[PAD + j, 1] = s1
-        S[PAD + j, 2] = s2
-        S[PAD + j, 3] = s3
-    for j in range(PAD):
-        P[PAD + L + j, 0] = p0
-        P[PAD + L + j, 1] = p1
-        P[PAD + L + j, 2] = p2
-        P[PAD + L + j, 3] = p3
-        S[j, 0] = s0
-        S[j, 1] = s1
-        S[j, 2] = s2
-        S[j, 3] = s3
-    if x + 1 < W:   # to the right neighbour: V(a_p, a_q) with m = mr[y, x]
-        _combine_store(P, S, 0, L, lamk, hu0, n0, mr[y, x], gr[y, x], lam, K, Kvu, out,
-                       msg, FROM_LEFT, y, x + 1)
-    if x > 0:       # to the left neighbour q: edge (q, p) has V(a_q, a_p), offset -m
-        _combine_store(P, S, 1, L, lamk, hu1, n1, -mr[y, x - 1], gr[y, x - 1], lam, K, Kvu,
-                       out, msg, FROM_RIGHT, y, x - 1)
-    if y + 1 < H:   # down
-        _combine_store(P, S, 2, L, lamk, hu2, n2, md[y, x], gd[y, x], lam, K, Kvu, out,
-                       msg, FROM_UP, y + 1, x)
-    if y > 0:       # up
-        _combine_store(P, S, 3, L, lamk, hu3, n3, -md[y - 1, x], gd[y - 1, x], lam, K, Kvu,
-                       out, msg, FROM_DOWN, y - 1, x)
-
-
-@njit(cache=True, inline="always")
-def _scratch(L, lam):
-    """Per-thread scratch arrays of :func:`_pixel`: ``bel, hh, P, S, out, lamk``."""
-    inf = np.float32(np.inf)
-    bel = np.empty(L + 1, np.float32)
-    hh = np.empty((L, 4), np.float32)
-    P = np.full((L + 2 * PAD, 4), inf, np.float32)
-    S = np.full((L + 2 * PAD, 4), inf, np.float32)
-    out = np.empty(L + 1, np.float32)
-    lamk = np.empty(L, np.float32)
-    for k in range(L):
-        lamk[k] = lam * np.float32(k)
-    return bel, hh, P, S, out, lamk
-
-
-@njit(cache=True, inline="always")
-def _row(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, y, bel, hh, P, S, out, lamk):
-    """:func:`_pixel` for the pixels of row ``y`` with ``(x + y) % 2 == colour``."""
-    W = D.shape[1]
-    for x in range((colour + y) & 1, W, 2):
-        _pixel(D, msg, mr, gr, md, gd, lam, K, Kvu, Kdu, labels, y, x, bel, hh, P, S, out, lamk)
 
 
 @njit(cache=True, parallel=True, fastmath=True, nogil=True)
@@ -381,46 +260,112 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels):
     Direction order: 0 to the right, 1 to the left, 2 down, 3 up.
     """
     H, W, L1 = D.shape
+    L = L1 - 1
+    inf = np.float32(np.inf)
     for y in prange(H):
-        bel, hh, P, S, out, lamk = _scratch(L1 - 1, lam)
-        _row(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, y, bel, hh, P, S, out, lamk)
-
-
-@njit(cache=True, parallel=True, fastmath=True, nogil=True)
-def _iteration(D, msg, mr, gr, md, gd, lam, K, Kvu, Kdu, labels, n_bands):
-    """One checkerboard iteration, identical to ``_half_step(.., 0, ..)`` then ``(.., 1, ..)``.
-
-    Fused wavefront: the image is cut into ``n_bands`` horizontal bands (one task each);
-    inside a band, row ``y`` of colour 0 is updated, then row ``y - 1`` of colour 1, whose
-    four senders (rows ``y - 2 .. y`` of colour 0) are then final.  The messages of the
-    three rows involved are still in the cache, so each message is moved between memory
-    and cache once per iteration instead of twice.  Colour 0 of row ``y`` only reads
-    messages sent by colour 1 of rows ``y - 1 .. y + 1``, which are updated after it, so
-    the result is exactly that of the two half-steps.  The first and last row of a band
-    need colour-0 rows of the next band: they are updated in a second parallel pass (a
-    colour-1 pixel only reads messages sent by colour 0 and writes messages read by colour
-    0, so that pass has no conflicts).
-    """
-    H, W, L1 = D.shape
-    nb = max(1, min(n_bands, H))
-    for t in prange(nb):
-        bel, hh, P, S, out, lamk = _scratch(L1 - 1, lam)
-        y0 = t * H // nb
-        y1 = (t + 1) * H // nb
-        for y in range(y0, y1):
-            _row(D, msg, mr, gr, md, gd, 0, lam, K, Kvu, Kdu, labels, y, bel, hh, P, S, out, lamk)
-            if y - 1 > y0:
-                _row(D, msg, mr, gr, md, gd, 1, lam, K, Kvu, Kdu, labels, y - 1, bel, hh, P, S, out,
-                     lamk)
-    for t in prange(nb):
-        bel, hh, P, S, out, lamk = _scratch(L1 - 1, lam)
-        y0 = t * H // nb
-        y1 = (t + 1) * H // nb
-        if y1 > y0:
-            _row(D, msg, mr, gr, md, gd, 1, lam, K, Kvu, Kdu, labels, y0, bel, hh, P, S, out, lamk)
-        if y1 - 1 > y0:
-            _row(D, msg, mr, gr, md, gd, 1, lam, K, Kvu, Kdu, labels, y1 - 1, bel, hh, P, S, out,
-                 lamk)
+        bel = np.empty(L1, np.float32)
+        hh = np.empty((4, L), np.float32)
+        P = np.full((4, L + 2 * PAD), inf, np.float32)
+        S = np.full((4, L + 2 * PAD), inf, np.float32)
+        out = np.empty(L1, np.float32)
+        lamk = np.empty(L, np.float32)
+        for k in range(L):
+            lamk[k] = lam * np.float32(k)
+        x0 = (colour + y) & 1
+        for x in range(x0, W, 2):
+            for k in range(L):
+                bel[k] = D[y, x, k] + ((msg[0, y, x, k] + msg[1, y, x, k]) + (msg[2, y, x, k] + msg[3, y, x, k]))
+            bel[L] = Kdu + ((msg[0, y, x, L] + msg[1, y, x, L]) + (msg[2, y, x, L] + msg[3, y, x, L]))
+            # argmin, unknown on ties, lowest label among equal heights: a vector min,
+            # then a search for its first position (no data-dependent branch per label)
+            bv = bel[0]
+            for k in range(1, L):
+                bv = bel[k] if bel[k] < bv else bv
+            bk = L
+            if bv < bel[L]:
+                bk = 0
+                while bel[bk] != bv:
+                    bk += 1
+            labels[y, x] = bk
+            n0 = inf
+            n1 = inf
+            n2 = inf
+            n3 = inf
+            for k in range(L):
+                h0 = bel[k] - msg[FROM_RIGHT, y, x, k]
+                h1 = bel[k] - msg[FROM_LEFT, y, x, k]
+                h2 = bel[k] - msg[FROM_DOWN, y, x, k]
+                h3 = bel[k] - msg[FROM_UP, y, x, k]
+                n0 = h0 if h0 < n0 else n0
+                n1 = h1 if h1 < n1 else n1
+                n2 = h2 if h2 < n2 else n2
+                n3 = h3 if h3 < n3 else n3
+                hh[0, k] = h0
+                hh[1, k] = h1
+                hh[2, k] = h2
+                hh[3, k] = h3
+            hu0 = bel[L] - msg[FROM_RIGHT, y, x, L]
+            hu1 = bel[L] - msg[FROM_LEFT, y, x, L]
+            hu2 = bel[L] - msg[FROM_DOWN, y, x, L]
+            hu3 = bel[L] - msg[FROM_UP, y, x, L]
+            lL = lamk[L - 1]
+            p0 = hh[0, 0]
+            p1 = hh[1, 0]
+            p2 = hh[2, 0]
+            p3 = hh[3, 0]
+            s0 = hh[0, L - 1] + lL
+            s1 = hh[1, L - 1] + lL
+            s2 = hh[2, L - 1] + lL
+            s3 = hh[3, L - 1] + lL
+            P[0, PAD] = p0
+            P[1, PAD] = p1
+            P[2, PAD] = p2
+            P[3, PAD] = p3
+            S[0, PAD + L - 1] = s0
+            S[1, PAD + L - 1] = s1
+            S[2, PAD + L - 1] = s2
+            S[3, PAD + L - 1] = s3
+            for i in range(1, L):
+                j = L - 1 - i
+                li = lamk[i]
+                lj = lamk[j]
+                p0 = min(p0, hh[0, i] - li)
+                p1 = min(p1, hh[1, i] - li)
+                p2 = min(p2, hh[2, i] - li)
+                p3 = min(p3, hh[3, i] - li)
+                s0 = min(s0, hh[0, j] + lj)
+                s1 = min(s1, hh[1, j] + lj)
+                s2 = min(s2, hh[2, j] + lj)
+                s3 = min(s3, hh[3, j] + lj)
+                P[0, PAD + i] = p0
+                P[1, PAD + i] = p1
+                P[2, PAD + i] = p2
+                P[3, PAD + i] = p3
+                S[0, PAD + j] = s0
+                S[1, PAD + j] = s1
+                S[2, PAD + j] = s2
+                S[3, PAD + j] = s3
+            for j in range(PAD):
+                P[0, PAD + L + j] = p0
+                P[1, PAD + L + j] = p1
+                P[2, PAD + L + j] = p2
+                P[3, PAD + L + j] = p3
+                S[0, j] = s0
+                S[1, j] = s1
+                S[2, j] = s2
+                S[3, j] = s3
+            if x + 1 < W:   # to the right neighbour: V(a_p, a_q) with m = mr[y, x]
+                _combine_store(P, S, 0, L, lamk, hu0, n0, mr[y, x], gr[y, x], lam, K, Kvu, out,
+                               msg, FROM_LEFT, y, x + 1)
+            if x > 0:       # to the left neighbour q: edge (q, p) has V(a_q, a_p), offset -m
+                _combine_store(P, S, 1, L, lamk, hu1, n1, -mr[y, x - 1], gr[y, x - 1], lam, K, Kvu,
+                               out, msg, FROM_RIGHT, y, x - 1)
+            if y + 1 < H:   # down
+                _combine_store(P, S, 2, L, lamk, hu2, n2, md[y, x], gd[y, x], lam, K, Kvu, out,
+                               msg, FROM_UP, y + 1, x)
+            if y > 0:       # up
+                _combine_store(P, S, 3, L, lamk, hu3, n3, -md[y - 1, x], gd[y - 1, x], lam, K, Kvu,
+                               out, msg, FROM_DOWN, y - 1, x)
 
 
 @njit(cache=True, inline="always")
@@ -567,10 +512,10 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
     energies = []
     converged = False
     n = H * W
-    n_bands = max(1, min(H // 16, 4 * numba.get_num_threads()))
     with slp_vectorized():
         for it in range(int(iterations)):
-            _iteration(D, msg, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32, labels, n_bands)
+            _half_step(D, msg, mr, gr, md, gd, 0, lam32, K32, Kvu32, Kdu32, labels)
+            _half_step(D, msg, mr, gr, md, gd, 1, lam32, K32, Kvu32, Kdu32, labels)
             e = float(_energy_kernel(D, labels, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32))
             energies.append(e)
             if callback is not None:

@@ -108,7 +108,7 @@ def _pixel_cost(rbuf, nb, base, row_off):
     return tot / S
 
 
-@njit(cache=True, parallel=True, fastmath=True)
+@njit(cache=True, parallel=True, fastmath=True, nogil=True)
 def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, neigh_wp,
                  row_off_nb, Hs, l_ref, f_ref, l_nb, f_nb, k_du, bilinear, invalid):
     """(H, W, L + 1) cost volume; see :func:`cost_volume` (parallel over rows)."""
