@@ -202,3 +202,18 @@ class TestSweepCommand:
     def test_bad_lists(self, main, sparse, capsys):
         assert main(["sweep", str(sparse / "scene.toml"), "--lam", "0.1,abc"]) == 2
         assert "--lam" in capsys.readouterr().err
+
+
+class TestDetectorOptions:
+    def test_min_head_px_and_peak_radius_override_the_defaults(self):
+        import argparse
+
+        from crowdheads.cli.detect import parameters_from_args
+        from crowdheads.config import HeightmapParams, TrackingParams
+        from crowdheads.detect import DetectParams
+
+        scene = argparse.Namespace(heightmap=HeightmapParams(), tracking=TrackingParams())
+        _, det, _ = parameters_from_args(argparse.Namespace(min_head_px=0.0, peak_radius=0.3), scene)
+        assert det.min_head_px == 0.0 and det.radius == 0.3
+        _, det, _ = parameters_from_args(argparse.Namespace(), scene)
+        assert det == DetectParams()

@@ -165,12 +165,11 @@ class TestDetectHeads:
     def test_head_size_filters(self, scene):
         rig, people, hm = scene
         all_ = detect_heads(hm, rig.ref, NOFILTER)
-        # min_score: the score of a cluster with the frontal area of a head disc
+        # min_score: a cluster with the frontal area of a 0.2 m head disc scores 0.386
         a = np.pi * 0.1 ** 2
         s = a / (a + DetectParams().score_area)
-        assert DetectParams().min_score == pytest.approx(s, abs=0.002)
-        det = detect_heads(hm, rig.ref, DetectParams(min_head_px=0.0))
-        assert len(det) == (all_["score"] >= DetectParams().min_score).sum()
+        det = detect_heads(hm, rig.ref, DetectParams(min_head_px=0.0, min_score=s))
+        assert len(det) == (all_["score"] >= s).sum() < len(all_)
         # min_head_px: head width 0.2 f / depth in pixels, scaled to a 960-px-wide image
         cam = rig.ref.camera
         f = float(np.sqrt(abs(np.linalg.det(cam.K[:2, :2]))))

@@ -29,6 +29,9 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
                    help="a head is the highest point within this ground distance (default 0.25 m)")
     g.add_argument("--min-support", type=int, metavar="N",
                    help="drop clusters of fewer height-map pixels (default 1)")
+    g.add_argument("--min-head-px", type=float, metavar="PX",
+                   help="drop detections where a 0.2 m head would be narrower than PX pixels of a "
+                        "960-px-wide image, scaled with the width (default 5; 0 keeps all)")
     if tracking:
         g = p.add_argument_group("tracklets (override the scene's [tracking])")
         g.add_argument("--theta-d", type=float, help="max distance to the predicted position, m")
@@ -48,6 +51,8 @@ def parameters_from_args(args, scene):
         det["radius"] = args.peak_radius
     if getattr(args, "min_support", None) is not None:
         det["min_support"] = args.min_support
+    if getattr(args, "min_head_px", None) is not None:
+        det["min_head_px"] = args.min_head_px
     try:
         detect = DetectParams(**det)
     except ValueError as e:

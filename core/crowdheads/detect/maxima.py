@@ -26,18 +26,20 @@ ground, step 3 of the paper); each cluster gives one detection:
   distance and the image resolution); ``score_area`` = 0.05 m^2 gives 0.5;
 * ``u, v``: reference-image position of the point ``height`` above ``(x, y)``.
 
-Two filters drop clusters that cannot be heads (both from the geometry of the reference
-camera, never from ground truth; defaults tuned on the synthetic dense scene, seed 0):
+Two filters drop clusters (both from the geometry of the reference camera, never from
+ground truth; measured on the synthetic dense scene, seed 0, see benchmarks/bench_quality.py):
 
-* ``min_score`` (default 0.385): the cluster's frontal area is smaller than that of a disc of
-  ``head_diameter`` (0.2 m, area 0.0314 m^2, score ``0.0314 / (0.0314 + 0.05) = 0.386``);
-  a person seen by the three views fills at least his head top.  On height maps estimated
-  with the default parameters most phantom blobs of the ground are smaller;
-* ``min_head_px`` (default 5): a head of ``head_diameter`` at the detection's depth would be
-  narrower than this many pixels of a 960-pixel-wide reference image (scaled with the image
-  width, like the DAISY radius of :func:`crowdheads.heightmap.daisy.default_radius`).  The
-  descriptors (radius 4 px at 960, two rings) cannot match such a head, and far ground near
-  the horizon gives many phantoms (at 960x540 with f = 840 px: beyond about 34 m).
+* ``min_head_px`` (default 5): a head of ``head_diameter`` (0.2 m) at the detection's depth
+  would be narrower than this many pixels of a 960-pixel-wide reference image (scaled with
+  the image width, like the DAISY radius of
+  :func:`crowdheads.heightmap.daisy.default_radius`).  The descriptors (radius 4 px at 960,
+  two rings) cannot match such a head, and the far ground near the horizon gives many
+  phantom blobs (at 960x540 with f = 840 px the limit is about 34 m).  On estimated height
+  maps of the dense scene it removes a third of the false detections and no true one;
+* ``min_score`` (default 0: off): a score of 0.386 is the frontal area of a 0.2 m head disc
+  (0.0314 m^2).  On estimated maps a threshold of 0.2 - 0.4 adds only 1 - 2 points of F1,
+  while on true height maps of dense crowds (partly occluded heads) it costs 4 - 35 points
+  of recall, so it is left to the user.
 """
 
 from __future__ import annotations
@@ -79,8 +81,8 @@ class DetectParams:
     min_support : int
         Clusters with fewer pixels are dropped.
     min_score : float
-        Clusters with a lower score are dropped (0 keeps all); the default 0.385 is the
-        score of a cluster with the frontal area of a disc of ``head_diameter``.
+        Clusters with a lower score are dropped (0 keeps all; 0.386 is the score of a
+        cluster with the frontal area of a 0.2 m disc).
     head_diameter : float
         Diameter of a head, metres (for ``min_head_px``).
     min_head_px : float
@@ -95,7 +97,7 @@ class DetectParams:
     score_area: float = 0.05
     head_depth: float = 0.10
     min_support: int = 1
-    min_score: float = 0.385
+    min_score: float = 0.0
     head_diameter: float = 0.20
     min_head_px: float = 5.0
 

@@ -1,0 +1,138 @@
+"""End-to-end detection quality on rendered scenes with ground truth (issue 5, "Quality").
+
+For each scene (rendered here, or given with ``--scene DIR`` = a folder written by
+``crowdheads synth``): the true cameras (``calibrate --known gt/cameras.json``), ``detect``
+with the default parameters (serial; frames per second reported), ``evaluate`` against
+``gt/heads.csv`` in the default evaluation region (radius 0.5 m on the ground), and a small
+``lam x theta_l`` sweep (:func:`crowdheads.pipeline.run_sweep`, which re-uses the cost
+volumes).  The pipeline never reads ``gt/`` except the cameras given to ``calibrate --known``
+and the annotations given to ``evaluate``.
+
+Usage::
+
+    NUMBA_CACHE_DIR=/tmp/numba_cache python benchmarks/bench_quality.py \\
+        --preset dense --seed 1 --frames 20 --out /tmp/bench_quality [--lam 0.3,0.6,1.2] \\
+        [--theta-l 0,1,2,3] [--sweep-frames 8] [--scene DIR ...]
+
+Prints one table per scene: precision, recall, F1, MODA, MODP at the defaults (theta_l of
+the scene file, 1) and the sweep; the issue's targets are >= 85 % precision and recall on
+60-frame scenes.
+
+Measured 2026-12-13 on the 2-core machine (shared with other jobs, so fps are low bounds),
+960x540, true cameras, held-out seed 1 (detector defaults tuned on dense seed 0)::
+
+    --scene d1 --scene s1 --detect-frames 0:8 --sweep-frames 6 --lam 0.3,0.6,1.2
+    scene frames lam theta_l precision recall   f1   moda  modp detect_fps
+    dense1    8  0.6    1     0.494    0.675  0.570 -0.017 0.763  0.11
+    sparse1   8  0.6    1     0.037    0.892  0.072 -22.1  0.661  0.15
+    sweep (frames 0:6, precision / recall):
+    dense1  lam 0.3: theta_l 0 .220/.875  1 .266/.782  2 .312/.655  3 .343/.500
+            lam 0.6: theta_l 0 .406/.738  1 .508/.673  2 .611/.596  3 .712/.532
+            lam 1.2: theta_l 0 .555/.223  1 .620/.208  2 .644/.172  3 .708/.146
+    sparse1 lam 0.3: theta_l 0 .018/.944  1 .022/.933  2 .027/.878  3 .032/.756
+            lam 0.6: theta_l 0 .032/.922  1 .037/.867  2 .044/.811  3 .052/.722
+            lam 1.2: theta_l 0 .057/.289  1 .053/.222  2 .048/.167  3 .052/.144
+
+On 20 frames (height maps saved once, detector re-run; theta_l = 1): dense seed 1
+0.465 / 0.666, sparse seed 1 0.037 / 0.907 (before min_head_px: 0.415 / 0.666 and
+0.034 / 0.907).  The same detector on the TRUE height maps: 0.996 / 0.966 (dense seed 1),
+1.00 / 1.00 (sparse seed 1): the losses are in the estimated height maps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+
+
+def sh(*args):
+    subprocess.run([sys.executable, "-m", "crowdheads", *map(str, args)], check=True,
+                   stdout=subprocess.DEVNULL)
+
+
+def prepare(d: Path, preset: str, seed: int, frames: int, size: str) -> Path:
+    if not (d / "scene.toml").exists():
+        sh("synth", "--preset", preset, "--seed", seed, "--frames", frames, "--size", size,
+           "--out", d, "--no-progress")
+    if not (d / "calibration.json").exists():
+        sh("calibrate", d / "scene.toml", "--known", d / "gt" / "cameras.json", "-o", d / "calibration.json")
+    return d
+
+
+def bench_scene(d: Path, lams, theta_ls, sweep_frames: int | None, workers: int | None = None,
+                detect_frames: str | None = None) -> dict:
+    from crowdheads.config import load_scene
+    from crowdheads.evaluate import evaluate, evaluation_region, load_annotations, load_detections
+    from crowdheads.pipeline import prepare_annotations, resolve_rig, run_detect, run_sweep
+
+    scene = load_scene(d / "scene.toml")
+    cal = d / "calibration.json"
+    out = d / ("bench_detect" if not workers else f"bench_detect_w{workers}")
+    t0 = time.perf_counter()
+    s = run_detect(scene, out, frames=detect_frames, calibration=cal, progress=False, workers=workers)
+    dt = time.perf_counter() - t0
+    n = len(s.frames)
+    # frames per second of the frames computed in this run (a resumed run skips finished ones)
+    fps = s.computed / dt if s.computed else float("nan")
+    rig, _ = resolve_rig(scene, cal)
+    ann = prepare_annotations(load_annotations(d / "gt" / "heads.csv"), rig, scene.heightmap.h_mid)
+    region, _ = evaluation_region(scene.path, rig, scene.heightmap.h_max)
+    ev = evaluate(load_detections(out / "detections.csv"), ann, radius=0.5, region=region, frames=s.frames)
+    row = {"scene": d.name, "frames": n, "lam": scene.heightmap.lam, "theta_l": scene.tracking.theta_l,
+           **{k: ev.overall[k] for k in ("precision", "recall", "f1", "moda", "modp")},
+           "detect_fps": fps, "workers": workers or 1}
+    sweep = None
+    if lams and theta_ls:
+        fr = f"0:{sweep_frames}" if sweep_frames else None
+        res = run_sweep(scene, d / "bench_sweep", lams, theta_ls, frames=fr, calibration=cal,
+                        annotations=d / "gt" / "heads.csv", progress=False, plot=False)
+        sweep = res.table
+    return {"default": row, "sweep": sweep}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="/tmp/bench_quality")
+    ap.add_argument("--preset", default="dense,sparse", help="comma-separated presets to render")
+    ap.add_argument("--seed", type=int, default=1, help="seed of the rendered scenes (tune on 0, test on 1)")
+    ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--size", default="960x540")
+    ap.add_argument("--scene", action="append", default=[], help="an existing synth folder (repeatable)")
+    ap.add_argument("--lam", default="0.3,0.6,1.2")
+    ap.add_argument("--theta-l", default="0,1,2,3")
+    ap.add_argument("--sweep-frames", type=int, default=8, help="frames 0:N for the sweep (0: all)")
+    ap.add_argument("--detect-frames", default=None, help="frame range A:B for detect (default: all)")
+    ap.add_argument("--workers", type=int, default=0, help="also time detect with N Dask workers")
+    a = ap.parse_args(argv)
+    dirs = [Path(s) for s in a.scene]
+    if not dirs:
+        for p in a.preset.split(","):
+            dirs.append(prepare(Path(a.out) / f"{p}_seed{a.seed}", p, a.seed, a.frames, a.size))
+    lams = [float(x) for x in a.lam.split(",") if x]
+    tls = [int(x) for x in a.theta_l.split(",") if x]
+    rows, sweeps = [], []
+    for d in dirs:
+        r = bench_scene(d, lams, tls, a.sweep_frames or None, detect_frames=a.detect_frames)
+        rows.append(r["default"])
+        if a.workers:
+            rows.append(bench_scene(d, [], [], None, workers=a.workers, detect_frames=a.detect_frames)["default"])
+        if r["sweep"] is not None:
+            sweeps.append(r["sweep"].assign(scene=d.name))
+    pd.set_option("display.width", 160)
+    print("\n== defaults (serial unless workers > 1; detect fps includes height maps) ==")
+    print(pd.DataFrame(rows).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    if sweeps:
+        print(f"\n== lam x theta_l sweep (frames 0:{a.sweep_frames}) ==")
+        t = pd.concat(sweeps, ignore_index=True)
+        cols = ["scene", "lam", "theta_l", "precision", "recall", "f1", "moda", "modp"]
+        print(t[[c for c in cols if c in t.columns]].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
