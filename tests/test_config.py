@@ -282,6 +282,8 @@ MISTAKES = [
     ("negative theta_h", _set(["tracking", "theta_h"], -0.1), "tracking.theta_h", ">= 0"),
     ("negative theta_l", _set(["tracking", "theta_l"], -1), "tracking.theta_l", ">= 0"),
     ("zero bp iterations", _set(["heightmap", "bp_iterations"], 0), "heightmap.bp_iterations", ">= 1"),
+    ("text ground_margin", _set(["heightmap", "ground_margin"], "on"), "heightmap.ground_margin",
+     "expected a number"),
     ("negative start", _set(["frames", "start"], -1), "frames.start", ">= 0"),
     ("stop <= start", lambda d: d["frames"].update(start=2, stop=2), "frames.stop", "> 2"),
     ("zero step", _set(["frames", "step"], 0), "frames.step", ">= 1"),
@@ -501,6 +503,12 @@ class TestHeightmapParams:
         assert h.dtype == np.float32 and h.shape == (25,)
         np.testing.assert_allclose(h[[0, 1, 24]], [1.40, 1.425, 2.00], atol=1e-6)
         assert p.h_mid == pytest.approx(1.70)
+
+    def test_ground_margin_negative_is_off(self):
+        assert HeightmapParams(ground_margin=0.3).ground_margin == 0.3
+        assert HeightmapParams(ground_margin=-1).ground_margin is None
+        assert HeightmapParams(ground_margin=None).ground_margin is None
+        assert dataclasses.replace(HeightmapParams(), ground_margin=-0.5).ground_margin is None
 
     def test_K_vu_none_means_K(self):
         assert HeightmapParams(K=3.0, K_vu=None).K_vu_effective == 3.0

@@ -132,3 +132,18 @@ def test_sparse_raising_lambda_removes_ground_heights(sparse):
         counts.append(int(np.isfinite(res.heights[ground]).sum()))
     print("ground pixels with a height for lam x0.5, x1, x2:", counts)
     assert counts[0] > counts[1] > counts[2]
+
+
+def test_sparse_ground_evidence_removes_ground_heights(sparse):
+    """Ground evidence (``ground_margin``, an extension of the paper) on the held-out scene:
+    far fewer ground pixels with a height, head tops about as accurate."""
+    hm, imgs, masks = sparse
+    gt, head, ground = masks
+    off = hm.solve(0, imgs, ground_margin=None)
+    on = hm.solve(0, imgs, ground_margin=0.3)
+    n_off, n_on = (int(np.isfinite(r.heights[ground]).sum()) for r in (off, on))
+    a_off, a_on = _head_accuracy(off, masks), _head_accuracy(on, masks)
+    print(f"ground pixels with a height: {n_off} -> {n_on}; head tops within 5 cm: "
+          f"{100 * a_off:.1f}% -> {100 * a_on:.1f}%")
+    assert n_on < 0.5 * n_off
+    assert a_on >= a_off - 0.05

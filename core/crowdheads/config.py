@@ -212,6 +212,12 @@ class HeightmapParams:
         ``L`` of Eq. (4), metres, ``> 0``.
     bp_iterations : int
         Maximum number of loopy-BP iterations, ``>= 1``.
+    ground_margin : float or None
+        Ground evidence (an extension of the paper, :mod:`crowdheads.heightmap.ground`): the
+        unknown label costs ``min(K_du, G_p + ground_margin)`` with ``G_p`` the DAISY distance
+        to the neighbours warped into the reference by the ground homography (same
+        units as ``K_du``).  None (or any negative number, which is stored as None):
+        off, the paper's constant ``K_du``.
     """
 
     h_min: float = 1.40
@@ -223,6 +229,7 @@ class HeightmapParams:
     K_vu: float | None = 0.5
     head_length: float = 0.25
     bp_iterations: int = 30
+    ground_margin: float | None = None
 
     def __post_init__(self):
         f = "heightmap."
@@ -245,6 +252,9 @@ class HeightmapParams:
         _set(self, "head_length", _number(f + "head_length", self.head_length, gt=0))
         _set(self, "bp_iterations", _number(f + "bp_iterations", self.bp_iterations, ge=1,
                                             integer=True))
+        if self.ground_margin is not None:
+            m = _number(f + "ground_margin", self.ground_margin)
+            _set(self, "ground_margin", None if m < 0 else m)     # negative: off
 
     @property
     def n_labels(self) -> int:

@@ -156,7 +156,8 @@ class HeightmapEstimator:
     def solve(self, key, images: dict, params=None) -> np.ndarray:
         p = params or self.params
         res = self._mapper.solve(key, images, lam=p.lam, K=p.K, K_vu=p.K_vu, K_du=p.K_du,
-                                 iterations=p.bp_iterations)
+                                 iterations=p.bp_iterations,
+                                 ground_margin=getattr(p, "ground_margin", None))
         return np.asarray(res.heights, dtype=np.float32)
 
 

@@ -24,6 +24,9 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
     g.add_argument("--K-du", type=float, dest="K_du", help="data cost of the unknown label")
     g.add_argument("--K-vu", type=float, dest="K_vu", help="pairwise cost unknown <-> height, Eq. (7)")
     g.add_argument("--bp-iterations", type=int, help="loopy BP iterations (max)")
+    g.add_argument("--ground-margin", type=float, metavar="M",
+                   help="ground evidence: unknown costs min(K_du, ground cost + M); "
+                        "a negative M turns it off")
     g = p.add_argument_group("detector")
     g.add_argument("--peak-radius", type=float, metavar="M",
                    help="a head is the highest point within this ground distance (default 0.25 m)")
@@ -43,7 +46,7 @@ def parameters_from_args(args, scene):
     """``(heightmap, detect, tracking)`` parameters: the scene's with the command-line overrides."""
     from ..detect import DetectParams
 
-    hm = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "bp_iterations")
+    hm = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "bp_iterations", "ground_margin")
           if getattr(args, k, None) is not None}
     heightmap = dataclasses.replace(scene.heightmap, **hm)
     det = {}

@@ -40,6 +40,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--K-du", dest="K_du", type=float, help="data cost of the unknown label")
     p.add_argument("--K-vu", dest="K_vu", type=float, help="pairwise cost unknown <-> known (default K)")
     p.add_argument("--iterations", type=int, help="maximum loopy-BP iterations")
+    p.add_argument("--ground-margin", dest="ground_margin", type=float, metavar="M",
+                   help="ground evidence: unknown costs min(K_du, ground cost + M); "
+                        "a negative M turns it off")
     p.set_defaults(func=run)
 
 
@@ -97,7 +100,7 @@ def run(args) -> int:
     n = scene.n_frames
     if args.frame < 0 or (n is not None and args.frame >= n):
         raise UserError(f"--frame {args.frame}: expected 0 <= N < {n} (frames of {scene.path})")
-    over = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "iterations")
+    over = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "iterations", "ground_margin")
             if getattr(args, k) is not None}
     if "iterations" in over:
         over["bp_iterations"] = over.pop("iterations")

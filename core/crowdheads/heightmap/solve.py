@@ -27,6 +27,7 @@ from ..config import HeightmapParams
 from .bp import bp_solve
 from .cost import cost_volume, label_heights, label_homographies
 from .daisy import DaisyParams, daisy_maps, default_radius
+from .ground import ground_cost, unknown_shift
 from .pairwise import PairwiseTerm, pairwise_term
 
 __all__ = ["HeightMapResult", "HeightMapper", "compute_heightmap", "labels_to_heights",
@@ -35,6 +36,7 @@ __all__ = ["HeightMapResult", "HeightMapper", "compute_heightmap", "labels_to_he
 #: parameters tuned on the synthetic scenes (960x540, true cameras, DAISY radius 4 / 2 rings);
 #: used for every field ``params`` lacks.  See the issue note for the sweep.
 DEFAULTS = dataclasses.asdict(HeightmapParams())
+_PARAMS = object()     # "take the value of params" marker for optional overrides
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,8 +85,8 @@ def _get(params, name):
     if params is None:
         return DEFAULTS[name]
     v = getattr(params, name, None)
-    if name == "K_vu":
-        return v      # None = K (the paper's K_vu = K) when params are given
+    if name in ("K_vu", "ground_margin"):
+        return v      # None = K (the paper's K_vu = K) / no ground evidence when params are given
     return DEFAULTS[name] if v is None else v
 
 
@@ -129,6 +131,7 @@ class HeightMapper:
         self._homographies = label_homographies(rig, self.neighbours, self.heights)
         self._pairwise: PairwiseTerm | None = None
         self._costs: OrderedDict = OrderedDict()
+        self._grounds: dict = {}
         self._descs: OrderedDict = OrderedDict()
         self._messages: dict = {}
         self._lock = threading.RLock()
@@ -193,15 +196,40 @@ class HeightMapper:
                             [self.rig.cameras[j] for j in self.neighbours], self.heights,
                             float(_get(self.params, "K_du")), self.sampling)
             t2 = time.perf_counter()
+            if _get(self.params, "ground_margin") is not None and images is not None:
+                self._grounds[frame_index] = self._ground_cost(images, descs[self.rig.reference])
+            t3 = time.perf_counter()
             if timings is not None:
                 timings["descriptors"] = t1 - t0
                 timings["cost"] = t2 - t1
+                timings["ground"] = t3 - t2
             del descs
             self._costs[frame_index] = D
             while len(self._costs) > self.cache_frames:
                 old, _ = self._costs.popitem(last=False)
                 self._messages.pop(old, None)
+                self._grounds.pop(old, None)
             return D
+
+    def _ground_cost(self, images: dict, ref_maps=None) -> np.ndarray:
+        self._check_images(images)
+        ref_img = images[self.rig.reference]
+        return ground_cost(ref_img, [images[j] for j in self.neighbours],
+                           [self.rig.H(j, 0.0) for j in self.neighbours], self.rig.ref,
+                           [self.rig.cameras[j] for j in self.neighbours],
+                           self._daisy_params(ref_img.shape[1]), ref_maps)
+
+    def ground_cost(self, frame_index, images: dict | None = None) -> np.ndarray:
+        """Ground evidence ``G_p`` of :mod:`.ground`, (H, W) float32 (cached with the cost volume)."""
+        with self._lock:
+            if frame_index in self._grounds:
+                return self._grounds[frame_index]
+            if images is None:
+                raise KeyError(f"ground cost of frame {frame_index} is not cached: pass its images")
+            G = self._ground_cost(images)
+            if frame_index in self._costs:
+                self._grounds[frame_index] = G
+            return G
 
     def cached_frames(self) -> list:
         """Frame indices whose cost volume is cached."""
@@ -211,11 +239,13 @@ class HeightMapper:
         """Drop every per-frame cache."""
         with self._lock:
             self._costs.clear()
+            self._grounds.clear()
             self._descs.clear()
             self._messages.clear()
 
     def solve(self, frame_index, images: dict | None = None, *, lam=None, K=None, K_vu=None,
-              K_du=None, iterations=None, warm_start: bool = False, callback=None) -> HeightMapResult:
+              K_du=None, iterations=None, ground_margin=_PARAMS, warm_start: bool = False,
+              callback=None) -> HeightMapResult:
         """Height map of a frame; only BP runs when the frame's cost volume is cached.
 
         Parameters
@@ -226,6 +256,10 @@ class HeightMapper:
             The frame of every camera; needed unless the frame is cached.
         lam, K, K_vu, K_du, iterations : optional overrides of ``params``
             (``K_vu=None`` means ``K`` unless ``params.K_vu`` is set).
+        ground_margin : float or None, optional
+            Ground evidence (:mod:`.ground`): the unknown label costs
+            ``min(K_du, G_p + ground_margin)``; None = the paper's constant ``K_du``; not
+            given = ``params.ground_margin``.
         warm_start : bool
             Start BP from the messages of the previous solve of this frame.
         callback : callable(iteration, labels, energy), optional
@@ -241,10 +275,22 @@ class HeightMapper:
         K_vu = float(K if K_vu is None else K_vu)
         K_du = float(_get(self.params, "K_du") if K_du is None else K_du)
         iterations = int(_get(self.params, "bp_iterations") if iterations is None else iterations)
+        if ground_margin is _PARAMS:
+            ground_margin = _get(self.params, "ground_margin")
+        shift = 0.0
+        if ground_margin is not None:
+            ground_margin = float(ground_margin)
+            delta = unknown_shift(self.ground_cost(frame_index, images), K_du, ground_margin)
+            # D_p(u) = K_du - delta_p  <=>  every height label of p + delta_p (same MAP labels)
+            D = D.copy()
+            D[..., :-1] += delta[..., None]
+            shift = float(delta.sum(dtype=np.float64))
+            del delta
         msg = self._messages.get(frame_index) if warm_start else None
         t0 = time.perf_counter()
         labels, energies, converged, msg = bp_solve(D, pw.edges, lam, K, K_vu, K_du, iterations,
                                                     messages=msg, callback=callback)
+        energies = np.asarray(energies, np.float64) - shift
         timings["bp"] = time.perf_counter() - t0
         if warm_start:
             self._messages[frame_index] = msg
@@ -253,6 +299,7 @@ class HeightMapper:
         return HeightMapResult(lab, labels_to_heights(lab, self.heights), energies, len(energies),
                                bool(converged), timings,
                                dict(lam=lam, K=K, K_vu=K_vu, K_du=K_du, iterations=iterations,
+                                    ground_margin=ground_margin,
                                     h_min=self.h_min, h_max=self.h_max, dh=self.dh,
                                     head_length=self.head_length, sampling=self.sampling))
 

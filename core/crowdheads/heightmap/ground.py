@@ -1,0 +1,139 @@
+"""Ground evidence for the unknown label (an extension of the paper, off by default).
+
+Across the wide baselines of a surveillance rig, DAISY at a wrong height can match a ground
+pixel about as well as the true head, so the constant unknown cost ``K_du`` of the paper
+leaves many visible ground pixels with a head height.  The ground plane ``h = 0`` has its
+own homography ``H_ij^0``: warping neighbour ``j`` into the reference view with it removes
+every perspective difference *on the ground*, so comparing descriptors at the same pixel
+
+    G_p = mean_j 1/S sum_s || D_i^[s](p) - D_{j->i}^[s](p) ||        (Eq. 3 at h = 0, same pixel)
+
+is close to 0 on the ground and large on people (``D_{j->i}`` the DAISY of the warped
+neighbour, same parameters as the reference).  The mean is over the neighbours that see the
+ground point: the warped pixel inside image ``j`` and the point in front of both cameras
+(``l . x > 0`` on the reference and on ``H_ij^0 p``, the ``h = 0`` case of the rule in
+:mod:`.cost`); where none does, ``G_p = inf`` (no ground evidence).
+
+The unknown label then costs less where the ground explains the pixel:
+
+    D_p(u) = min(K_du, G_p + ground_margin)
+
+Only images and calibration are used.  BP keeps a scalar ``K_du``: lowering ``D_p(u)`` by
+``delta_p = max(0, K_du - G_p - margin)`` is the same labelling problem as adding
+``delta_p`` to every height label of ``p`` (:func:`unknown_shift`), which is how
+:class:`.solve.HeightMapper` applies it (the energies it reports are those of ``D_p(u)``).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .daisy import DaisyMaps, DaisyParams, daisy_maps
+
+__all__ = ["descriptor_distance", "warp_to_reference", "ground_cost", "unknown_shift"]
+
+
+def descriptor_distance(a: DaisyMaps, b: DaisyMaps) -> np.ndarray:
+    """Eq. (3) between two descriptor maps at the same pixel, (H, W) float32.
+
+    ``1/S sum_s ||a_s(p) - b_s(p)||`` (L2 over the orientations of each histogram).
+    """
+    if a.layers.shape != b.layers.shape or not np.array_equal(a.offsets, b.offsets):
+        raise ValueError("descriptor maps must have the same shape and DAISY layout")
+    H, W = a.shape
+    r = int(a.pad)
+    tot = np.zeros((H, W), np.float32)
+    for lv, dy, dx in a.offsets:
+        A = a.layers[lv, r + dy:r + dy + H, r + dx:r + dx + W]
+        B = b.layers[lv, r + dy:r + dy + H, r + dx:r + dx + W]
+        d = A - B
+        tot += np.sqrt(np.einsum("ijk,ijk->ij", d, d))
+    return tot / np.float32(len(a.offsets))
+
+
+def warp_to_reference(image: np.ndarray, H0: np.ndarray, shape) -> tuple[np.ndarray, np.ndarray]:
+    """Neighbour image resampled on the reference grid through the ground homography.
+
+    Parameters
+    ----------
+    image : (H_j, W_j[, 3]) array
+        Neighbour image.
+    H0 : (3, 3) array
+        ``H_ij^0``: reference pixel -> neighbour pixel on the ground (``rig.H(j, 0.0)``).
+    shape : (H, W)
+        Reference image size.
+
+    Returns
+    -------
+    warped : (H, W[, 3]) array, same dtype as ``image`` (bilinear; 0 outside)
+    inside : (H, W) bool
+        ``H0 p`` falls inside the neighbour image.
+    """
+    H, W = int(shape[0]), int(shape[1])
+    M = np.asarray(H0, np.float64)
+    warped = cv2.warpPerspective(image, M, (W, H), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
+    ones = np.ones(image.shape[:2], np.uint8)
+    inside = cv2.warpPerspective(ones, M, (W, H), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP) > 0
+    return warped, inside
+
+
+def ground_cost(ref_image: np.ndarray, neighbour_images: list, ground_homographies: list,
+                ref_geometry, neighbour_geometries: list, daisy: DaisyParams,
+                ref_maps: DaisyMaps | None = None) -> np.ndarray:
+    """Ground evidence ``G_p``: Eq. (3) at ``h = 0`` read at the same pixel, (H, W) float32.
+
+    Parameters
+    ----------
+    ref_image : (H, W, 3) uint8 RGB or (H, W) float grey
+    neighbour_images : list of images
+    ground_homographies : list of (3, 3) arrays
+        ``H_ij^0`` of each neighbour (reference pixel -> neighbour pixel).
+    ref_geometry, neighbour_geometries : objects with ``l`` (the vanishing line, (3,))
+    daisy : DaisyParams
+        The descriptor layout of the cost volume.
+    ref_maps : DaisyMaps, optional
+        Descriptors of the reference image if already computed.
+
+    Returns
+    -------
+    G : (H, W) float32
+        Mean over the neighbours that see the ground point; ``inf`` where none does.
+    """
+    H, W = ref_image.shape[:2]
+    a = ref_maps if ref_maps is not None else daisy_maps(ref_image, daisy)
+    ys, xs = np.mgrid[0:H, 0:W].astype(np.float64)
+    l = np.asarray(ref_geometry.l, np.float64)
+    front_ref = (l[0] * xs + l[1] * ys + l[2]) > 0
+    acc = np.zeros((H, W), np.float32)
+    cnt = np.zeros((H, W), np.float32)
+    for img, H0, g in zip(neighbour_images, ground_homographies, neighbour_geometries):
+        M = np.asarray(H0, np.float64)
+        warped, inside = warp_to_reference(img, M, (H, W))
+        qz = M[2, 0] * xs + M[2, 1] * ys + M[2, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            qx = (M[0, 0] * xs + M[0, 1] * ys + M[0, 2]) / qz
+            qy = (M[1, 0] * xs + M[1, 1] * ys + M[1, 2]) / qz
+        lj = np.asarray(g.l, np.float64)
+        ok = inside & front_ref & ((lj[0] * qx + lj[1] * qy + lj[2]) > 0)
+        d = descriptor_distance(a, daisy_maps(warped, daisy))
+        acc[ok] += d[ok]
+        cnt[ok] += 1
+    G = np.full((H, W), np.inf, np.float32)
+    m = cnt > 0
+    G[m] = acc[m] / cnt[m]
+    return G
+
+
+def unknown_shift(G: np.ndarray, K_du: float, ground_margin: float) -> np.ndarray:
+    """``delta_p = K_du - D_p(u) = max(0, K_du - G_p - ground_margin)``, (H, W) float32.
+
+    0 where ``G_p`` is ``inf`` (no neighbour sees the ground there).
+
+    Examples
+    --------
+    >>> unknown_shift(np.array([0.1, 0.5, np.inf], np.float32), 0.7, 0.3).round(3).tolist()
+    [0.3, 0.0, 0.0]
+    """
+    d = np.float32(K_du) - np.asarray(G, np.float32) - np.float32(ground_margin)
+    return np.where(np.isfinite(d), np.maximum(d, np.float32(0)), np.float32(0)).astype(np.float32)
