@@ -132,8 +132,9 @@ def unknown_shift(G: np.ndarray, K_du: float, ground_margin: float) -> np.ndarra
 
     Examples
     --------
-    >>> unknown_shift(np.array([0.1, 0.5, np.inf], np.float32), 0.7, 0.3).round(3).tolist()
-    [0.3, 0.0, 0.0]
+    >>> d = unknown_shift(np.array([0.1, 0.5, np.inf], np.float32), 0.7, 0.3)
+    >>> d.dtype, [round(float(x), 3) for x in d]
+    (dtype('float32'), [0.3, 0.0, 0.0])
     """
     d = np.float32(K_du) - np.asarray(G, np.float32) - np.float32(ground_margin)
     return np.where(np.isfinite(d), np.maximum(d, np.float32(0)), np.float32(0)).astype(np.float32)
