@@ -32,7 +32,8 @@ def add_parser(subparsers) -> None:
                     "detect -> evaluate on it, printing each command as it runs.")
     p.add_argument("--out", default="crowdheads-demo", help="folder for the scene and the results "
                                                           "(default: ./crowdheads-demo)")
-    p.add_argument("--preset", choices=("sparse", "dense"), default="sparse")
+    p.add_argument("--preset", choices=("sparse", "dense"), default="dense",
+                   help="dense (default: 276 people, the regime the method is for) or sparse")
     p.add_argument("--frames", type=int, default=8, help="number of frames (default 8)")
     p.add_argument("--size", default="960x540", help="WIDTHxHEIGHT (default 960x540)")
     p.add_argument("--seed", type=int, default=0)
