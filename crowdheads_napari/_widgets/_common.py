@@ -32,6 +32,20 @@ def notify_error(exc: BaseException, status: Label | None = None):
         traceback.print_exception(type(exc), exc, exc.__traceback__)
 
 
+def scene_or_status(session, status: Label):
+    """The session's scene, or None after saying why on ``status`` (an error, or no scene yet)."""
+    from .. import _core
+
+    try:
+        scene = session.scene
+    except _core.UserError as e:
+        notify_error(e, status)
+        return None
+    if scene is None:
+        status.value = "open a scene first"
+    return scene
+
+
 class Runner:
     """Runs one generator function at a time in a napari worker thread.
 

@@ -27,7 +27,8 @@ from magicgui.widgets import (CheckBox, Container, FileEdit, Label, ProgressBar,
 from .. import _core
 from .._layers import layer_meta, line_in_rect, vertical_poles
 from .._session import session_for
-from ._common import Cancelled, Runner, ViewerRef, notify_error, remove_layer, upsert_layer
+from ._common import (Cancelled, Runner, ViewerRef, notify_error, remove_layer, scene_or_status,
+                      upsert_layer)
 
 __all__ = ["CalibrationWidget", "geometry_lines"]
 
@@ -132,13 +133,8 @@ class CalibrationWidget(ViewerRef, Container):
         self._defaults()
 
     def _defaults(self):
-        try:
-            scene = self.session.scene
-        except _core.UserError as e:
-            notify_error(e, self.status)
-            return
+        scene = scene_or_status(self.session, self.status)
         if scene is None:
-            self.status.value = "open a scene first"
             return
         target = scene.calibration or scene.directory / "calibration.json"
         if scene.calibration is not None:

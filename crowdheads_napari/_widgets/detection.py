@@ -28,7 +28,7 @@ from magicgui.widgets import (CheckBox, Container, FloatSlider, FloatSpinBox, La
 from .. import _core
 from .._layers import detections_to_points, detections_to_tracks, layer_meta
 from .._session import session_for
-from ._common import Cancelled, Runner, ViewerRef, notify_error, upsert_layer
+from ._common import Cancelled, Runner, ViewerRef, notify_error, scene_or_status, upsert_layer
 
 __all__ = ["DetectionWidget", "HEIGHTMAP", "DETECTIONS", "TRACKLETS"]
 
@@ -118,13 +118,8 @@ class DetectionWidget(ViewerRef, Container):
 
     # ------------------------------------------------------------------ parameters
     def _load_scene_defaults(self):
-        try:
-            scene = self.session.scene
-        except _core.UserError as e:
-            notify_error(e, self.status)
-            return
+        scene = scene_or_status(self.session, self.status)
         if scene is None:
-            self.status.value = "open a scene first"
             return
         hp, tp = scene.heightmap, scene.tracking
         widgets = [self.lam, self.K, self.K_du, self.K_vu, self.bp_iterations, self.theta_d,
