@@ -6,13 +6,18 @@ Usage::
         [--iterations 30] [--preset dense] [--workdir /tmp/crowdheads_bench_heightmap]
 
 For each size a synthetic scene (one frame, ``crowdheads.synth``) is rendered once into the
-work folder; then a *fresh subprocess* per size loads the frame and runs, with the true
-cameras and 25 heights + unknown: DAISY descriptors of the three views, the cost volume of
-Eq. (3) and loopy BP (``--iterations`` iterations, the stopping rule disabled so every
-size runs the same number).  The peak resident memory of that subprocess
-(``resource.getrusage(RUSAGE_SELF).ru_maxrss``; tracemalloc does not see numba's
-allocations) and its resident size before the frame (Python, numpy, numba, kernels) are
-reported.  BP speed is also given in milliseconds per megapixel x label x iteration.
+work folder; then a *fresh subprocess* per size loads the frame and, with the true cameras,
+the default parameters (``crowdheads.config.HeightmapParams``) and 25 heights + unknown:
+
+* runs one whole frame as ``crowdheads detect`` does (``HeightMapper.solve``: DAISY of the
+  three views, the cost volume of Eq. (3), the ground evidence, BP with its stopping rule);
+* then times BP alone on that frame's costs for ``--iterations`` iterations (stopping rule
+  off), once updating every pixel ("full") and once with the exact active-set schedule of
+  :mod:`crowdheads.heightmap.bp` (the default), and checks that both give the same labels.
+
+BP speed is given in milliseconds per megapixel x label x iteration.  The peak resident
+memory of the subprocess (``resource.getrusage(RUSAGE_SELF).ru_maxrss``; tracemalloc does
+not see numba's allocations) and its resident size before the frame are reported.
 Timings are wall-clock on a shared machine: run it when the machine is quiet; the process
 CPU time of each stage (all threads, ``time.process_time``) is printed too: wall close to
 CPU / threads means the cores were free, wall close to CPU means only one was.
@@ -51,31 +56,40 @@ def _child(scene: str, iterations: int) -> dict:
     HeightMapper(tiny).solve(0, small, iterations=2)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
-    hm = HeightMapper(rig, cache_frames=1)
+    from crowdheads.config import HeightmapParams
+    from crowdheads.heightmap.ground import unknown_shift
+
+    params = HeightmapParams()          # the defaults, as `crowdheads detect` uses them
+    hm = HeightMapper(rig, params, cache_frames=1)
     t0, c0 = time.perf_counter(), time.process_time()
-    descs = hm.descriptors(0, imgs)
+    res = hm.solve(0, imgs)             # one whole frame: descriptors, cost, ground, BP (stopping rule)
     t1, c1 = time.perf_counter(), time.process_time()
-    from crowdheads.heightmap.cost import cost_volume
-    D = cost_volume(descs[rig.reference], [descs[j] for j in hm.neighbours], hm.homographies, rig.ref,
-                    [rig.cameras[j] for j in hm.neighbours], hm.heights, 0.35, hm.sampling)
-    t2, c2 = time.perf_counter(), time.process_time()
-    desc_mb = sum(d.nbytes for d in descs.values()) / 2**20
-    del descs
+    tm = res.timings
+    D = hm.cost_volume(0).copy()
+    D[..., :-1] += unknown_shift(hm.ground_cost(0), params.K_du, params.ground_margin)[..., None]
     pw = hm.pairwise(D.shape[:2])
-    t3, c3 = time.perf_counter(), time.process_time()
-    lab, E, conv, msg = bp_solve(D, pw.edges, 0.15, 5.0, 5.0, 0.35, iterations, change_tol=-1,
-                                 energy_tol=-1)
-    t4, c4 = time.perf_counter(), time.process_time()
     H, W, L1 = D.shape
-    return {"size": f"{W}x{H}", "labels": L1, "descriptors_s": t1 - t0, "cost_s": t2 - t1,
-            "pairwise_s": t3 - t2, "bp_s": t4 - t3, "bp_iterations": len(E),
-            "bp_ms_per_it": 1e3 * (t4 - t3) / len(E),
-            "bp_ms_per_mpx_label_it": 1e3 * (t4 - t3) / len(E) / (H * W / 1e6 * L1),
-            "total_s": t4 - t0, "descriptors_cpu_s": c1 - c0, "cost_cpu_s": c2 - c1, "bp_cpu_s": c4 - c3,
-            "total_cpu_s": c4 - c0, "rss_start_mb": rss0,
+    bp = {}
+    for name, active in (("full", False), ("active", True)):
+        tb, cb = time.perf_counter(), time.process_time()
+        lab, E, conv, msg = bp_solve(D, pw.edges, params.lam, params.K, params.K_vu, params.K_du,
+                                     iterations, change_tol=-1, energy_tol=-1, active_set=active)
+        te, ce = time.perf_counter(), time.process_time()
+        bp[name] = {"s": te - tb, "cpu_s": ce - cb, "it": len(E),
+                    "ms_it": 1e3 * (te - tb) / len(E),
+                    "ms_mpx": 1e3 * (te - tb) / len(E) / (H * W / 1e6 * L1), "labels": lab, "E": E}
+    same = bool(np.array_equal(bp["full"]["labels"], bp["active"]["labels"]))
+    return {"size": f"{W}x{H}", "labels": L1, "descriptors_s": tm["descriptors"], "cost_s": tm["cost"],
+            "ground_s": tm.get("ground", 0.0), "frame_bp_s": tm["bp"], "frame_bp_it": res.iterations,
+            "frame_s": t1 - t0, "frame_cpu_s": c1 - c0,
+            "bp_full_ms_it": bp["full"]["ms_it"], "bp_full_ms_mpx": bp["full"]["ms_mpx"],
+            "bp_active_ms_it": bp["active"]["ms_it"], "bp_active_ms_mpx": bp["active"]["ms_mpx"],
+            "bp_iterations": bp["full"]["it"], "bp_full_cpu_s": bp["full"]["cpu_s"],
+            "bp_active_cpu_s": bp["active"]["cpu_s"], "active_equals_full": same,
+            "rss_start_mb": rss0,
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-            "descriptors_mb": desc_mb, "cost_volume_mb": D.nbytes / 2**20, "messages_mb": msg.nbytes / 2**20,
-            "energy_first_last": [float(E[0]), float(E[-1])]}
+            "cost_volume_mb": D.nbytes / 2**20, "messages_mb": 4 * D.nbytes / 2**20,
+            "energy_first_last": [float(bp["full"]["E"][0]), float(bp["full"]["E"][-1])]}
 
 
 def main(argv=None) -> int:
@@ -105,20 +119,24 @@ def main(argv=None) -> int:
             print(out.stderr, file=sys.stderr)
             return 1
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    hdr = ("size", "desc 3 views s", "cost vol s", "BP s", "BP it", "BP ms/it", "ms/(Mpx*lab*it)",
-           "total s", "CPU s desc/cost/BP/total", "RSS start MB", "peak RSS MB")
+    hdr = ("size", "labels", "desc 3 views s", "cost vol s", "ground s", "BP s (stop rule, it)",
+           "frame s", "BP full ms/it", "full ms/(Mpx*lab*it)", "BP active-set ms/it",
+           "active ms/(Mpx*lab*it)", "peak RSS MB")
     print(" | ".join(hdr))
     print(" | ".join("-" * len(x) for x in hdr))
     for r in rows:
-        print(" | ".join([r["size"], f"{r['descriptors_s']:.2f}", f"{r['cost_s']:.2f}", f"{r['bp_s']:.2f}",
-                          str(r["bp_iterations"]), f"{r['bp_ms_per_it']:.1f}",
-                          f"{r['bp_ms_per_mpx_label_it']:.2f}", f"{r['total_s']:.2f}",
-                          f"{r['descriptors_cpu_s']:.2f}/{r['cost_cpu_s']:.2f}/{r['bp_cpu_s']:.2f}/{r['total_cpu_s']:.2f}",
-                          f"{r['rss_start_mb']:.0f}", f"{r['peak_rss_mb']:.0f}"]))
+        print(" | ".join([r["size"], str(r["labels"]), f"{r['descriptors_s']:.2f}", f"{r['cost_s']:.2f}",
+                          f"{r['ground_s']:.2f}", f"{r['frame_bp_s']:.2f} ({r['frame_bp_it']})",
+                          f"{r['frame_s']:.2f}", f"{r['bp_full_ms_it']:.1f}", f"{r['bp_full_ms_mpx']:.2f}",
+                          f"{r['bp_active_ms_it']:.1f}", f"{r['bp_active_ms_mpx']:.2f}",
+                          f"{r['peak_rss_mb']:.0f}"]))
     print()
     for r in rows:
-        print(f"{r['size']}: descriptors {r['descriptors_mb']:.0f} MB, cost volume {r['cost_volume_mb']:.0f} MB, "
-              f"messages {r['messages_mb']:.0f} MB, {r['labels']} labels; energy "
+        print(f"{r['size']}: BP over {r['bp_iterations']} iterations (stopping rule off), CPU s full "
+              f"{r['bp_full_cpu_s']:.2f} / active {r['bp_active_cpu_s']:.2f} (wall x 2 = both cores busy); "
+              f"active-set labels == full labels: {r['active_equals_full']}; cost volume "
+              f"{r['cost_volume_mb']:.0f} MB, messages {r['messages_mb']:.0f} MB; RSS before the frame "
+              f"{r['rss_start_mb']:.0f} MB; whole-frame CPU {r['frame_cpu_s']:.2f} s; energy "
               f"{r['energy_first_last'][0]:.0f} -> {r['energy_first_last'][1]:.0f}")
     return 0
 

@@ -198,11 +198,26 @@ def label_costs(costs, u: int, v: int):
 
 # ------------------------------------------------------------------ detection / evaluation
 
-def detect(heights, rig, frame: int):
-    """:func:`crowdheads.detect.detect_heads` on one height map -> detections DataFrame."""
+def ground_evidence(mapper, frame: int, images):
+    """Ground evidence ``G_p`` (H, W) of a frame for the detector's body check.
+
+    ``images() -> {camera id: image}`` is called only if the mapper has not cached it.
+    """
+    try:
+        return mapper.ground_cost(int(frame))
+    except KeyError:
+        return mapper.ground_cost(int(frame), images())
+
+
+def detect(heights, rig, frame: int, ground_evidence=None):
+    """:func:`crowdheads.detect.detect_heads` on one height map -> detections DataFrame.
+
+    With ``ground_evidence`` (:func:`ground_evidence`) the body check runs, as in
+    ``crowdheads detect``.
+    """
     from crowdheads.detect import detect_heads
 
-    return detect_heads(heights, rig.ref, frame=int(frame))
+    return detect_heads(heights, rig.ref, frame=int(frame), ground_evidence=ground_evidence)
 
 
 def track(detections, tracking, frames=None):

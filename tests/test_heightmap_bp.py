@@ -86,7 +86,8 @@ def test_grid_half_step_equals_reference():
         for c in (0, 1):
             exp = _ref_half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu, lab_ref)
             with slp_vectorized():
-                _half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu, lab)
+                _half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu, lab,
+                           np.ones((H, W), np.uint8), True)
             worst = max(worst, float(np.abs(exp - msg).max()))
         np.testing.assert_array_equal(lab, lab_ref)
     assert worst < 1e-4
@@ -162,6 +163,45 @@ class TestBpSolve:
         z = np.zeros((6, 6), np.float32)
         lab, E, _, _ = bp_solve(D, (z, z, z, z), 0.1, 3.0, 3.0, 0.5, iterations=5)
         assert np.all(lab == 4)
+
+    def test_active_set_is_exact(self):
+        """Skipping pixels whose incoming messages did not change gives the same messages,
+        labels and energies as updating every pixel, and does skip work on a flat region."""
+        rng = np.random.default_rng(11)
+        H, W, L = 40, 36, 9
+        D = (rng.random((H, W, L + 1)) * 0.8).astype(np.float32)
+        D[:, :18, :L] = 1.5     # left half: every height expensive -> settles to unknown
+        edges = (rng.normal(0, 0.5, (H, W)).astype(np.float32),
+                 np.abs(rng.normal(0, 0.2, (H, W))).astype(np.float32),
+                 rng.normal(0.8, 0.5, (H, W)).astype(np.float32),
+                 np.abs(rng.normal(0, 0.2, (H, W))).astype(np.float32))
+        runs = {}
+        for a in (False, True):
+            seen = []
+            lab, E, conv, msg = bp_solve(D, edges, 0.4, 3.0, 1.0, 0.6, iterations=25, change_tol=-1,
+                                         energy_tol=-1, active_set=a,
+                                         callback=lambda it, l, e: seen.append(l.copy()))
+            runs[a] = (lab, E, msg, seen)
+        np.testing.assert_array_equal(runs[True][0], runs[False][0])
+        np.testing.assert_array_equal(runs[True][1], runs[False][1])
+        np.testing.assert_array_equal(runs[True][2], runs[False][2])
+        for s0, s1 in zip(runs[False][3], runs[True][3]):
+            np.testing.assert_array_equal(s0, s1)
+
+    def test_active_set_skips_settled_pixels(self):
+        from crowdheads.heightmap.bp import _half_step
+        H, W, L = 12, 12, 5
+        D = np.full((H, W, L + 1), 2.0, np.float32)
+        z = np.zeros((H, W), np.float32)
+        msg = np.zeros((4, H, W, L + 1), np.float32)
+        dirty = np.ones((H, W), np.uint8)
+        lab = np.zeros((H, W), np.int32)
+        for _ in range(30):   # a uniform problem reaches its fixed point exactly
+            for c in (0, 1):
+                with slp_vectorized():
+                    _half_step(D, msg, z, z, z, z, c, np.float32(0.3), np.float32(3.0),
+                               np.float32(1.0), np.float32(0.5), lab, dirty, True)
+        assert dirty.sum() == 0 and np.all(lab == L)
 
     def test_rejects_bad_edges(self):
         with pytest.raises(ValueError, match="edge arrays"):

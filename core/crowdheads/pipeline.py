@@ -160,6 +160,10 @@ class HeightmapEstimator:
                                  ground_margin=getattr(p, "ground_margin", None))
         return np.asarray(res.heights, dtype=np.float32)
 
+    def ground_evidence(self, key, images: dict | None = None) -> np.ndarray:
+        """Ground evidence ``G_p`` (H, W) float32 of the frame (cached with its cost volume)."""
+        return self._mapper.ground_cost(key, images)
+
 
 # --------------------------------------------------------------------------- one frame
 
@@ -214,13 +218,35 @@ class FrameProcessor:
             self._estimator = HeightmapEstimator(self.rig, self.spec.heightmap)
         return self._estimator.solve(index, images, params)
 
-    def detections(self, index: int, heights: np.ndarray) -> pd.DataFrame:
-        return detect_heads(heights, self.rig.ref, self.spec.detect, frame=index)
+    def ground_evidence(self, index: int, images: dict | None = None) -> np.ndarray | None:
+        """``G_p`` of the frame for the detector's body check (None: no check).
+
+        None when the check is off (``max_ground_seen >= 1``) or a custom ``estimator``
+        makes the height maps.
+        """
+        if self.spec.detect.max_ground_seen >= 1.0 or self.spec.estimator is not None:
+            return None
+        from .frames import read_rig_frame
+
+        if self._estimator is None:
+            self._estimator = HeightmapEstimator(self.rig, self.spec.heightmap)
+        try:
+            return self._estimator.ground_evidence(index)
+        except KeyError:       # not cached (ground evidence off in the height map)
+            return self._estimator.ground_evidence(index, images if images is not None
+                                                   else read_rig_frame(self.scene, index))
+
+    def detections(self, index: int, heights: np.ndarray, images: dict | None = None) -> pd.DataFrame:
+        return detect_heads(heights, self.rig.ref, self.spec.detect, frame=index,
+                            ground_evidence=self.ground_evidence(index, images))
 
     def process(self, index: int) -> FrameResult:
+        from .frames import read_rig_frame
+
         t0 = time.perf_counter()
-        h = self.heights(index)
-        det = self.detections(index, h)
+        images = read_rig_frame(self.scene, index)
+        h = self.heights(index, images)
+        det = self.detections(index, h, images)
         return FrameResult(int(index), det, h if self.spec.keep_heights else None,
                            time.perf_counter() - t0)
 
@@ -639,7 +665,7 @@ def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotat
                 images = read_rig_frame(scene, i)
                 for lam in todo:
                     h = proc.heights(i, images, hm[lam])
-                    atomic_write_csv(path(lam, i), proc.detections(i, h)[DETECTION_COLUMNS])
+                    atomic_write_csv(path(lam, i), proc.detections(i, h, images)[DETECTION_COLUMNS])
             bar.update(1)
     finally:
         bar.close()

@@ -35,6 +35,10 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
     g.add_argument("--min-head-px", type=float, metavar="PX",
                    help="drop detections where a 0.2 m head would be narrower than PX pixels of a "
                         "960-px-wide image, scaled with the width (default 5; 0 keeps all)")
+    g.add_argument("--max-ground-seen", type=float, metavar="F",
+                   help="body check: drop detections whose body segment (0-1.2 m above the head's "
+                        "ground point) shows the ground on more than this fraction of its samples "
+                        "(default 0.3; 1 turns it off)")
     if tracking:
         g = p.add_argument_group("tracklets (override the scene's [tracking])")
         g.add_argument("--theta-d", type=float, help="max distance to the predicted position, m")
@@ -56,6 +60,8 @@ def parameters_from_args(args, scene):
         det["min_support"] = args.min_support
     if getattr(args, "min_head_px", None) is not None:
         det["min_head_px"] = args.min_head_px
+    if getattr(args, "max_ground_seen", None) is not None:
+        det["max_ground_seen"] = args.max_ground_seen
     try:
         detect = DetectParams(**det)
     except ValueError as e:

@@ -52,6 +52,7 @@ from numba import njit
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from .body import ground_seen_fraction
 from .ground import GroundPoints, head_pixels, project_heightmap
 
 __all__ = ["DetectParams", "DETECTION_COLUMNS", "rasterize_max", "local_maxima", "cluster_points",
@@ -89,6 +90,14 @@ class DetectParams:
         Detections where a head of ``head_diameter`` would be narrower than this many
         pixels of a 960-pixel-wide reference image (scaled with the image width) are
         dropped (0 keeps all).
+    max_ground_seen : float
+        Body check (:mod:`.body`, needs the frame's ground evidence): detections whose
+        body segment shows the ground on more than this fraction of its samples are
+        dropped (1 or more keeps all).
+    body_top : float
+        Top of the body segment of the body check, metres.
+    ground_G : float
+        Ground evidence below this means the ground is seen (body check).
     """
 
     cell: float = 0.05
@@ -100,6 +109,9 @@ class DetectParams:
     min_score: float = 0.0
     head_diameter: float = 0.20
     min_head_px: float = 5.0
+    max_ground_seen: float = 0.3
+    body_top: float = 1.2
+    ground_G: float = 0.25
 
     def __post_init__(self):
         if not self.cell > 0:
@@ -116,6 +128,11 @@ class DetectParams:
             raise ValueError(f"head_diameter must be > 0 m, got {self.head_diameter}")
         if not self.min_head_px >= 0:
             raise ValueError(f"min_head_px must be >= 0 px, got {self.min_head_px}")
+        if not self.max_ground_seen >= 0:
+            raise ValueError(f"max_ground_seen must be >= 0 (a fraction; >= 1 keeps all), "
+                             f"got {self.max_ground_seen}")
+        if not self.body_top > 0:
+            raise ValueError(f"body_top must be > 0 m, got {self.body_top}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -274,7 +291,8 @@ def _quantile_per_group(values: np.ndarray, groups: np.ndarray, n: int, q: float
 
 
 def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, frame: int = 0,
-                 points: GroundPoints | None = None) -> pd.DataFrame:
+                 points: GroundPoints | None = None,
+                 ground_evidence: np.ndarray | None = None) -> pd.DataFrame:
     """Head detections of one frame from its height map (temporal filtering steps 1-3).
 
     Parameters
@@ -288,6 +306,9 @@ def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, 
         Frame index written in the ``frame`` column.
     points : GroundPoints, optional
         Already projected pixels (skips step 1).
+    ground_evidence : (H, W) float array, optional
+        ``G_p`` of the frame (:func:`crowdheads.heightmap.ground_cost`); with it the body
+        check of :mod:`.body` runs (``params.max_ground_seen``), without it it does not.
 
     Returns
     -------
@@ -325,5 +346,10 @@ def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, 
     width = np.asarray(heights).shape[1] if np.ndim(heights) == 2 else (cam.width or 960)
     head_px = params.head_diameter * f / np.maximum(depth, 1e-6)
     big = head_px >= params.min_head_px * width / 960.0
-    df = df[(df["support"] >= params.min_support) & (df["score"] >= params.min_score) & big]
+    keep = (df["support"].to_numpy() >= params.min_support) & (df["score"].to_numpy() >= params.min_score) & big
+    if ground_evidence is not None and params.max_ground_seen < 1.0 and len(df):
+        f = ground_seen_fraction(geom, np.column_stack([cx, cy]), ground_evidence, params.body_top,
+                                 params.ground_G)
+        keep &= ~(f > params.max_ground_seen)   # NaN (nothing to check) keeps
+    df = df[keep]
     return df.sort_values(["x", "y"], kind="stable").reset_index(drop=True)

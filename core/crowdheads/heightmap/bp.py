@@ -49,6 +49,14 @@ Schedule
     (a half-step only reads messages sent by the other colour), parallel over rows.
     Messages are normalised (minimum 0) after each update.  No damping.
 
+Active set
+    A pixel whose four incoming messages are bit for bit those of its last update would send
+    the same messages again, so it is skipped: every message store compares the new message
+    with the one it replaces and flags the receiver when they differ (:func:`_half_step`).
+    This is exact (the tests compare messages and labels with ``active_set=False``) and, on
+    the dense scene at 960x540 with the default parameters, leaves about 15 % of the pixels
+    active after 10 iterations (ground far from people stops changing first).
+
 Stopping rule and output
     After every iteration the MAP labelling ``argmin_l (D_p(l) + sum incoming)`` and its true
     energy ``E(l)`` (Eq. 2, float64) are computed; the label of a pixel is taken when its
@@ -200,7 +208,7 @@ PAD = 4
 
 
 @njit(cache=True, inline="always", fastmath=True)
-def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn, y, x):
+def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn, y, x, dirty):
     """Last pass of the O(L) message for direction ``d``, normalised, into ``msg[dirn, y, x]``.
 
     With ``P[i] = min_{a <= i} (h(a) - lam a)`` and ``S[i] = min_{a >= i} (h(a) + lam a)``
@@ -241,14 +249,27 @@ def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn
     mn = vu
     for b in range(L):      # separate reduction: faster than fusing it into the loop above
         mn = out[b] if out[b] < mn else mn
+    # store, and flag the receiver when the message changed at all (active-set schedule)
+    ch = np.float32(0.0)
     for b in range(L):
-        msg[dirn, y, x, b] = out[b] - mn
-    msg[dirn, y, x, L] = vu - mn
+        v = out[b] - mn
+        ch += abs(v - msg[dirn, y, x, b])
+        msg[dirn, y, x, b] = v
+    v = vu - mn
+    ch += abs(v - msg[dirn, y, x, L])
+    msg[dirn, y, x, L] = v
+    if ch != 0.0:
+        dirty[y, x] = 1
 
 
 @njit(cache=True, parallel=True, fastmath=True, nogil=True)
-def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels):
+def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, skip):
     """Update the messages sent by the pixels of one colour (``(x + y) % 2 == colour``).
+
+    With ``skip``, a pixel whose ``dirty`` flag is 0 (none of its incoming messages changed
+    since it was last updated) is left as it is: its outgoing messages and label would come
+    out bit for bit the same.  Every message written that differs from the one it replaces
+    sets the receiver's flag (several threads may write the same 1: benign).
 
     ``labels[y, x]`` of these pixels receives the argmin of their belief (computed here
     anyway), i.e. the MAP label given every message the other colour has sent so far.
@@ -273,6 +294,10 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels):
             lamk[k] = lam * np.float32(k)
         x0 = (colour + y) & 1
         for x in range(x0, W, 2):
+            if skip:
+                if dirty[y, x] == 0:
+                    continue
+                dirty[y, x] = 0
             for k in range(L):
                 bel[k] = D[y, x, k] + ((msg[0, y, x, k] + msg[1, y, x, k]) + (msg[2, y, x, k] + msg[3, y, x, k]))
             bel[L] = Kdu + ((msg[0, y, x, L] + msg[1, y, x, L]) + (msg[2, y, x, L] + msg[3, y, x, L]))
@@ -356,16 +381,16 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels):
                 S[3, j] = s3
             if x + 1 < W:   # to the right neighbour: V(a_p, a_q) with m = mr[y, x]
                 _combine_store(P, S, 0, L, lamk, hu0, n0, mr[y, x], gr[y, x], lam, K, Kvu, out,
-                               msg, FROM_LEFT, y, x + 1)
+                               msg, FROM_LEFT, y, x + 1, dirty)
             if x > 0:       # to the left neighbour q: edge (q, p) has V(a_q, a_p), offset -m
                 _combine_store(P, S, 1, L, lamk, hu1, n1, -mr[y, x - 1], gr[y, x - 1], lam, K, Kvu,
-                               out, msg, FROM_RIGHT, y, x - 1)
+                               out, msg, FROM_RIGHT, y, x - 1, dirty)
             if y + 1 < H:   # down
                 _combine_store(P, S, 2, L, lamk, hu2, n2, md[y, x], gd[y, x], lam, K, Kvu, out,
-                               msg, FROM_UP, y + 1, x)
+                               msg, FROM_UP, y + 1, x, dirty)
             if y > 0:       # up
                 _combine_store(P, S, 3, L, lamk, hu3, n3, -md[y - 1, x], gd[y - 1, x], lam, K, Kvu,
-                               out, msg, FROM_DOWN, y - 1, x)
+                               out, msg, FROM_DOWN, y - 1, x, dirty)
 
 
 @njit(cache=True, inline="always")
@@ -462,7 +487,7 @@ def map_labels(D, msg, K_du) -> np.ndarray:
 
 
 def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energy_tol=2.5e-4,
-             messages=None, callback=None):
+             messages=None, callback=None, active_set=True):
     """Loopy min-sum BP for Eq. (2) (checkerboard schedule, O(L) messages).
 
     Parameters
@@ -482,6 +507,9 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
     messages : (4, H, W, L + 1) float32, optional
         Initial messages (warm start); updated in place.  Zeros by default.
     callback : callable(iteration, labels, energy), optional
+    active_set : bool
+        Skip the pixels none of whose incoming messages changed since their last update
+        (module docstring, "Active set"); exact: the same messages and labels as without.
 
     Returns
     -------
@@ -505,8 +533,10 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
         if msg.shape != (4, H, W, L1) or msg.dtype != np.float32 or not msg.flags.c_contiguous:
             raise ValueError(f"messages must be C-contiguous float32 {(4, H, W, L1)}")
     lam32, K32, Kvu32, Kdu32 = (np.float32(v) for v in (lam, K, K_vu, K_du))
-    labels = np.empty((H, W), np.int32)
+    labels = np.full((H, W), L1 - 1, np.int32)
     prev = np.full((H, W), -1, np.int32)
+    dirty = np.ones((H, W), np.uint8)
+    skip = bool(active_set)
     best = None
     best_e = np.inf
     energies = []
@@ -514,8 +544,8 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
     n = H * W
     with slp_vectorized():
         for it in range(int(iterations)):
-            _half_step(D, msg, mr, gr, md, gd, 0, lam32, K32, Kvu32, Kdu32, labels)
-            _half_step(D, msg, mr, gr, md, gd, 1, lam32, K32, Kvu32, Kdu32, labels)
+            _half_step(D, msg, mr, gr, md, gd, 0, lam32, K32, Kvu32, Kdu32, labels, dirty, skip)
+            _half_step(D, msg, mr, gr, md, gd, 1, lam32, K32, Kvu32, Kdu32, labels, dirty, skip)
             e = float(_energy_kernel(D, labels, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32))
             energies.append(e)
             if callback is not None:
@@ -528,7 +558,7 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
                     abs(energies[-2] - e) <= energy_tol * max(abs(e), 1.0):
                 converged = True
                 break
-            prev, labels = labels, prev
+            prev[...] = labels    # skipped pixels keep their label in ``labels``
     if best is None:  # iterations == 0
         best = map_labels(D, msg, K_du)
     return best, np.array(energies, dtype=np.float64), converged, msg

@@ -26,12 +26,61 @@ Only images and calibration are used.  BP keeps a scalar ``K_du``: lowering ``D_
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
+from numba import njit, prange
 
+from ._jit import slp_vectorized
 from .daisy import DaisyMaps, DaisyParams, daisy_maps
 
 __all__ = ["descriptor_distance", "warp_to_reference", "ground_cost", "unknown_shift"]
+
+
+@njit(cache=True, parallel=True, fastmath=True, nogil=True)
+def _distance_kernel(A, B, offsets, pad, M, l_ref, l_nb, wj, hj, check, acc, cnt):
+    """Add Eq. (3) at the same pixel into ``acc`` (and 1 into ``cnt``) where the ground is seen.
+
+    ``A``, ``B`` (R + 1, H + 2 pad, W + 2 pad, 8) layers; with ``check``, a pixel counts only
+    if ``l_ref . p > 0``, ``q = M p`` lies inside the ``wj x hj`` neighbour image and
+    ``l_nb . q > 0`` (the rule of :func:`ground_cost`); without, every pixel counts.
+    """
+    H, W = acc.shape
+    S = offsets.shape[0]
+    for y in prange(H):
+        for x in range(W):
+            if check:
+                if l_ref[0] * x + l_ref[1] * y + l_ref[2] <= 0.0:
+                    continue
+                qz = M[2, 0] * x + M[2, 1] * y + M[2, 2]
+                if qz == 0.0:
+                    continue
+                qx = (M[0, 0] * x + M[0, 1] * y + M[0, 2]) / qz
+                qy = (M[1, 0] * x + M[1, 1] * y + M[1, 2]) / qz
+                if not (qx >= -0.5 and qx < wj - 0.5 and qy >= -0.5 and qy < hj - 0.5):
+                    continue
+                if l_nb[0] * qx + l_nb[1] * qy + l_nb[2] <= 0.0:
+                    continue
+            tot = np.float32(0.0)
+            for s in range(S):
+                lv = offsets[s, 0]
+                yy = pad + y + offsets[s, 1]
+                xx = pad + x + offsets[s, 2]
+                ss = np.float32(0.0)
+                for o in range(8):
+                    d = A[lv, yy, xx, o] - B[lv, yy, xx, o]
+                    ss += d * d
+                tot += math.sqrt(ss)
+            acc[y, x] += tot / S
+            cnt[y, x] += 1
+
+
+def _check_layouts(a: DaisyMaps, b: DaisyMaps) -> None:
+    if a.layers.shape != b.layers.shape or not np.array_equal(a.offsets, b.offsets):
+        raise ValueError("descriptor maps must have the same shape and DAISY layout")
+    if a.layers.shape[3] != 8:
+        raise ValueError(f"the distance kernel is specialised for 8 orientations, got {a.layers.shape[3]}")
 
 
 def descriptor_distance(a: DaisyMaps, b: DaisyMaps) -> np.ndarray:
@@ -39,17 +88,16 @@ def descriptor_distance(a: DaisyMaps, b: DaisyMaps) -> np.ndarray:
 
     ``1/S sum_s ||a_s(p) - b_s(p)||`` (L2 over the orientations of each histogram).
     """
-    if a.layers.shape != b.layers.shape or not np.array_equal(a.offsets, b.offsets):
-        raise ValueError("descriptor maps must have the same shape and DAISY layout")
+    _check_layouts(a, b)
     H, W = a.shape
-    r = int(a.pad)
-    tot = np.zeros((H, W), np.float32)
-    for lv, dy, dx in a.offsets:
-        A = a.layers[lv, r + dy:r + dy + H, r + dx:r + dx + W]
-        B = b.layers[lv, r + dy:r + dy + H, r + dx:r + dx + W]
-        d = A - B
-        tot += np.sqrt(np.einsum("ijk,ijk->ij", d, d))
-    return tot / np.float32(len(a.offsets))
+    acc = np.zeros((H, W), np.float32)
+    cnt = np.zeros((H, W), np.float32)
+    z3 = np.zeros(3, np.float64)
+    with slp_vectorized():
+        _distance_kernel(np.ascontiguousarray(a.layers, np.float32), np.ascontiguousarray(b.layers, np.float32),
+                         np.ascontiguousarray(a.offsets, np.int64), int(a.pad), np.eye(3), z3, z3, 0, 0,
+                         False, acc, cnt)
+    return acc
 
 
 def warp_to_reference(image: np.ndarray, H0: np.ndarray, shape) -> tuple[np.ndarray, np.ndarray]:
@@ -102,23 +150,20 @@ def ground_cost(ref_image: np.ndarray, neighbour_images: list, ground_homographi
     """
     H, W = ref_image.shape[:2]
     a = ref_maps if ref_maps is not None else daisy_maps(ref_image, daisy)
-    ys, xs = np.mgrid[0:H, 0:W].astype(np.float64)
     l = np.asarray(ref_geometry.l, np.float64)
-    front_ref = (l[0] * xs + l[1] * ys + l[2]) > 0
     acc = np.zeros((H, W), np.float32)
     cnt = np.zeros((H, W), np.float32)
+    A = np.ascontiguousarray(a.layers, np.float32)
+    off = np.ascontiguousarray(a.offsets, np.int64)
     for img, H0, g in zip(neighbour_images, ground_homographies, neighbour_geometries):
         M = np.asarray(H0, np.float64)
-        warped, inside = warp_to_reference(img, M, (H, W))
-        qz = M[2, 0] * xs + M[2, 1] * ys + M[2, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            qx = (M[0, 0] * xs + M[0, 1] * ys + M[0, 2]) / qz
-            qy = (M[1, 0] * xs + M[1, 1] * ys + M[1, 2]) / qz
-        lj = np.asarray(g.l, np.float64)
-        ok = inside & front_ref & ((lj[0] * qx + lj[1] * qy + lj[2]) > 0)
-        d = descriptor_distance(a, daisy_maps(warped, daisy))
-        acc[ok] += d[ok]
-        cnt[ok] += 1
+        warped, _ = warp_to_reference(img, M, (H, W))
+        b = daisy_maps(warped, daisy)
+        _check_layouts(a, b)
+        with slp_vectorized():
+            _distance_kernel(A, np.ascontiguousarray(b.layers, np.float32), off, int(a.pad), M, l,
+                             np.asarray(g.l, np.float64), int(img.shape[1]), int(img.shape[0]), True,
+                             acc, cnt)
     G = np.full((H, W), np.inf, np.float32)
     m = cnt > 0
     G[m] = acc[m] / cnt[m]
