@@ -100,7 +100,12 @@ def test_masks_are_meaningful(dense):
     "before BP reaches 75 %.  With the ground >= 95 % unknown the best setting found in the "
     "sweep (lam 0.03-0.9, K_vu 0.1-5, K_du, K, radius 4-15, rings 1-3, colour DAISY) gave "
     "64 %: DAISY on this rig (about 50 deg between views) matches ground phantoms about as "
-    "well as true heads"))
+    "well as true heads.  Session 2: the data term alone (winner-take-all) is right on "
+    "74.7 % of these pixels (94.6 % on sparse seed 1); mean of the two neighbours beats min, "
+    "max and geometric mean; with the ground evidence, lam 0.1-0.25 keeps 74-76 % on dense "
+    "seed 0 but labels 8-22 % of the ground (test below needs <= 5 %).  BP loses heads "
+    "because integer labels cannot follow the fractional slope m_pq of Eq. (5) (a quantisation "
+    "cost of ~0.3 label per vertical edge), which lam 0.6 makes dearer than a head's data gain"))
 def test_head_tops_within_5cm(dense):
     res, masks = dense
     acc = _head_accuracy(res, masks)

@@ -3,21 +3,24 @@
 The issue's target, on rendered scenes of at least 60 frames with the default parameters,
 is precision >= 85 % and recall >= 85 % (dense preset, and sparse at the best ``lam``).
 The pipeline does NOT reach it yet: the height maps estimated from the images label
-phantom blobs on the ground and on bodies, each of which becomes a false detection (the
-detector on the TRUE height maps of the same scene gets about 99 % / 97 %).  Measured on
-the held-out dense scene seed 1, 960x540, true cameras, default parameters (numbers in
-benchmarks/bench_quality.py's docstring and the issue note):
+phantom blobs on the ground, on facades and on bodies, and each one that survives the
+body check (:mod:`crowdheads.detect.body`) becomes a false detection (the detector on the
+TRUE height maps of the same scene gets about 99 % / 97 %).  Measured with the default
+parameters, 960x540, true cameras (commands in the issue note):
 
-* 20 frames, theta_l = 1: precision 0.465, recall 0.666;
-* frames 0:6 (this test), theta_l = 1: precision 0.508, recall 0.673.
+* held-out dense seed 2, 60 frames, theta_l = 1: precision 0.582, recall 0.718
+  (sparse seed 2: 0.466 / 0.889);
+* dense seed 1, frames 0:6 (this test), theta_l = 1: precision 0.646, recall 0.659
+  (0.508 / 0.673 before the body check).
 
-So this test asserts what is measured minus a margin (precision >= 0.42, recall >= 0.60 on
+So this test asserts what is measured minus a margin (precision >= 0.56, recall >= 0.60 on
 frames 0:6), to catch regressions, NOT the issue's 85 % / 85 %.  It also checks the paper's
 trends on the sweep: a higher theta_l gives a higher precision (and a lower recall), and a
 higher lam a higher precision.
 
-The scene is tuned-on-nothing: the detector defaults were tuned on dense seed 0; this is
-seed 1.  The pipeline reads only the frames and the true cameras (``gt/cameras.json``, the
+The detector defaults were tuned on dense seed 0, except the body check's two thresholds,
+which were read off seed 1's first 3 frames (and checked on seed 0); seed 2 (the 60-frame
+numbers above) was used for nothing else.  The pipeline reads only the frames and the true cameras (``gt/cameras.json``, the
 documented "known cameras" calibration); only the evaluation reads ``gt/heads.csv``.
 """
 
@@ -46,8 +49,8 @@ def sweep(tmp_path_factory):
 def test_default_parameters_quality(sweep):
     scene, t = sweep
     row = t.loc[(scene.heightmap.lam, scene.tracking.theta_l)]
-    # issue target 0.85 / 0.85 on 60 frames; measured 0.508 / 0.673 on these 6 frames
-    assert row["precision"] >= 0.42
+    # issue target 0.85 / 0.85 on 60 frames; measured 0.646 / 0.659 on these 6 frames
+    assert row["precision"] >= 0.56
     assert row["recall"] >= 0.60
 
 

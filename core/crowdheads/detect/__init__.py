@@ -3,14 +3,16 @@
 * :mod:`.ground` -- labelled height-map pixels to the ground plane (step 1);
 * :mod:`.maxima` -- local height maxima on the ground, clusters, one detection per cluster
   (steps 2-3);
+* :mod:`.body` -- the body check (an extension): a head must hide the ground below it;
 * :mod:`.tracklets` -- tracklet creation / extension / termination with ``theta_d``,
   ``theta_h`` and the length threshold ``theta_l`` (steps 4-5).
 """
 
+from .body import body_samples, ground_seen_fraction
 from .ground import GroundPoints, ground_points, head_pixels, project_heightmap
 from .maxima import DETECTION_COLUMNS, DetectParams, cluster_points, detect_heads, empty_detections, local_maxima
 from .tracklets import TRACKLET_COLUMNS, filter_tracklets, link_tracklets, track, tracklets_table
 
-__all__ = ["GroundPoints", "ground_points", "head_pixels", "project_heightmap", "DETECTION_COLUMNS",
+__all__ = ["body_samples", "ground_seen_fraction", "GroundPoints", "ground_points", "head_pixels", "project_heightmap", "DETECTION_COLUMNS",
            "DetectParams", "cluster_points", "detect_heads", "empty_detections", "local_maxima",
            "TRACKLET_COLUMNS", "filter_tracklets", "link_tracklets", "track", "tracklets_table"]
