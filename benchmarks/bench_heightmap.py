@@ -3,7 +3,7 @@
 Usage::
 
     NUMBA_CACHE_DIR=/tmp/numba_cache python benchmarks/bench_heightmap.py [--sizes 960x540,1920x1080]
-        [--iterations 30] [--preset dense] [--workdir /tmp/crowdheads_bench_heightmap]
+        [--iterations 30] [--preset dense] [--guard 0] [--workdir /tmp/crowdheads_bench_heightmap]
 
 For each size a synthetic scene (one frame, ``crowdheads.synth``) is rendered once into the
 work folder; then a *fresh subprocess* per size loads the frame and, with the true cameras,
@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 
-def _child(scene: str, iterations: int) -> dict:
+def _child(scene: str, iterations: int, guard: float) -> dict:
     import resource
 
     import cv2
@@ -59,16 +59,19 @@ def _child(scene: str, iterations: int) -> dict:
     from crowdheads.config import HeightmapParams
     from crowdheads.heightmap.ground import unknown_shift
 
-    params = HeightmapParams()          # the defaults, as `crowdheads detect` uses them
+    params = HeightmapParams(h_guard=guard)   # the defaults, except the guard band (--guard)
     hm = HeightMapper(rig, params, cache_frames=1)
     t0, c0 = time.perf_counter(), time.process_time()
     res = hm.solve(0, imgs)             # one whole frame: descriptors, cost, ground, BP (stopping rule)
     t1, c1 = time.perf_counter(), time.process_time()
     tm = res.timings
+    frame_it = res.iterations
     D = hm.cost_volume(0).copy()
     D[..., :-1] += unknown_shift(hm.ground_cost(0), params.K_du, params.ground_margin)[..., None]
     pw = hm.pairwise(D.shape[:2])
     H, W, L1 = D.shape
+    del res
+    hm.clear()  # the cached cost volume (D above is the shifted copy BP gets)
     bp = {}
     for name, active in (("full", False), ("active", True)):
         tb, cb = time.perf_counter(), time.process_time()
@@ -78,9 +81,10 @@ def _child(scene: str, iterations: int) -> dict:
         bp[name] = {"s": te - tb, "cpu_s": ce - cb, "it": len(E),
                     "ms_it": 1e3 * (te - tb) / len(E),
                     "ms_mpx": 1e3 * (te - tb) / len(E) / (H * W / 1e6 * L1), "labels": lab, "E": E}
+        del msg     # (4, H, W, L + 1) float32: do not hold two runs' messages at once
     same = bool(np.array_equal(bp["full"]["labels"], bp["active"]["labels"]))
     return {"size": f"{W}x{H}", "labels": L1, "descriptors_s": tm["descriptors"], "cost_s": tm["cost"],
-            "ground_s": tm.get("ground", 0.0), "frame_bp_s": tm["bp"], "frame_bp_it": res.iterations,
+            "ground_s": tm.get("ground", 0.0), "frame_bp_s": tm["bp"], "frame_bp_it": frame_it,
             "frame_s": t1 - t0, "frame_cpu_s": c1 - c0,
             "bp_full_ms_it": bp["full"]["ms_it"], "bp_full_ms_mpx": bp["full"]["ms_mpx"],
             "bp_active_ms_it": bp["active"]["ms_it"], "bp_active_ms_mpx": bp["active"]["ms_mpx"],
@@ -98,10 +102,13 @@ def main(argv=None) -> int:
     ap.add_argument("--iterations", type=int, default=30)
     ap.add_argument("--preset", default="dense")
     ap.add_argument("--workdir", default="/tmp/crowdheads_bench_heightmap")
+    ap.add_argument("--guard", type=float, default=0.0,
+                    help="guard band h_guard, m (default 0: the issue's 25 heights + unknown; "
+                         "0.2 = the library default, 33 heights + unknown)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
-        print(json.dumps(_child(args.child, args.iterations)))
+        print(json.dumps(_child(args.child, args.iterations, args.guard)))
         return 0
     from crowdheads.synth import render_scene
 
@@ -113,7 +120,7 @@ def main(argv=None) -> int:
             print(f"rendering {scene} ...", file=sys.stderr)
             render_scene(args.preset, 1, seed=0, size=(w, h), out=scene, progress=False, overwrite=True)
         out = subprocess.run([sys.executable, __file__, "--child", str(scene), "--iterations",
-                              str(args.iterations)], capture_output=True, text=True,
+                              str(args.iterations), "--guard", str(args.guard)], capture_output=True, text=True,
                              env=dict(os.environ))
         if out.returncode != 0:
             print(out.stderr, file=sys.stderr)

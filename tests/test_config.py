@@ -498,11 +498,14 @@ class TestHeightmapParams:
         assert (p.h_min, p.h_max, p.dh) == (1.40, 2.00, 0.025)
         assert (p.lam, p.K, p.K_du, p.K_vu) == (0.6, 5.0, 0.70, 0.5)
         assert p.ground_margin == 0.3  # extension of the paper: ground evidence (None = off)
-        # (2.00 - 1.40) / 0.025 = 24 steps -> 25 labels 1.400, 1.425, ..., 2.000
-        assert p.n_labels == 25 and p.unknown_label == 25
+        # (2.00 - 1.40) / 0.025 = 24 steps -> 25 labels 1.400, 1.425, ..., 2.000, then the
+        # guard band (extension) 2.025 .. 2.200 = 8 labels, then unknown
+        assert p.n_labels == 25 and p.h_guard == 0.2 and p.n_guard == 8 and p.unknown_label == 33
         h = p.heights
-        assert h.dtype == np.float32 and h.shape == (25,)
-        np.testing.assert_allclose(h[[0, 1, 24]], [1.40, 1.425, 2.00], atol=1e-6)
+        assert h.dtype == np.float32 and h.shape == (33,)
+        np.testing.assert_allclose(h[[0, 1, 24, 25, 32]], [1.40, 1.425, 2.00, 2.025, 2.20], atol=1e-6)
+        q = HeightmapParams(h_guard=0)          # the paper's label set
+        assert q.n_guard == 0 and q.unknown_label == 25 and q.heights.shape == (25,)
         assert p.h_mid == pytest.approx(1.70)
 
     def test_ground_margin_negative_is_off(self):
@@ -516,7 +519,7 @@ class TestHeightmapParams:
         assert HeightmapParams(K=3.0, K_vu=1.0).K_vu_effective == 1.0
 
     def test_label_heights(self):
-        p = HeightmapParams(h_min=1.5, h_max=1.6, dh=0.05)
+        p = HeightmapParams(h_min=1.5, h_max=1.6, dh=0.05, h_guard=0.0)
         out = p.label_heights(np.array([[0, 1], [2, 3]]))
         assert out.dtype == np.float32
         np.testing.assert_allclose(out[0], [1.5, 1.55], atol=1e-6)
@@ -535,6 +538,13 @@ class TestHeightmapParams:
         with pytest.raises(dataclasses.FrozenInstanceError):
             p.lam = 1.0
         assert hash(p) == hash(HeightmapParams()) and p == HeightmapParams()
+
+    def test_h_guard_validation(self):
+        assert HeightmapParams(h_guard=0.05).n_guard == 2
+        with pytest.raises(ParameterError, match=r"heightmap.h_guard: expected a multiple of dh"):
+            HeightmapParams(h_guard=0.03)
+        with pytest.raises(ParameterError, match=r"heightmap.h_guard"):
+            HeightmapParams(h_guard=-0.1)
 
     def test_dh_tolerance(self):
         assert HeightmapParams(h_min=1.4, h_max=2.0, dh=0.1).n_labels == 7

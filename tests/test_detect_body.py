@@ -104,3 +104,37 @@ class TestDetectHeadsBodyCheck:
             DetectParams(max_ground_seen=-0.1)
         with pytest.raises(ValueError, match="body_top"):
             DetectParams(body_top=0.0)
+
+
+class TestTallClusters:
+    """Clusters made of guard-band points (above h_max) are dropped (max_tall_fraction)."""
+
+    rig = make_rig()
+
+    def test_drops_a_cluster_above_h_max(self):
+        people = [(-1.5, 3.0, 1.75), (1.5, 5.0, 1.65)]
+        hm = render_heads(self.rig.ref.camera, people)
+        p = DetectParams(min_head_px=0.0)
+        assert len(detect_heads(hm, self.rig.ref, p, h_max=2.0)) == 2
+        # lift the second person into the guard band (2.0 .. 2.2 m): a "facade"
+        lifted = render_heads(self.rig.ref.camera, [people[0], (1.5, 5.0, 2.15)])
+        det = detect_heads(lifted, self.rig.ref, p, h_max=2.0)
+        assert len(det) == 1 and abs(det.x[0] - people[0][0]) < 0.2
+        # without h_max, or with the check off, it stays
+        assert len(detect_heads(lifted, self.rig.ref, p)) == 2
+        off = DetectParams(min_head_px=0.0, max_tall_fraction=1.0)
+        assert len(detect_heads(lifted, self.rig.ref, off, h_max=2.0)) == 2
+
+    def test_a_few_points_above_are_tolerated(self):
+        hm = render_heads(self.rig.ref.camera, [(0.0, 4.0, 1.95)], shoulders=True)
+        p = DetectParams(min_head_px=0.0)
+        # 2 % of the pixels of the head nudged above h_max = 1.95 (a ramp overshoot)
+        lab = np.argwhere(np.isfinite(hm))
+        k = max(1, len(lab) // 50)
+        bumped = hm.copy()
+        bumped[lab[:k, 0], lab[:k, 1]] = 1.975
+        assert len(detect_heads(bumped, self.rig.ref, p, h_max=1.95)) == 1
+
+    def test_bad_fraction(self):
+        with pytest.raises(ValueError, match="max_tall_fraction"):
+            DetectParams(max_tall_fraction=-1)

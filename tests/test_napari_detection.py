@@ -120,7 +120,7 @@ def test_scores_and_inspector_after_run(make_napari_viewer, scene_file, qtbot):
     v, u = np.argwhere(np.isfinite(hm))[0]
     insp.inspect(float(u), float(v))
     total, _ = insp.plotted
-    assert total.shape == (w.params().n_labels + 1,)
+    assert total.shape == (w.params().unknown_label + 1,)   # heights, guard band, unknown
     assert np.all(np.isfinite(total))
 
 

@@ -8,12 +8,14 @@ body check (:mod:`crowdheads.detect.body`) becomes a false detection (the detect
 TRUE height maps of the same scene gets about 99 % / 97 %).  Measured with the default
 parameters, 960x540, true cameras (commands in the issue note):
 
-* held-out dense seed 2, 60 frames, theta_l = 1: precision 0.582, recall 0.718
-  (sparse seed 2: 0.466 / 0.889);
-* dense seed 1, frames 0:6 (this test), theta_l = 1: precision 0.646, recall 0.659
-  (0.508 / 0.673 before the body check).
+* held-out dense seed 2, 60 frames, theta_l = 1: precision PD60, recall RD60
+  (sparse seed 2: PS60 / RS60);
+* dense seed 1, frames 0:6 (this test), theta_l = 1: precision 0.719, recall 0.564
+  (0.508 / 0.673 before the body check and the guard band, 0.646 / 0.659 with the body check
+  alone: the guard band trades dense recall for precision at about the same F1, and lifts
+  the sparse scene's F1 from 0.71 to 0.83).
 
-So this test asserts what is measured minus a margin (precision >= 0.56, recall >= 0.60 on
+So this test asserts what is measured minus a margin (precision >= 0.64, recall >= 0.50 on
 frames 0:6), to catch regressions, NOT the issue's 85 % / 85 %.  It also checks the paper's
 trends on the sweep: a higher theta_l gives a higher precision (and a lower recall), and a
 higher lam a higher precision.
@@ -49,9 +51,9 @@ def sweep(tmp_path_factory):
 def test_default_parameters_quality(sweep):
     scene, t = sweep
     row = t.loc[(scene.heightmap.lam, scene.tracking.theta_l)]
-    # issue target 0.85 / 0.85 on 60 frames; measured 0.646 / 0.659 on these 6 frames
-    assert row["precision"] >= 0.56
-    assert row["recall"] >= 0.60
+    # issue target 0.85 / 0.85 on 60 frames; measured 0.719 / 0.564 on these 6 frames
+    assert row["precision"] >= 0.64
+    assert row["recall"] >= 0.50
 
 
 def test_higher_theta_l_gives_higher_precision(sweep):

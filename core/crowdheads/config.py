@@ -28,8 +28,8 @@ parameter) is checked with the same rules; they raise :class:`ParameterError`.
 Examples
 --------
 >>> p = HeightmapParams()
->>> p.n_labels, float(p.heights[-1]), p.K_vu_effective
-(25, 2.0, 0.5)
+>>> p.n_labels, p.n_guard, round(float(p.heights[-1]), 3), p.K_vu_effective
+(25, 8, 2.2, 0.5)
 >>> import dataclasses
 >>> dataclasses.replace(p, lam=-1)
 Traceback (most recent call last):
@@ -221,6 +221,15 @@ class HeightmapParams:
         unknown from 82 % to 98 % (sparse), head-top accuracy unchanged within 0.3 points.
         None (or any negative number, which is stored as None): off, the paper's constant
         ``K_du``.
+    h_guard : float
+        Guard band (an extension of the paper): BP also gets the labels ``h_max + dh, ...,
+        h_max + h_guard`` (a multiple of ``dh``; 0 = the paper's label set).  A surface taller
+        than ``h_max`` (a facade) is then labelled in the band instead of being clipped to
+        ``h_max``, and the detector drops the clusters made of such points
+        (:class:`crowdheads.detect.DetectParams` ``max_tall_fraction``).  Height maps report
+        the band's heights as they are (> ``h_max``).  Default 0.2 m: on held-out synthetic
+        scenes (seed 1, 6 frames, with the body check) sparse precision 0.59 -> 0.82 at
+        recall 0.89 -> 0.84, dense 0.65 -> 0.72 at 0.66 -> 0.56 (F1 0.65 -> 0.63).
     """
 
     h_min: float = 1.40
@@ -233,6 +242,7 @@ class HeightmapParams:
     head_length: float = 0.25
     bp_iterations: int = 30
     ground_margin: float | None = 0.3
+    h_guard: float = 0.2
 
     def __post_init__(self):
         f = "heightmap."
@@ -258,6 +268,11 @@ class HeightmapParams:
         if self.ground_margin is not None:
             m = _number(f + "ground_margin", self.ground_margin)
             _set(self, "ground_margin", None if m < 0 else m)     # negative: off
+        _set(self, "h_guard", _number(f + "h_guard", self.h_guard, ge=0))
+        g = self.h_guard / self.dh
+        if abs(g - round(g)) > 1e-6 * max(1.0, g):
+            raise ParameterError(f + "h_guard", f"expected a multiple of dh = {self.dh:g} m, got "
+                                                f"{self.h_guard:g} m ({g:.4g} steps)")
 
     @property
     def n_labels(self) -> int:
@@ -265,14 +280,20 @@ class HeightmapParams:
         return int(round((self.h_max - self.h_min) / self.dh)) + 1
 
     @property
+    def n_guard(self) -> int:
+        """Number of guard labels above ``h_max`` (``h_guard / dh``)."""
+        return int(round(self.h_guard / self.dh))
+
+    @property
     def unknown_label(self) -> int:
-        """Index of the *unknown* label (``= n_labels``)."""
-        return self.n_labels
+        """Index of the *unknown* label (``= n_labels + n_guard``, after the guard band)."""
+        return self.n_labels + self.n_guard
 
     @property
     def heights(self) -> np.ndarray:
-        """Heights of the labels, ``h_min + k dh``, (n_labels,) float32 metres."""
-        return (self.h_min + self.dh * np.arange(self.n_labels)).astype(np.float32)
+        """Heights of the BP labels, ``h_min + k dh`` up to ``h_max + h_guard``,
+        (n_labels + n_guard,) float32 metres (the first ``n_labels`` are in ``[h_min, h_max]``)."""
+        return (self.h_min + self.dh * np.arange(self.n_labels + self.n_guard)).astype(np.float32)
 
     @property
     def h_mid(self) -> float:
@@ -289,12 +310,12 @@ class HeightmapParams:
 
         Examples
         --------
-        >>> HeightmapParams().label_heights(np.array([0, 24, 25]))
+        >>> HeightmapParams(h_guard=0).label_heights(np.array([0, 24, 25]))
         array([1.4, 2. , nan], dtype=float32)
         """
         labels = np.asarray(labels)
         table = np.append(self.heights, np.float32(np.nan))
-        return table[np.clip(labels, 0, self.n_labels)]
+        return table[np.clip(labels, 0, self.unknown_label)]
 
 
 @dataclass(frozen=True)

@@ -238,7 +238,8 @@ class FrameProcessor:
 
     def detections(self, index: int, heights: np.ndarray, images: dict | None = None) -> pd.DataFrame:
         return detect_heads(heights, self.rig.ref, self.spec.detect, frame=index,
-                            ground_evidence=self.ground_evidence(index, images))
+                            ground_evidence=self.ground_evidence(index, images),
+                            h_max=float(self.spec.heightmap.h_max))
 
     def process(self, index: int) -> FrameResult:
         from .frames import read_rig_frame

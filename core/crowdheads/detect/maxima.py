@@ -98,6 +98,10 @@ class DetectParams:
         Top of the body segment of the body check, metres.
     ground_G : float
         Ground evidence below this means the ground is seen (body check).
+    max_tall_fraction : float
+        Clusters in which more than this fraction of the points lie above ``h_max`` (the
+        guard band of :class:`crowdheads.config.HeightmapParams`) are something taller than
+        a pedestrian and dropped (needs ``h_max`` in :func:`detect_heads`; 1 keeps all).
     """
 
     cell: float = 0.05
@@ -112,6 +116,7 @@ class DetectParams:
     max_ground_seen: float = 0.3
     body_top: float = 1.2
     ground_G: float = 0.25
+    max_tall_fraction: float = 0.1
 
     def __post_init__(self):
         if not self.cell > 0:
@@ -131,6 +136,9 @@ class DetectParams:
         if not self.max_ground_seen >= 0:
             raise ValueError(f"max_ground_seen must be >= 0 (a fraction; >= 1 keeps all), "
                              f"got {self.max_ground_seen}")
+        if not self.max_tall_fraction >= 0:
+            raise ValueError(f"max_tall_fraction must be >= 0 (a fraction; >= 1 keeps all), "
+                             f"got {self.max_tall_fraction}")
         if not self.body_top > 0:
             raise ValueError(f"body_top must be > 0 m, got {self.body_top}")
 
@@ -292,7 +300,8 @@ def _quantile_per_group(values: np.ndarray, groups: np.ndarray, n: int, q: float
 
 def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, frame: int = 0,
                  points: GroundPoints | None = None,
-                 ground_evidence: np.ndarray | None = None) -> pd.DataFrame:
+                 ground_evidence: np.ndarray | None = None,
+                 h_max: float | None = None) -> pd.DataFrame:
     """Head detections of one frame from its height map (temporal filtering steps 1-3).
 
     Parameters
@@ -309,6 +318,10 @@ def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, 
     ground_evidence : (H, W) float array, optional
         ``G_p`` of the frame (:func:`crowdheads.heightmap.ground_cost`); with it the body
         check of :mod:`.body` runs (``params.max_ground_seen``), without it it does not.
+    h_max : float, optional
+        Top of the pedestrian height range (``HeightmapParams.h_max``); heights above it
+        come from the guard band, and clusters with more than ``params.max_tall_fraction``
+        of such points are dropped.  None: no such check.
 
     Returns
     -------
@@ -325,6 +338,10 @@ def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, 
     n = len(peaks)
     support = np.bincount(lab, minlength=n)
     keep = support > 0
+    if h_max is not None and params.max_tall_fraction < 1.0:
+        # guard-band points (above h_max): a cluster made of them is taller than a pedestrian
+        tall = np.bincount(lab, weights=(pts.h > h_max + 1e-4).astype(np.float64), minlength=n)
+        keep &= ~(tall > params.max_tall_fraction * support)
     hq = _quantile_per_group(pts.h, lab, n, params.height_quantile) if n else np.zeros(0)
     head = pts.h >= hq[lab] - params.head_depth  # always holds for the cluster's highest point
     nh = np.bincount(lab[head], minlength=n)

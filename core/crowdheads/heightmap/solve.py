@@ -98,7 +98,8 @@ class HeightMapper:
     rig : crowdheads.rig.Rig
         Calibrated rig; only ``v, l, alpha`` of each camera and ``H0`` per neighbour are used.
     params : crowdheads.config.HeightmapParams or any object with its fields, optional
-        ``h_min, h_max, dh, lam, K, K_du, K_vu (None = K), head_length, bp_iterations``;
+        ``h_min, h_max, dh, lam, K, K_du, K_vu (None = K), head_length, bp_iterations,
+        ground_margin, h_guard`` (labels run from ``h_min`` to ``h_max + h_guard``);
         without it, :data:`DEFAULTS` (the values tuned on the synthetic scenes).
     daisy : DaisyParams, optional
         Descriptor layout; default 2 rings of 8 histograms of 8 orientations, radius 4 px
@@ -119,7 +120,10 @@ class HeightMapper:
         self.h_max = float(_get(params, "h_max"))
         self.dh = float(_get(params, "dh"))
         self.head_length = float(_get(params, "head_length"))
-        self.heights = label_heights(self.h_min, self.h_max, self.dh)
+        self.h_guard = float(_get(params, "h_guard"))
+        self.n_guard = int(round(self.h_guard / self.dh))
+        # labels h_min .. h_max, then the guard band up to h_max + h_guard (config.HeightmapParams)
+        self.heights = label_heights(self.h_min, self.h_max + self.n_guard * self.dh, self.dh)
         self.n_labels = len(self.heights)
         self.neighbours = list(rig.neighbours)
         ref = rig.ref.camera
@@ -301,6 +305,7 @@ class HeightMapper:
                                dict(lam=lam, K=K, K_vu=K_vu, K_du=K_du, iterations=iterations,
                                     ground_margin=ground_margin,
                                     h_min=self.h_min, h_max=self.h_max, dh=self.dh,
+                                    h_guard=self.n_guard * self.dh,
                                     head_length=self.head_length, sampling=self.sampling))
 
     __call__ = solve
