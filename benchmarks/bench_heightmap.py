@@ -10,10 +10,13 @@ work folder; then a *fresh subprocess* per size loads the frame and, with the tr
 the default parameters (``crowdheads.config.HeightmapParams``) and 25 heights + unknown:
 
 * runs one whole frame as ``crowdheads detect`` does (``HeightMapper.solve``: DAISY of the
-  three views, the cost volume of Eq. (3), the ground evidence, BP with its stopping rule);
+  three views, the cost volume of Eq. (3), the ground evidence, BP with its stopping rule),
+  twice: the time per stage is that of the second ("a next frame" of a run; the first
+  frame of a process also pays for mapping its memory, shown in brackets);
 * then times BP alone on that frame's costs for ``--iterations`` iterations (stopping rule
-  off), once updating every pixel ("full") and once with the exact active-set schedule of
-  :mod:`crowdheads.heightmap.bp` (the default), and checks that both give the same labels.
+  off), once updating every pixel ("full") and once with the active-set schedule of
+  :mod:`crowdheads.heightmap.bp` (the default, ``active_tol = 1e-4``), and checks whether
+  both give the same labels.
 
 BP speed is given in milliseconds per megapixel x label x iteration.  The peak resident
 memory of the subprocess (``resource.getrusage(RUSAGE_SELF).ru_maxrss``; tracemalloc does
@@ -61,13 +64,18 @@ def _child(scene: str, iterations: int, guard: float) -> dict:
 
     params = HeightmapParams(h_guard=guard)   # the defaults, except the guard band (--guard)
     hm = HeightMapper(rig, params, cache_frames=1)
+    tf = time.perf_counter()
+    first = hm.solve(0, imgs)           # the first frame of a run (memory not yet mapped)
+    first_s = time.perf_counter() - tf
+    del first
+    hm.clear()
     t0, c0 = time.perf_counter(), time.process_time()
-    res = hm.solve(0, imgs)             # one whole frame: descriptors, cost, ground, BP (stopping rule)
+    res = hm.solve(1, imgs)             # a next frame: descriptors, cost, ground, BP (stopping rule)
     t1, c1 = time.perf_counter(), time.process_time()
     tm = res.timings
     frame_it = res.iterations
-    D = hm.cost_volume(0).copy()
-    D[..., :-1] += unknown_shift(hm.ground_cost(0), params.K_du, params.ground_margin)[..., None]
+    D = hm.cost_volume(1).copy()
+    D[..., :-1] += unknown_shift(hm.ground_cost(1), params.K_du, params.ground_margin)[..., None]
     pw = hm.pairwise(D.shape[:2])
     H, W, L1 = D.shape
     del res
@@ -82,10 +90,10 @@ def _child(scene: str, iterations: int, guard: float) -> dict:
                     "ms_it": 1e3 * (te - tb) / len(E),
                     "ms_mpx": 1e3 * (te - tb) / len(E) / (H * W / 1e6 * L1), "labels": lab, "E": E}
         del msg     # (4, H, W, L + 1) float32: do not hold two runs' messages at once
-    same = bool(np.array_equal(bp["full"]["labels"], bp["active"]["labels"]))
+    same = float(np.mean(bp["full"]["labels"] == bp["active"]["labels"]))
     return {"size": f"{W}x{H}", "labels": L1, "descriptors_s": tm["descriptors"], "cost_s": tm["cost"],
             "ground_s": tm.get("ground", 0.0), "frame_bp_s": tm["bp"], "frame_bp_it": frame_it,
-            "frame_s": t1 - t0, "frame_cpu_s": c1 - c0,
+            "frame_s": t1 - t0, "frame_cpu_s": c1 - c0, "first_frame_s": first_s,
             "bp_full_ms_it": bp["full"]["ms_it"], "bp_full_ms_mpx": bp["full"]["ms_mpx"],
             "bp_active_ms_it": bp["active"]["ms_it"], "bp_active_ms_mpx": bp["active"]["ms_mpx"],
             "bp_iterations": bp["full"]["it"], "bp_full_cpu_s": bp["full"]["cpu_s"],
@@ -127,21 +135,21 @@ def main(argv=None) -> int:
             return 1
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
     hdr = ("size", "labels", "desc 3 views s", "cost vol s", "ground s", "BP s (stop rule, it)",
-           "frame s", "BP full ms/it", "full ms/(Mpx*lab*it)", "BP active-set ms/it",
+           "frame s (first frame s)", "BP full ms/it", "full ms/(Mpx*lab*it)", "BP active-set ms/it",
            "active ms/(Mpx*lab*it)", "peak RSS MB")
     print(" | ".join(hdr))
     print(" | ".join("-" * len(x) for x in hdr))
     for r in rows:
         print(" | ".join([r["size"], str(r["labels"]), f"{r['descriptors_s']:.2f}", f"{r['cost_s']:.2f}",
                           f"{r['ground_s']:.2f}", f"{r['frame_bp_s']:.2f} ({r['frame_bp_it']})",
-                          f"{r['frame_s']:.2f}", f"{r['bp_full_ms_it']:.1f}", f"{r['bp_full_ms_mpx']:.2f}",
+                          f"{r['frame_s']:.2f} ({r['first_frame_s']:.2f})", f"{r['bp_full_ms_it']:.1f}", f"{r['bp_full_ms_mpx']:.2f}",
                           f"{r['bp_active_ms_it']:.1f}", f"{r['bp_active_ms_mpx']:.2f}",
                           f"{r['peak_rss_mb']:.0f}"]))
     print()
     for r in rows:
         print(f"{r['size']}: BP over {r['bp_iterations']} iterations (stopping rule off), CPU s full "
               f"{r['bp_full_cpu_s']:.2f} / active {r['bp_active_cpu_s']:.2f} (wall x 2 = both cores busy); "
-              f"active-set labels == full labels: {r['active_equals_full']}; cost volume "
+              f"active-set labels equal to full-update labels on {100 * r['active_equals_full']:.3f} % of the pixels; cost volume "
               f"{r['cost_volume_mb']:.0f} MB, messages {r['messages_mb']:.0f} MB; RSS before the frame "
               f"{r['rss_start_mb']:.0f} MB; whole-frame CPU {r['frame_cpu_s']:.2f} s; energy "
               f"{r['energy_first_last'][0]:.0f} -> {r['energy_first_last'][1]:.0f}")

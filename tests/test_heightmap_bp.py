@@ -87,7 +87,7 @@ def test_grid_half_step_equals_reference():
             exp = _ref_half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu, lab_ref)
             with slp_vectorized():
                 _half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu, lab,
-                           np.ones((H, W), np.uint8), True)
+                           np.ones((H, W), np.uint8), True, np.float32(0.0))
             worst = max(worst, float(np.abs(exp - msg).max()))
         np.testing.assert_array_equal(lab, lab_ref)
     assert worst < 1e-4
@@ -179,7 +179,7 @@ class TestBpSolve:
         for a in (False, True):
             seen = []
             lab, E, conv, msg = bp_solve(D, edges, 0.4, 3.0, 1.0, 0.6, iterations=25, change_tol=-1,
-                                         energy_tol=-1, active_set=a,
+                                         energy_tol=-1, active_set=a, active_tol=0.0,
                                          callback=lambda it, l, e: seen.append(l.copy()))
             runs[a] = (lab, E, msg, seen)
         np.testing.assert_array_equal(runs[True][0], runs[False][0])
@@ -187,6 +187,25 @@ class TestBpSolve:
         np.testing.assert_array_equal(runs[True][2], runs[False][2])
         for s0, s1 in zip(runs[False][3], runs[True][3]):
             np.testing.assert_array_equal(s0, s1)
+
+    def test_active_set_tolerance_is_close(self):
+        """The default tolerance (round-off jitter skipped) ends where the full update does."""
+        rng = np.random.default_rng(12)
+        H, W, L = 40, 36, 9
+        D = (rng.random((H, W, L + 1)) * 0.8).astype(np.float32)
+        edges = (rng.normal(0, 0.5, (H, W)).astype(np.float32),
+                 np.abs(rng.normal(0, 0.2, (H, W))).astype(np.float32),
+                 rng.normal(0.8, 0.5, (H, W)).astype(np.float32),
+                 np.abs(rng.normal(0, 0.2, (H, W))).astype(np.float32))
+        full = bp_solve(D, edges, 0.4, 3.0, 1.0, 0.6, iterations=30, change_tol=-1, energy_tol=-1,
+                        active_set=False)
+        tol = bp_solve(D, edges, 0.4, 3.0, 1.0, 0.6, iterations=30, change_tol=-1, energy_tol=-1)
+        assert np.mean(tol[0] == full[0]) >= 0.995
+        assert tol[1].min() == pytest.approx(full[1].min(), rel=1e-4)
+        # a large tolerance stops propagating information: visibly different
+        coarse = bp_solve(D, edges, 0.4, 3.0, 1.0, 0.6, iterations=30, change_tol=-1, energy_tol=-1,
+                          active_tol=10.0)
+        assert np.mean(coarse[0] == full[0]) < 0.99
 
     def test_active_set_skips_settled_pixels(self):
         from crowdheads.heightmap.bp import _half_step
@@ -200,7 +219,7 @@ class TestBpSolve:
             for c in (0, 1):
                 with slp_vectorized():
                     _half_step(D, msg, z, z, z, z, c, np.float32(0.3), np.float32(3.0),
-                               np.float32(1.0), np.float32(0.5), lab, dirty, True)
+                               np.float32(1.0), np.float32(0.5), lab, dirty, True, np.float32(0.0))
         assert dirty.sum() == 0 and np.all(lab == L)
 
     def test_rejects_bad_edges(self):

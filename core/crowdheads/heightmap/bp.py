@@ -53,9 +53,15 @@ Active set
     A pixel whose four incoming messages are bit for bit those of its last update would send
     the same messages again, so it is skipped: every message store compares the new message
     with the one it replaces and flags the receiver when they differ (:func:`_half_step`).
-    This is exact (the tests compare messages and labels with ``active_set=False``) and, on
-    the dense scene at 960x540 with the default parameters, leaves about 15 % of the pixels
-    active after 10 iterations (ground far from people stops changing first).
+    With ``active_tol = 0`` this is exact (the tests compare messages and labels with
+    ``active_set=False``); on the dense scene at 960x540 with the default parameters about
+    16 % of the pixels are still updated after 20 iterations (ground far from people stops
+    changing first).  Many of those only move in the last bits of a float, so by default a
+    message counts as changed when the sum of its absolute differences exceeds
+    ``active_tol = 1e-4`` (data-cost units; ``lam K`` is 3): on that scene the labels and
+    the energies of 30 iterations were the same as with every pixel updated, and BP ran
+    2.4-2.7 ms per megapixel x label x iteration instead of 3.2 (exact active set) and 6.3-6.8
+    (every pixel).
 
 Stopping rule and output
     After every iteration the MAP labelling ``argmin_l (D_p(l) + sum incoming)`` and its true
@@ -208,7 +214,7 @@ PAD = 4
 
 
 @njit(cache=True, inline="always", fastmath=True)
-def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn, y, x, dirty):
+def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn, y, x, dirty, tol):
     """Last pass of the O(L) message for direction ``d``, normalised, into ``msg[dirn, y, x]``.
 
     With ``P[i] = min_{a <= i} (h(a) - lam a)`` and ``S[i] = min_{a >= i} (h(a) + lam a)``
@@ -249,7 +255,7 @@ def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn
     mn = vu
     for b in range(L):      # separate reduction: faster than fusing it into the loop above
         mn = out[b] if out[b] < mn else mn
-    # store, and flag the receiver when the message changed at all (active-set schedule)
+    # store, and flag the receiver when the message changed by more than tol (L1, active set)
     ch = np.float32(0.0)
     for b in range(L):
         v = out[b] - mn
@@ -258,17 +264,18 @@ def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn
     v = vu - mn
     ch += abs(v - msg[dirn, y, x, L])
     msg[dirn, y, x, L] = v
-    if ch != 0.0:
+    if ch > tol:
         dirty[y, x] = 1
 
 
 @njit(cache=True, parallel=True, fastmath=True, nogil=True)
-def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, skip):
+def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, skip, tol):
     """Update the messages sent by the pixels of one colour (``(x + y) % 2 == colour``).
 
     With ``skip``, a pixel whose ``dirty`` flag is 0 (none of its incoming messages changed
-    since it was last updated) is left as it is: its outgoing messages and label would come
-    out bit for bit the same.  Every message written that differs from the one it replaces
+    by more than ``tol`` since it was last updated) is left as it is; with ``tol = 0`` its
+    outgoing messages and label would come out bit for bit the same.  Every message written
+    that differs from the one it replaces by more than ``tol`` (sum of absolute differences)
     sets the receiver's flag (several threads may write the same 1: benign).
 
     ``labels[y, x]`` of these pixels receives the argmin of their belief (computed here
@@ -381,16 +388,16 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, 
                 S[3, j] = s3
             if x + 1 < W:   # to the right neighbour: V(a_p, a_q) with m = mr[y, x]
                 _combine_store(P, S, 0, L, lamk, hu0, n0, mr[y, x], gr[y, x], lam, K, Kvu, out,
-                               msg, FROM_LEFT, y, x + 1, dirty)
+                               msg, FROM_LEFT, y, x + 1, dirty, tol)
             if x > 0:       # to the left neighbour q: edge (q, p) has V(a_q, a_p), offset -m
                 _combine_store(P, S, 1, L, lamk, hu1, n1, -mr[y, x - 1], gr[y, x - 1], lam, K, Kvu,
-                               out, msg, FROM_RIGHT, y, x - 1, dirty)
+                               out, msg, FROM_RIGHT, y, x - 1, dirty, tol)
             if y + 1 < H:   # down
                 _combine_store(P, S, 2, L, lamk, hu2, n2, md[y, x], gd[y, x], lam, K, Kvu, out,
-                               msg, FROM_UP, y + 1, x, dirty)
+                               msg, FROM_UP, y + 1, x, dirty, tol)
             if y > 0:       # up
                 _combine_store(P, S, 3, L, lamk, hu3, n3, -md[y - 1, x], gd[y - 1, x], lam, K, Kvu,
-                               out, msg, FROM_DOWN, y - 1, x, dirty)
+                               out, msg, FROM_DOWN, y - 1, x, dirty, tol)
 
 
 @njit(cache=True, inline="always")
@@ -487,7 +494,7 @@ def map_labels(D, msg, K_du) -> np.ndarray:
 
 
 def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energy_tol=2.5e-4,
-             messages=None, callback=None, active_set=True):
+             messages=None, callback=None, active_set=True, active_tol=1e-4):
     """Loopy min-sum BP for Eq. (2) (checkerboard schedule, O(L) messages).
 
     Parameters
@@ -509,7 +516,11 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
     callback : callable(iteration, labels, energy), optional
     active_set : bool
         Skip the pixels none of whose incoming messages changed since their last update
-        (module docstring, "Active set"); exact: the same messages and labels as without.
+        (module docstring, "Active set").
+    active_tol : float
+        A message "changed" when the sum of its absolute differences exceeds this (data-cost
+        units).  0: exact, the same messages and labels as ``active_set=False``; the default
+        1e-4 also skips round-off jitter (module docstring).
 
     Returns
     -------
@@ -537,6 +548,7 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
     prev = np.full((H, W), -1, np.int32)
     dirty = np.ones((H, W), np.uint8)
     skip = bool(active_set)
+    tol32 = np.float32(max(float(active_tol), 0.0))
     best = None
     best_e = np.inf
     energies = []
@@ -544,8 +556,8 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
     n = H * W
     with slp_vectorized():
         for it in range(int(iterations)):
-            _half_step(D, msg, mr, gr, md, gd, 0, lam32, K32, Kvu32, Kdu32, labels, dirty, skip)
-            _half_step(D, msg, mr, gr, md, gd, 1, lam32, K32, Kvu32, Kdu32, labels, dirty, skip)
+            _half_step(D, msg, mr, gr, md, gd, 0, lam32, K32, Kvu32, Kdu32, labels, dirty, skip, tol32)
+            _half_step(D, msg, mr, gr, md, gd, 1, lam32, K32, Kvu32, Kdu32, labels, dirty, skip, tol32)
             e = float(_energy_kernel(D, labels, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32))
             energies.append(e)
             if callback is not None:
