@@ -157,7 +157,7 @@ def ground_cost(ref_image: np.ndarray, neighbour_images: list, ground_homographi
     off = np.ascontiguousarray(a.offsets, np.int64)
     for img, H0, g in zip(neighbour_images, ground_homographies, neighbour_geometries):
         M = np.asarray(H0, np.float64)
-        warped, _ = warp_to_reference(img, M, (H, W))
+        warped = cv2.warpPerspective(img, M, (W, H), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
         b = daisy_maps(warped, daisy)
         _check_layouts(a, b)
         with slp_vectorized():

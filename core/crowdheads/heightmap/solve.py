@@ -285,9 +285,10 @@ class HeightMapper:
         if ground_margin is not None:
             ground_margin = float(ground_margin)
             delta = unknown_shift(self.ground_cost(frame_index, images), K_du, ground_margin)
-            # D_p(u) = K_du - delta_p  <=>  every height label of p + delta_p (same MAP labels)
-            D = D.copy()
-            D[..., :-1] += delta[..., None]
+            # D_p(u) = K_du - delta_p  <=>  every height label of p + delta_p (same MAP labels);
+            # one pass into a new array (the cached volume stays as it is); the unknown column
+            # gets delta too, which BP ignores (it uses K_du)
+            D = np.add(D, delta[..., None])
             shift = float(delta.sum(dtype=np.float64))
             del delta
         msg = self._messages.get(frame_index) if warm_start else None
