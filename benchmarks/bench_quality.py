@@ -18,25 +18,31 @@ Prints one table per scene: precision, recall, F1, MODA, MODP at the defaults (t
 the scene file, 1) and the sweep; the issue's targets are >= 85 % precision and recall on
 60-frame scenes.
 
-Measured 2026-12-13 on the 2-core machine (shared with other jobs, so fps are low bounds),
-960x540, true cameras, held-out seed 1 (detector defaults tuned on dense seed 0)::
+Measured 2026-12-13 (session 2: body check, guard band) on the quiet 2-core machine,
+960x540, true cameras, held-out seed 2 (60-frame scenes rendered with
+``crowdheads synth --preset dense|sparse --frames 60 --seed 2``)::
 
-    --scene d1 --scene s1 --detect-frames 0:8 --sweep-frames 6 --lam 0.3,0.6,1.2
-    scene frames lam theta_l precision recall   f1   moda  modp detect_fps
-    dense1    8  0.6    1     0.494    0.675  0.570 -0.017 0.763  0.11
-    sparse1   8  0.6    1     0.037    0.892  0.072 -22.1  0.661  0.15
+    --scene d60 --scene s60 --detect-frames 0:12 --workers 2 --sweep-frames 6 --lam 0.3,0.6,0.9
+    scene frames lam theta_l precision recall   f1   moda  modp detect_fps workers
+      d60     12 0.6    1     0.702    0.604  0.649 0.347 0.779   0.341      1
+      d60     12 0.6    1     0.702    0.604  0.649 0.347 0.779   0.339      2
+      s60     12 0.6    1     0.683    0.756  0.718 0.406 0.896   0.411      1
+      s60     12 0.6    1     0.683    0.756  0.718 0.406 0.896   0.400      2
     sweep (frames 0:6, precision / recall):
-    dense1  lam 0.3: theta_l 0 .220/.875  1 .266/.782  2 .312/.655  3 .343/.500
-            lam 0.6: theta_l 0 .406/.738  1 .508/.673  2 .611/.596  3 .712/.532
-            lam 1.2: theta_l 0 .555/.223  1 .620/.208  2 .644/.172  3 .708/.146
-    sparse1 lam 0.3: theta_l 0 .018/.944  1 .022/.933  2 .027/.878  3 .032/.756
-            lam 0.6: theta_l 0 .032/.922  1 .037/.867  2 .044/.811  3 .052/.722
-            lam 1.2: theta_l 0 .057/.289  1 .053/.222  2 .048/.167  3 .052/.144
+    d60 lam 0.3: theta_l 0 .470/.724  1 .585/.568  2 .671/.428  3 .713/.283
+        lam 0.6: theta_l 0 .596/.695  1 .724/.586  2 .816/.481  3 .864/.391
+        lam 0.9: theta_l 0 .712/.433  1 .825/.382  2 .929/.324  3 .976/.273
+    s60 lam 0.3: theta_l 0 .258/.733  1 .345/.667  2 .509/.644  3 .653/.544
+        lam 0.6: theta_l 0 .580/.767  1 .700/.700  2 .806/.644  3 .917/.611
+        lam 0.9: theta_l 0 .444/.400  1 .507/.389  2 .614/.389  3 .692/.300
 
-On 20 frames (height maps saved once, detector re-run; theta_l = 1): dense seed 1
-0.465 / 0.666, sparse seed 1 0.037 / 0.907 (before min_head_px: 0.415 / 0.666 and
-0.034 / 0.907).  The same detector on the TRUE height maps: 0.996 / 0.966 (dense seed 1),
-1.00 / 1.00 (sparse seed 1): the losses are in the estimated height maps.
+Two Dask workers on two cores are no faster than the serial run, whose numba kernels already
+use both cores.  All 60 frames (``crowdheads detect`` + ``evaluate``, theta_l = 1): dense
+0.691 / 0.613, sparse 0.622 / 0.808.
+
+Session 1 (before the body check and the guard band), held-out seed 1, frames 0:8: dense
+0.494 / 0.675, sparse 0.037 / 0.892.  The same detector on the TRUE height maps: 0.996 /
+0.966 (dense seed 1), 1.00 / 1.00 (sparse seed 1): the losses are in the estimated height maps.
 """
 
 from __future__ import annotations
