@@ -57,3 +57,21 @@ def test_bad_frame_and_parameter(scene, tmp_path, capsys):
     assert "lam" in capsys.readouterr().err
     assert main(["heightmap", str(scene / "scene.toml"), "--frame", "0", "--calibration", cal,
                  "-o", str(tmp_path / "x.txt")]) == 2
+
+
+def test_guard_band_flag(scene, tmp_path, capsys):
+    """--h-guard 0 gives the paper's label set (no height above h_max); a step that is not a
+    multiple of dh is a one-line user error naming the field."""
+    out = tmp_path / "g0.npy"
+    base = ["heightmap", str(scene / "scene.toml"), "--frame", "0", "--calibration",
+            str(scene / "calibration.json"), "--iterations", "3", "--lam", "0.05", "--K-du", "0.9"]
+    assert main(base + ["-o", str(out), "--h-guard", "0"]) == 0
+    h0 = np.load(out)
+    assert np.nanmax(h0) <= 2.0 + 1e-6
+    assert main(base + ["-o", str(tmp_path / "g2.npy"), "--h-guard", "0.2"]) == 0
+    h2 = np.load(tmp_path / "g2.npy")
+    assert np.nanmax(h2) > 2.0 + 1e-6 and np.nanmax(h2) <= 2.2 + 1e-6   # the band is used
+    capsys.readouterr()
+    assert main(base + ["-o", str(tmp_path / "bad.npy"), "--h-guard", "0.03"]) == 2
+    err = capsys.readouterr().err
+    assert "h_guard" in err and "multiple of dh" in err and "Traceback" not in err

@@ -27,6 +27,9 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
     g.add_argument("--ground-margin", type=float, metavar="M",
                    help="ground evidence: unknown costs min(K_du, ground cost + M); "
                         "a negative M turns it off")
+    g.add_argument("--h-guard", type=float, metavar="M",
+                   help="guard band: also label the heights h_max + dh .. h_max + M, and drop "
+                        "clusters made of them (0 turns it off)")
     g = p.add_argument_group("detector")
     g.add_argument("--peak-radius", type=float, metavar="M",
                    help="a head is the highest point within this ground distance (default 0.25 m)")
@@ -50,7 +53,8 @@ def parameters_from_args(args, scene):
     """``(heightmap, detect, tracking)`` parameters: the scene's with the command-line overrides."""
     from ..detect import DetectParams
 
-    hm = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "bp_iterations", "ground_margin")
+    hm = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "bp_iterations", "ground_margin",
+                                        "h_guard")
           if getattr(args, k, None) is not None}
     heightmap = dataclasses.replace(scene.heightmap, **hm)
     det = {}

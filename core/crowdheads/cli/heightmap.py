@@ -43,6 +43,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--ground-margin", dest="ground_margin", type=float, metavar="M",
                    help="ground evidence: unknown costs min(K_du, ground cost + M); "
                         "a negative M turns it off")
+    p.add_argument("--h-guard", dest="h_guard", type=float, metavar="M",
+                   help="guard band: also label the heights h_max + dh .. h_max + M (0 turns it off)")
     p.set_defaults(func=run)
 
 
@@ -100,7 +102,8 @@ def run(args) -> int:
     n = scene.n_frames
     if args.frame < 0 or (n is not None and args.frame >= n):
         raise UserError(f"--frame {args.frame}: expected 0 <= N < {n} (frames of {scene.path})")
-    over = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "iterations", "ground_margin")
+    over = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "iterations", "ground_margin",
+                                          "h_guard")
             if getattr(args, k) is not None}
     if "iterations" in over:
         over["bp_iterations"] = over.pop("iterations")
