@@ -92,3 +92,17 @@ class TestHeightMapper:
         rig, imgs, _ = small_scene
         res = compute_heightmap(rig, imgs, HeightmapParams(bp_iterations=2))
         assert res.heights.shape == (180, 320) and res.iterations <= 2
+
+
+def test_icm_solver_option(small_scene):
+    """solver="icm": the baseline runs on the same cached costs; BP reaches a lower energy."""
+    rig, imgs, _ = small_scene
+    hm = HeightMapper(rig, HeightmapParams(bp_iterations=15))
+    bp = hm.solve(0, imgs)
+    icm = hm.solve(0, solver="icm")
+    assert icm.params["solver"] == "icm" and bp.params["solver"] == "bp"
+    assert np.all(np.diff(icm.energies) <= 1e-6 * abs(icm.energies[0]))
+    assert bp.energy < icm.energy
+    assert icm.heights.shape == bp.heights.shape and icm.heights.dtype == np.float32
+    with pytest.raises(ValueError, match="solver"):
+        hm.solve(0, solver="trws")

@@ -43,6 +43,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--ground-margin", dest="ground_margin", type=float, metavar="M",
                    help="ground evidence: unknown costs min(K_du, ground cost + M); "
                         "a negative M turns it off")
+    p.add_argument("--solver", choices=("bp", "icm"), default="bp",
+                   help="loopy BP (the paper's, default) or the ICM baseline (from winner-take-all)")
     p.add_argument("--h-guard", dest="h_guard", type=float, metavar="M",
                    help="guard band: also label the heights h_max + dh .. h_max + M (0 turns it off)")
     p.set_defaults(func=run)
@@ -121,7 +123,7 @@ def run(args) -> int:
         raise UserError(f"{cal}: reference camera is {cam.width}x{cam.height} but frame "
                         f"{args.frame} of {scene.reference!r} is {ref_img.shape[1]}x{ref_img.shape[0]}")
     t0 = time.perf_counter()
-    res = HeightMapper(rig, params, cache_frames=1).solve(args.frame, images)
+    res = HeightMapper(rig, params, cache_frames=1).solve(args.frame, images, solver=args.solver)
     dt = time.perf_counter() - t0
     atomic_save_npy(out, res.heights.astype(np.float32))
     png = out.with_suffix(".png")
@@ -135,7 +137,8 @@ def run(args) -> int:
           f"{100 * known.mean():.1f}% of pixels with a height "
           f"({np.nanmin(res.heights) if known.any() else float('nan'):.3f}.."
           f"{np.nanmax(res.heights) if known.any() else float('nan'):.3f} m)")
-    print(f"  {res.iterations} BP iterations ({'converged' if res.converged else 'max reached'}), "
+    name = args.solver.upper()
+    print(f"  {res.iterations} {name} iterations ({'converged' if res.converged else 'max reached'}), "
           f"energy {res.energies[0]:.1f} -> {res.energy:.1f}; descriptors {t['descriptors']:.2f} s, "
-          f"cost volume {t['cost']:.2f} s, BP {t['bp']:.2f} s, total {dt:.2f} s", file=sys.stderr)
+          f"cost volume {t['cost']:.2f} s, {name} {t['bp']:.2f} s, total {dt:.2f} s", file=sys.stderr)
     return 0

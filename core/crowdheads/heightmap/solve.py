@@ -28,6 +28,7 @@ from .bp import bp_solve
 from .cost import cost_volume, label_heights, label_homographies
 from .daisy import DaisyParams, daisy_maps, default_radius
 from .ground import ground_cost, unknown_shift
+from .icm import icm_solve
 from .pairwise import PairwiseTerm, pairwise_term
 
 __all__ = ["HeightMapResult", "HeightMapper", "compute_heightmap", "labels_to_heights",
@@ -249,7 +250,7 @@ class HeightMapper:
 
     def solve(self, frame_index, images: dict | None = None, *, lam=None, K=None, K_vu=None,
               K_du=None, iterations=None, ground_margin=_PARAMS, warm_start: bool = False,
-              callback=None) -> HeightMapResult:
+              callback=None, solver: str = "bp") -> HeightMapResult:
         """Height map of a frame; only BP runs when the frame's cost volume is cached.
 
         Parameters
@@ -267,7 +268,13 @@ class HeightMapper:
         warm_start : bool
             Start BP from the messages of the previous solve of this frame.
         callback : callable(iteration, labels, energy), optional
+            Called after each BP iteration (BP only).
+        solver : {"bp", "icm"}
+            Loopy BP (:mod:`.bp`, the paper's) or the ICM baseline (:mod:`.icm`, from
+            winner-take-all; its ``energies`` start with that of the start labelling).
         """
+        if solver not in ("bp", "icm"):
+            raise ValueError(f"solver must be 'bp' or 'icm', got {solver!r}")
         timings = {"descriptors": 0.0, "cost": 0.0}
         D = self.cost_volume(frame_index, images, timings)
         H, W = D.shape[:2]
@@ -293,8 +300,13 @@ class HeightMapper:
             del delta
         msg = self._messages.get(frame_index) if warm_start else None
         t0 = time.perf_counter()
-        labels, energies, converged, msg = bp_solve(D, pw.edges, lam, K, K_vu, K_du, iterations,
-                                                    messages=msg, callback=callback)
+        if solver == "icm":
+            labels, energies, converged = icm_solve(D, pw.edges, lam, K, K_vu, K_du, iterations)
+            msg = None
+            warm_start = False
+        else:
+            labels, energies, converged, msg = bp_solve(D, pw.edges, lam, K, K_vu, K_du, iterations,
+                                                        messages=msg, callback=callback)
         energies = np.asarray(energies, np.float64) - shift
         timings["bp"] = time.perf_counter() - t0
         if warm_start:
@@ -307,7 +319,8 @@ class HeightMapper:
                                     ground_margin=ground_margin,
                                     h_min=self.h_min, h_max=self.h_max, dh=self.dh,
                                     h_guard=self.n_guard * self.dh,
-                                    head_length=self.head_length, sampling=self.sampling))
+                                    head_length=self.head_length, sampling=self.sampling,
+                                    solver=solver))
 
     __call__ = solve
 
