@@ -497,7 +497,7 @@ class TestHeightmapParams:
         # the paper's search interval and step; lam, K, K_du, K_vu tuned on the synthetic scenes
         assert (p.h_min, p.h_max, p.dh) == (1.40, 2.00, 0.025)
         assert (p.lam, p.K, p.K_du, p.K_vu) == (0.6, 5.0, 0.70, 0.5)
-        assert p.ground_margin == 0.3  # extension of the paper: ground evidence (None = off)
+        assert p.ground_margin == 0.2  # extension of the paper: ground evidence (None = off)
         # (2.00 - 1.40) / 0.025 = 24 steps -> 25 labels 1.400, 1.425, ..., 2.000, then the
         # guard band (extension) 2.025 .. 2.200 = 8 labels, then unknown
         assert p.n_labels == 25 and p.h_guard == 0.2 and p.n_guard == 8 and p.unknown_label == 33

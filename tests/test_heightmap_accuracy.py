@@ -95,8 +95,9 @@ def test_masks_are_meaningful(dense):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured 62.3 % of head-top pixels within 5 cm (seed 1, 960x540, tuned lam 0.6, K 5, "
-    "K_vu 0.5, K_du 0.70, DAISY radius 4 / 2 rings), 77 % of them labelled; winner-take-all "
+    "measured 60.8 % of head-top pixels within 5 cm (seed 1, 960x540, defaults: lam 0.6, K 5, "
+    "K_vu 0.5, K_du 0.70, ground_margin 0.2, h_guard 0.2, DAISY radius 4 / 2 rings; 62.3 % "
+    "with ground_margin 0.3), 77 % of them labelled; winner-take-all "
     "before BP reaches 75 %.  With the ground >= 95 % unknown the best setting found in the "
     "sweep (lam 0.03-0.9, K_vu 0.1-5, K_du, K, radius 4-15, rings 1-3, colour DAISY) gave "
     "64 %: DAISY on this rig (about 50 deg between views) matches ground phantoms about as "

@@ -8,12 +8,12 @@ body check (:mod:`crowdheads.detect.body`) becomes a false detection (the detect
 TRUE height maps of the same scene gets about 99 % / 97 %).  Measured with the default
 parameters, 960x540, true cameras (commands in the issue note):
 
-* held-out dense seed 2, 60 frames, theta_l = 1: precision PD60, recall RD60
-  (sparse seed 2: PS60 / RS60);
-* dense seed 1, frames 0:6 (this test), theta_l = 1: precision 0.719, recall 0.564
+* held-out dense seed 3, 60 frames, theta_l = 1: precision 0.709, recall 0.640
+  (sparse seed 3: 0.755 / 0.888);
+* dense seed 1, frames 0:6 (this test), theta_l = 1: precision 0.744, recall 0.559
   (0.508 / 0.673 before the body check and the guard band, 0.646 / 0.659 with the body check
   alone: the guard band trades dense recall for precision at about the same F1, and lifts
-  the sparse scene's F1 from 0.71 to 0.83).
+  the sparse scene's F1 from 0.71 to 0.83; 0.719 / 0.564 with ground_margin 0.3).
 
 So this test asserts what is measured minus a margin (precision >= 0.64, recall >= 0.50 on
 frames 0:6), to catch regressions, NOT the issue's 85 % / 85 %.  It also checks the paper's
@@ -21,8 +21,8 @@ trends on the sweep: a higher theta_l gives a higher precision (and a lower reca
 higher lam a higher precision.
 
 The detector defaults were tuned on dense seed 0, except the body check's two thresholds,
-which were read off seed 1's first 3 frames (and checked on seed 0); seed 2 (the 60-frame
-numbers above) was used for nothing else.  The pipeline reads only the frames and the true cameras (``gt/cameras.json``, the
+which were read off seed 1's first 3 frames (and checked on seed 0), and ground_margin 0.2,
+chosen on seeds 0, 1 and 2; seed 3 (the 60-frame numbers above) was used for nothing else.  The pipeline reads only the frames and the true cameras (``gt/cameras.json``, the
 documented "known cameras" calibration); only the evaluation reads ``gt/heads.csv``.
 """
 
@@ -51,7 +51,7 @@ def sweep(tmp_path_factory):
 def test_default_parameters_quality(sweep):
     scene, t = sweep
     row = t.loc[(scene.heightmap.lam, scene.tracking.theta_l)]
-    # issue target 0.85 / 0.85 on 60 frames; measured 0.719 / 0.564 on these 6 frames
+    # issue target 0.85 / 0.85 on 60 frames; measured 0.744 / 0.559 on these 6 frames
     assert row["precision"] >= 0.64
     assert row["recall"] >= 0.50
 

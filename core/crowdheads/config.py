@@ -216,9 +216,11 @@ class HeightmapParams:
         Ground evidence (an extension of the paper, :mod:`crowdheads.heightmap.ground`): the
         unknown label costs ``min(K_du, G_p + ground_margin)`` with ``G_p`` the DAISY distance
         to the neighbours warped into the reference by the ground homography (same
-        units as ``K_du``).  Default 0.3: on held-out synthetic scenes it raised the detection
-        F1 from 0.07 to 0.27 (sparse) and 0.58 to 0.62 (dense) and the visible ground labelled
-        unknown from 82 % to 98 % (sparse), head-top accuracy unchanged within 0.3 points.
+        units as ``K_du``).  Default 0.2 (session 1 chose 0.3 before the body check and the
+        guard band existed; with them, 0.2 raised the sparse detection F1 on seeds 0, 1, 2
+        from 0.77 / 0.83 / 0.72 to 0.83 / 0.92 / 0.74 with the dense F1 within +-0.006;
+        6-12 frames each, issue note).  Session 1 measured for 0.3 against off: detection F1
+        0.07 -> 0.27 (sparse), 0.58 -> 0.62 (dense), visible ground unknown 82 % -> 98 %.
         None (or any negative number, which is stored as None): off, the paper's constant
         ``K_du``.
     h_guard : float
@@ -241,7 +243,7 @@ class HeightmapParams:
     K_vu: float | None = 0.5
     head_length: float = 0.25
     bp_iterations: int = 30
-    ground_margin: float | None = 0.3
+    ground_margin: float | None = 0.2
     h_guard: float = 0.2
 
     def __post_init__(self):
