@@ -1,0 +1,94 @@
+"""Detection quality over a grid of height-map parameters, re-using the cost volumes.
+
+For each scene (a folder written by ``crowdheads synth``, with ``calibration.json`` from
+``crowdheads calibrate --known gt/cameras.json``) the descriptors, cost volumes and ground
+evidence of frames ``0 .. N-1`` are computed once (``HeightMapper`` caches them); then, for
+every setting ``lam,K_vu,ground_margin,K_du``, BP re-runs on the cached costs, the detector
+(with the body check and the guard-band check, as ``crowdheads detect`` runs it) and the
+tracklets follow, and the detections are scored against ``gt/heads.csv`` in the default
+evaluation region (radius 0.5 m).  ``gt/`` is read only for the scoring.
+
+Usage::
+
+    NUMBA_CACHE_DIR=.numba_cache python benchmarks/bench_params.py --scene S0 --scene D0 \\
+        --frames 6 --setting 0.6,0.5,0.3,0.7 --setting 0.6,0.5,0.2,0.7 [--theta-l 1,2]
+
+Prints one row per scene x setting x theta_l: precision, recall, F1 and the seconds of BP +
+detection for the setting.  This is how the session-2 ``ground_margin`` default (0.2) was
+chosen (table in the issue note).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+
+
+def run_scene(d: Path, frames: int, settings, theta_ls) -> list[dict]:
+    import cv2
+
+    from crowdheads.config import load_scene
+    from crowdheads.detect import DetectParams, detect_heads, track
+    from crowdheads.evaluate import evaluate, evaluation_region, load_annotations
+    from crowdheads.heightmap import HeightMapper
+    from crowdheads.pipeline import prepare_annotations, resolve_rig
+
+    scene = load_scene(d / "scene.toml")
+    rig, _ = resolve_rig(scene, d / "calibration.json")
+    ann = prepare_annotations(load_annotations(d / "gt" / "heads.csv"), rig, scene.heightmap.h_mid)
+    region, _ = evaluation_region(scene.path, rig, scene.heightmap.h_max)
+    hm = HeightMapper(rig, scene.heightmap, cache_frames=frames)
+    idx = list(range(frames))
+    for f in idx:
+        imgs = {c: cv2.cvtColor(cv2.imread(str(d / "frames" / c / f"{f:06d}.png")), cv2.COLOR_BGR2RGB)
+                for c in rig.cameras}
+        hm.cost_volume(f, imgs)
+    rows = []
+    for lam, kvu, gm, kdu in settings:
+        t0 = time.perf_counter()
+        det = []
+        for f in idx:
+            r = hm.solve(f, lam=lam, K_vu=kvu, ground_margin=gm, K_du=kdu)
+            det.append(detect_heads(r.heights, rig.ref, DetectParams(), frame=f,
+                                    ground_evidence=hm.ground_cost(f), h_max=scene.heightmap.h_max))
+        det = pd.concat(det, ignore_index=True)
+        dt = time.perf_counter() - t0
+        for tl in theta_ls:
+            kept, _ = track(det, scene.tracking, frames=idx, theta_l=tl)
+            o = evaluate(kept, ann, radius=0.5, region=region, frames=idx).overall
+            rows.append({"scene": d.name, "lam": lam, "K_vu": kvu, "ground_margin": gm, "K_du": kdu,
+                         "theta_l": tl, "precision": o["precision"], "recall": o["recall"],
+                         "f1": o["f1"], "seconds": dt})
+    return rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scene", action="append", required=True, help="a synth folder (repeatable)")
+    ap.add_argument("--frames", type=int, default=6, help="frames 0..N-1 (default 6)")
+    ap.add_argument("--setting", action="append", required=True, metavar="LAM,K_VU,GM,K_DU",
+                    help="one setting (repeatable); GM < 0 turns the ground evidence off")
+    ap.add_argument("--theta-l", default="1", help="comma-separated theta_l values (default 1)")
+    a = ap.parse_args(argv)
+    settings = []
+    for s in a.setting:
+        try:
+            lam, kvu, gm, kdu = (float(v) for v in s.split(","))
+        except ValueError:
+            ap.error(f"--setting {s!r}: expected four numbers LAM,K_VU,GM,K_DU")
+        settings.append((lam, kvu, None if gm < 0 else gm, kdu))
+    tls = [int(v) for v in a.theta_l.split(",") if v]
+    rows = []
+    for d in a.scene:
+        rows += run_scene(Path(d), a.frames, settings, tls)
+    pd.set_option("display.width", 160)
+    print(pd.DataFrame(rows).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
