@@ -411,24 +411,6 @@ def _pair(a, b, L, m, g, K, Kvu):
 
 
 @njit(cache=True, parallel=True, nogil=True)
-def _labels_kernel(D, msg, Kdu, labels):
-    """MAP labels ``argmin_k D(k) + sum of incoming messages``, written into ``labels``."""
-    H, W, L1 = D.shape
-    L = L1 - 1
-    for y in prange(H):
-        for x in range(W):
-            best = np.float32(np.inf)
-            bk = L
-            for k in range(L1):
-                d = Kdu if k == L else D[y, x, k]
-                v = d + msg[0, y, x, k] + msg[1, y, x, k] + msg[2, y, x, k] + msg[3, y, x, k]
-                if v < best:
-                    best = v
-                    bk = k
-            labels[y, x] = bk
-
-
-@njit(cache=True, parallel=True, nogil=True)
 def _energy_kernel(D, labels, mr, gr, md, gd, lam, K, Kvu, Kdu):
     H, W, L1 = D.shape
     L = L1 - 1
@@ -461,6 +443,17 @@ def _count_changes(a, b):
 
 def _f32(a):
     return np.ascontiguousarray(a, dtype=np.float32)
+
+
+def _grid_inputs(D, edges):
+    """``(D, m_right, g_right, m_down, g_down)`` as contiguous float32, edge shapes checked."""
+    D = _f32(D)
+    H, W = D.shape[:2]
+    mr, gr, md, gd = (_f32(e) for e in edges)
+    for e in (mr, gr, md, gd):
+        if e.shape != (H, W):
+            raise ValueError(f"edge arrays must have shape {(H, W)}, got {e.shape}")
+    return D, mr, gr, md, gd
 
 
 def energy(D, labels, edges, lam, K, K_vu, K_du) -> float:
@@ -531,12 +524,8 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
     converged : bool
     messages : (4, H, W, L + 1) float32
     """
-    D = _f32(D)
+    D, mr, gr, md, gd = _grid_inputs(D, edges)
     H, W, L1 = D.shape
-    mr, gr, md, gd = (_f32(e) for e in edges)
-    for e in (mr, gr, md, gd):
-        if e.shape != (H, W):
-            raise ValueError(f"edge arrays must have shape {(H, W)}, got {e.shape}")
     if messages is None:
         msg = np.zeros((4, H, W, L1), np.float32)
     else:

@@ -120,10 +120,15 @@ def warp_to_reference(image: np.ndarray, H0: np.ndarray, shape) -> tuple[np.ndar
     """
     H, W = int(shape[0]), int(shape[1])
     M = np.asarray(H0, np.float64)
-    warped = cv2.warpPerspective(image, M, (W, H), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
     ones = np.ones(image.shape[:2], np.uint8)
     inside = cv2.warpPerspective(ones, M, (W, H), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP) > 0
-    return warped, inside
+    return _warp(image, M, (H, W)), inside
+
+
+def _warp(image: np.ndarray, M: np.ndarray, shape) -> np.ndarray:
+    """``image`` resampled bilinearly on the ``shape`` = (H, W) reference grid, ``x_j ~ M x_i``."""
+    return cv2.warpPerspective(image, M, (int(shape[1]), int(shape[0])),
+                               flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
 
 
 def ground_cost(ref_image: np.ndarray, neighbour_images: list, ground_homographies: list,
@@ -157,8 +162,7 @@ def ground_cost(ref_image: np.ndarray, neighbour_images: list, ground_homographi
     off = np.ascontiguousarray(a.offsets, np.int64)
     for img, H0, g in zip(neighbour_images, ground_homographies, neighbour_geometries):
         M = np.asarray(H0, np.float64)
-        warped = cv2.warpPerspective(img, M, (W, H), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
-        b = daisy_maps(warped, daisy)
+        b = daisy_maps(_warp(img, M, (H, W)), daisy)
         _check_layouts(a, b)
         with slp_vectorized():
             _distance_kernel(A, np.ascontiguousarray(b.layers, np.float32), off, int(a.pad), M, l,

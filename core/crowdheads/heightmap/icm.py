@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .bp import _energy_kernel, _f32, _pair
+from .bp import _energy_kernel, _grid_inputs, _pair
 
 __all__ = ["icm_solve", "winner_take_all"]
 
@@ -87,12 +87,8 @@ def icm_solve(D, edges, lam, K, K_vu, K_du, iterations=30, init=None):
     converged : bool
         No label changed in the last iteration.
     """
-    D = _f32(D)
+    D, mr, gr, md, gd = _grid_inputs(D, edges)
     H, W, L1 = D.shape
-    mr, gr, md, gd = (_f32(e) for e in edges)
-    for e in (mr, gr, md, gd):
-        if e.shape != (H, W):
-            raise ValueError(f"edge arrays must have shape {(H, W)}, got {e.shape}")
     lab = winner_take_all(D, K_du) if init is None else np.array(init, dtype=np.int32, copy=True)
     if lab.shape != (H, W) or lab.min(initial=0) < 0 or lab.max(initial=0) > L1 - 1:
         raise ValueError(f"init must be an (H, W) = {(H, W)} labelling in 0..{L1 - 1}")

@@ -218,6 +218,16 @@ def _wrap(i, n):
     return i
 
 
+@njit(cache=True, inline="always")
+def _wrap_or_clamp(i0, i1, n, wrap):
+    """The two texel indices of a bilinear read, wrapped (repeating texture) or clamped."""
+    if i0 < 0 or i1 >= n:
+        if wrap:
+            return _wrap(i0, n), _wrap(i1, n)
+        return min(max(i0, 0), n - 1), min(max(i1, 0), n - 1)
+    return i0, i1
+
+
 @njit(cache=True)
 def _tex_level(data, off, w, h, u, v, wrap_u, wrap_v):
     x = u - 0.5
@@ -230,20 +240,8 @@ def _tex_level(data, off, w, h, u, v, wrap_u, wrap_v):
     y0 = int(yf)
     x1 = x0 + 1
     y1 = y0 + 1
-    if x0 < 0 or x1 >= w:
-        if wrap_u:
-            x0 = _wrap(x0, w)
-            x1 = _wrap(x1, w)
-        else:
-            x0 = min(max(x0, 0), w - 1)
-            x1 = min(max(x1, 0), w - 1)
-    if y0 < 0 or y1 >= h:
-        if wrap_v:
-            y0 = _wrap(y0, h)
-            y1 = _wrap(y1, h)
-        else:
-            y0 = min(max(y0, 0), h - 1)
-            y1 = min(max(y1, 0), h - 1)
+    x0, x1 = _wrap_or_clamp(x0, x1, w, wrap_u)
+    y0, y1 = _wrap_or_clamp(y0, y1, h, wrap_v)
     r0 = off + y0 * w
     r1 = off + y1 * w
     a = data[r0 + x0]
