@@ -8,6 +8,13 @@ operations (measured 1.7x on the DAISY distance), and each kernel is checked aga
 pure-numpy reference in the tests.  Set ``CROWDHEADS_NUMBA_SLP=0`` to compile without it.
 The flag is read by numba's code generator when a function is optimised, so it only
 matters while a kernel is being compiled; cached kernels are reused as compiled.
+
+``slp_vectorized(loop=False)`` also switches LLVM's *loop* vectoriser off for the kernel.
+On AVX-512 machines it vectorises the loop over the S histograms of a DAISY distance with
+``vgatherqps`` (one gather per orientation bin, since each histogram lives at its own row
+offset), which is slower than the 8-bin contiguous loads SLP makes of the inner loop: the
+cost volume of the dense scene at 960x540 took 0.52 s instead of 0.88 s, with identical
+output (``benchmarks/bench_heightmap.py``; the kernels that use it say so).
 """
 
 from __future__ import annotations
@@ -22,15 +29,26 @@ _lock = threading.RLock()
 
 
 @contextmanager
-def slp_vectorized():
-    """Context in which numba compiles with SLP vectorisation (unless disabled by env)."""
+def slp_vectorized(loop: bool = True):
+    """Context in which numba compiles with SLP vectorisation (unless disabled by env).
+
+    Parameters
+    ----------
+    loop : bool
+        Keep LLVM's loop vectoriser on (numba's default); ``False`` turns it off (see the
+        module docstring).
+    """
     if os.environ.get("CROWDHEADS_NUMBA_SLP", "1") == "0":
         yield
         return
     with _lock:
         old = numba.config.SLP_VECTORIZE
+        old_loop = numba.config.LOOP_VECTORIZE
         numba.config.SLP_VECTORIZE = 1
+        if not loop:
+            numba.config.LOOP_VECTORIZE = 0
         try:
             yield
         finally:
             numba.config.SLP_VECTORIZE = old
+            numba.config.LOOP_VECTORIZE = old_loop
