@@ -3,7 +3,7 @@
 For each scene (a folder written by ``crowdheads synth``, with ``calibration.json`` from
 ``crowdheads calibrate --known gt/cameras.json``) the descriptors, cost volumes and ground
 evidence of frames ``0 .. N-1`` are computed once (``HeightMapper`` caches them); then, for
-every setting ``lam,K_vu,ground_margin,K_du``, BP re-runs on the cached costs, the detector
+every setting ``lam,K_vu,ground_margin,K_du[,K]``, BP re-runs on the cached costs, the detector
 (with the body check and the guard-band check, as ``crowdheads detect`` runs it) and the
 tracklets follow, and the detections are scored against ``gt/heads.csv`` in the default
 evaluation region (radius 0.5 m).  ``gt/`` is read only for the scoring.
@@ -47,12 +47,13 @@ def run_scene(d: Path, frames: int, settings, theta_ls) -> list[dict]:
         imgs = {c: cv2.cvtColor(cv2.imread(str(d / "frames" / c / f"{f:06d}.png")), cv2.COLOR_BGR2RGB)
                 for c in rig.cameras}
         hm.cost_volume(f, imgs)
+    hm_K = scene.heightmap.K
     rows = []
-    for lam, kvu, gm, kdu in settings:
+    for lam, kvu, gm, kdu, K in settings:
         t0 = time.perf_counter()
         det = []
         for f in idx:
-            r = hm.solve(f, lam=lam, K_vu=kvu, ground_margin=gm, K_du=kdu)
+            r = hm.solve(f, lam=lam, K_vu=kvu, ground_margin=gm, K_du=kdu, K=K)
             det.append(detect_heads(r.heights, rig.ref, DetectParams(), frame=f,
                                     ground_evidence=hm.ground_cost(f), h_max=scene.heightmap.h_max))
         det = pd.concat(det, ignore_index=True)
@@ -60,9 +61,10 @@ def run_scene(d: Path, frames: int, settings, theta_ls) -> list[dict]:
         for tl in theta_ls:
             kept, _ = track(det, scene.tracking, frames=idx, theta_l=tl)
             o = evaluate(kept, ann, radius=0.5, region=region, frames=idx).overall
-            rows.append({"scene": d.name, "lam": lam, "K_vu": kvu, "ground_margin": gm, "K_du": kdu,
-                         "theta_l": tl, "precision": o["precision"], "recall": o["recall"],
-                         "f1": o["f1"], "seconds": dt})
+            rows.append({"scene": d.name, "lam": lam, "K": hm_K if K is None else K, "K_vu": kvu,
+                         "ground_margin": gm, "K_du": kdu, "theta_l": tl,
+                         "precision": o["precision"], "recall": o["recall"], "f1": o["f1"],
+                         "seconds": dt})
     return rows
 
 
@@ -70,17 +72,21 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", action="append", required=True, help="a synth folder (repeatable)")
     ap.add_argument("--frames", type=int, default=6, help="frames 0..N-1 (default 6)")
-    ap.add_argument("--setting", action="append", required=True, metavar="LAM,K_VU,GM,K_DU",
-                    help="one setting (repeatable); GM < 0 turns the ground evidence off")
+    ap.add_argument("--setting", action="append", required=True, metavar="LAM,K_VU,GM,K_DU[,K]",
+                    help="one setting (repeatable); GM < 0 turns the ground evidence off; "
+                         "K defaults to the scene's")
     ap.add_argument("--theta-l", default="1", help="comma-separated theta_l values (default 1)")
     a = ap.parse_args(argv)
     settings = []
     for s in a.setting:
         try:
-            lam, kvu, gm, kdu = (float(v) for v in s.split(","))
+            vals = [float(v) for v in s.split(",")]
+            if len(vals) not in (4, 5):
+                raise ValueError
         except ValueError:
-            ap.error(f"--setting {s!r}: expected four numbers LAM,K_VU,GM,K_DU")
-        settings.append((lam, kvu, None if gm < 0 else gm, kdu))
+            ap.error(f"--setting {s!r}: expected four or five numbers LAM,K_VU,GM,K_DU[,K]")
+        lam, kvu, gm, kdu = vals[:4]
+        settings.append((lam, kvu, None if gm < 0 else gm, kdu, vals[4] if len(vals) == 5 else None))
     tls = [int(v) for v in a.theta_l.split(",") if v]
     rows = []
     for d in a.scene:
