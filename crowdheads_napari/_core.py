@@ -209,16 +209,17 @@ def ground_evidence(mapper, frame: int, images):
         return mapper.ground_cost(int(frame), images())
 
 
-def detect(heights, rig, frame: int, ground_evidence=None, h_max=None):
+def detect(heights, rig, frame: int, ground_evidence=None, h_max=None, h_min=None):
     """:func:`crowdheads.detect.detect_heads` on one height map -> detections DataFrame.
 
-    With ``ground_evidence`` (:func:`ground_evidence`) the body check runs, and with
-    ``h_max`` (the height-map parameter) the guard-band check, as in ``crowdheads detect``.
+    With ``ground_evidence`` (:func:`ground_evidence`) the body check runs, with ``h_max``
+    (the height-map parameter) the guard-band check, and with ``h_min`` the body band is
+    left out, as in ``crowdheads detect``.
     """
     from crowdheads.detect import detect_heads
 
     return detect_heads(heights, rig.ref, frame=int(frame), ground_evidence=ground_evidence,
-                        h_max=h_max)
+                        h_max=h_max, h_min=h_min)
 
 
 def track(detections, tracking, frames=None):

@@ -114,8 +114,9 @@ class TestDetectCommand:
             hm = np.load(out / "heightmaps" / f"{i:06d}.npy")
             assert hm.dtype == np.float32 and hm.shape == (180, 320)
             finite = hm[np.isfinite(hm)]
-            # [h_min, h_max] and the guard band above it (HeightmapParams.h_guard, 0.2 m)
-            assert finite.size == 0 or (finite.min() >= 1.4 - 1e-6 and finite.max() <= 2.2 + 1e-6)
+            # [h_min, h_max], the body band below it (HeightmapParams.h_body, 0.7 m) and the
+            # guard band above it (h_guard, 0.2 m)
+            assert finite.size == 0 or (finite.min() >= 0.7 - 1e-6 and finite.max() <= 2.2 + 1e-6)
         assert (out / "tracklets_mot.txt").exists() and len(list((out / "wildtrack").glob("*.json"))) == 3
         run = json.loads((out / "run.json").read_text())
         assert run["command"]["command"] == "crowdheads detect"

@@ -498,15 +498,31 @@ class TestHeightmapParams:
         assert (p.h_min, p.h_max, p.dh) == (1.40, 2.00, 0.025)
         assert (p.lam, p.K, p.K_du, p.K_vu) == (0.6, 5.0, 0.70, 0.5)
         assert p.ground_margin == 0.2  # extension of the paper: ground evidence (None = off)
-        # (2.00 - 1.40) / 0.025 = 24 steps -> 25 labels 1.400, 1.425, ..., 2.000, then the
-        # guard band (extension) 2.025 .. 2.200 = 8 labels, then unknown
-        assert p.n_labels == 25 and p.h_guard == 0.2 and p.n_guard == 8 and p.unknown_label == 33
+        # (2.00 - 1.40) / 0.025 = 24 steps -> 25 labels 1.400, 1.425, ..., 2.000, below them the
+        # body band (extension) 0.700 .. 1.375 = 28 labels, above them the guard band
+        # (extension) 2.025 .. 2.200 = 8 labels, then unknown
+        assert p.n_labels == 25 and p.h_guard == 0.2 and p.n_guard == 8
+        assert p.h_body == 0.7 and p.n_body == 28 and p.h_floor == pytest.approx(0.70)
+        assert p.unknown_label == 28 + 25 + 8 == 61
         h = p.heights
-        assert h.dtype == np.float32 and h.shape == (33,)
-        np.testing.assert_allclose(h[[0, 1, 24, 25, 32]], [1.40, 1.425, 2.00, 2.025, 2.20], atol=1e-6)
-        q = HeightmapParams(h_guard=0)          # the paper's label set
-        assert q.n_guard == 0 and q.unknown_label == 25 and q.heights.shape == (25,)
+        assert h.dtype == np.float32 and h.shape == (61,)
+        np.testing.assert_allclose(h[[0, 1, 27, 28, 29, 52, 53, 60]],
+                                   [0.70, 0.725, 1.375, 1.40, 1.425, 2.00, 2.025, 2.20], atol=1e-6)
+        q = HeightmapParams(h_guard=0, h_body=0)          # the paper's label set
+        assert q.n_guard == 0 and q.n_body == 0 and q.unknown_label == 25 and q.heights.shape == (25,)
+        np.testing.assert_allclose(q.heights[[0, 24]], [1.40, 2.00], atol=1e-6)
         assert p.h_mid == pytest.approx(1.70)
+
+    def test_h_body_checked(self):
+        assert HeightmapParams(h_body=1.4).h_floor == pytest.approx(0.0)   # down to the ground
+        with pytest.raises(ParameterError, match=r"heightmap\.h_body.*multiple of dh"):
+            HeightmapParams(h_body=0.71)
+        with pytest.raises(ParameterError, match=r"heightmap\.h_body.*at most h_min"):
+            HeightmapParams(h_body=1.5)
+        with pytest.raises(ParameterError, match=r"heightmap\.h_body.*>= 0"):
+            HeightmapParams(h_body=-0.1)
+        with pytest.raises(ParameterError, match=r"heightmap\.h_body"):
+            dataclasses.replace(HeightmapParams(), h_body="a lot")
 
     def test_ground_margin_negative_is_off(self):
         assert HeightmapParams(ground_margin=0.3).ground_margin == 0.3
@@ -519,11 +535,15 @@ class TestHeightmapParams:
         assert HeightmapParams(K=3.0, K_vu=1.0).K_vu_effective == 1.0
 
     def test_label_heights(self):
-        p = HeightmapParams(h_min=1.5, h_max=1.6, dh=0.05, h_guard=0.0)
+        p = HeightmapParams(h_min=1.5, h_max=1.6, dh=0.05, h_guard=0.0, h_body=0.0)
         out = p.label_heights(np.array([[0, 1], [2, 3]]))
         assert out.dtype == np.float32
         np.testing.assert_allclose(out[0], [1.5, 1.55], atol=1e-6)
         assert out[1, 0] == pytest.approx(1.6) and np.isnan(out[1, 1])
+        b = HeightmapParams(h_min=1.5, h_max=1.6, dh=0.05, h_guard=0.05, h_body=0.1)
+        out = b.label_heights(np.array([0, 1, 2, 4, 5, 6]))   # body 1.40, 1.45; 1.5 .. 1.6; guard 1.65
+        np.testing.assert_allclose(out[:5], [1.4, 1.45, 1.5, 1.6, 1.65], atol=1e-6)
+        assert np.isnan(out[5])
 
     def test_replace_is_validated(self):
         p = HeightmapParams()

@@ -138,3 +138,24 @@ class TestTallClusters:
     def test_bad_fraction(self):
         with pytest.raises(ValueError, match="max_tall_fraction"):
             DetectParams(max_tall_fraction=-1)
+
+
+class TestBodyBand:
+    """Pixels labelled in the body band (below h_min) are bodies: never projected as heads."""
+
+    rig = make_rig()
+
+    def test_body_band_pixels_are_ignored(self):
+        people = [(-1.5, 3.0, 1.75), (1.5, 5.0, 1.65)]
+        p = DetectParams(min_head_px=0.0)
+        hm = render_heads(self.rig.ref.camera, people)
+        # a "body" at 1.1 m where nobody's head is: without h_min it is a third head
+        body = render_heads(self.rig.ref.camera, [(0.0, 8.0, 1.10)])
+        both = np.where(np.isfinite(hm), hm, body)
+        assert len(detect_heads(both, self.rig.ref, p)) == 3
+        det = detect_heads(both, self.rig.ref, p, h_min=1.4)
+        assert len(det) == 2
+        assert sorted(np.round(det.x, 1).tolist()) == [-1.5, 1.5]
+        # a short person's head (top 1.55 m, the lower part of the sphere below h_min) is kept
+        low = render_heads(self.rig.ref.camera, [(0.0, 8.0, 1.55)])
+        assert len(detect_heads(np.where(np.isfinite(hm), hm, low), self.rig.ref, p, h_min=1.4)) == 3

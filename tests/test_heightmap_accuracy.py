@@ -95,10 +95,13 @@ def test_masks_are_meaningful(dense):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured 60.8 % of head-top pixels within 5 cm (seed 1, 960x540, defaults: lam 0.6, K 5, "
-    "K_vu 0.5, K_du 0.70, ground_margin 0.2, h_guard 0.2, DAISY radius 4 / 2 rings; 62.3 % "
-    "with ground_margin 0.3), 77 % of them labelled; winner-take-all "
-    "before BP reaches 75 %.  With the ground >= 95 % unknown the best setting found in the "
+    "measured 59.6 % of head-top pixels within 5 cm (seed 1, 960x540, defaults: lam 0.6, K 5, "
+    "K_vu 0.5, K_du 0.70, ground_margin 0.2, h_guard 0.2, h_body 0.7, DAISY radius 4 / 2 rings; "
+    "60.8 % without the body band (h_body 0), 62.3 % with that and ground_margin 0.3; "
+    "session 3: at 20-25 m from the reference camera (most of the dense crowd, heads ~8 px "
+    "wide) winner-take-all is right on 60-72 % of head-top pixels, under 18 m on 84-91 %; a "
+    "DAISY radius chosen per depth (3-6 px) gains about 1 point).  Session 1: 77 % of them "
+    "labelled; winner-take-all before BP reaches 75 %.  With the ground >= 95 % unknown the best setting found in the "
     "sweep (lam 0.03-0.9, K_vu 0.1-5, K_du, K, radius 4-15, rings 1-3, colour DAISY) gave "
     "64 %: DAISY on this rig (about 50 deg between views) matches ground phantoms about as "
     "well as true heads.  Session 2: the data term alone (winner-take-all) is right on "
@@ -153,3 +156,27 @@ def test_sparse_ground_evidence_removes_ground_heights(sparse):
           f"{100 * a_off:.1f}% -> {100 * a_on:.1f}%")
     assert n_on < 0.5 * n_off
     assert a_on >= a_off - 0.05
+
+
+def _body_as_head(res, masks, h_min=1.4):
+    """Fraction of visible body pixels (true height 0.75-1.30 m) labelled with a head height."""
+    gt = masks[0]
+    body = np.isfinite(gt) & (gt >= 0.75) & (gt <= 1.30)
+    e = res.heights[body]
+    return float(np.mean(np.isfinite(e) & (e >= h_min - 1e-6)))
+
+
+def test_bodies_are_not_labelled_as_heads(dense):
+    """The body band (HeightmapParams.h_body) gives bodies a label of their own.
+
+    Without it (``h_body = 0``, the paper's label set) the bodies, shoulders and arms below
+    ``h_min`` can only be unknown or take a head height, which projects them to the ground
+    as phantom heads; measured on this frame: 47.0 % of those pixels with a head height
+    without the band, 16.9 % with it (head tops within 5 cm 60.8 % -> 59.6 %, visible ground
+    unknown 98.7 % -> 98.2 %).
+    """
+    res, masks = dense
+    frac = _body_as_head(res, masks)
+    print(f"body pixels labelled with a head height: {100 * frac:.1f}%")
+    assert res.params["h_body"] == pytest.approx(0.7)
+    assert frac <= 0.25

@@ -28,7 +28,8 @@ def test_writes_heights_and_preview(scene, tmp_path, capsys):
     assert h.shape == (180, 320) and h.dtype == np.float32
     known = np.isfinite(h)
     assert known.any() and (~known).any()
-    assert np.nanmin(h) >= 1.4 - 1e-6 and np.nanmax(h) <= 2.2 + 1e-6   # with the 0.2 m guard band
+    # the 0.7 m body band below h_min and the 0.2 m guard band above h_max
+    assert np.nanmin(h) >= 0.7 - 1e-6 and np.nanmax(h) <= 2.2 + 1e-6
     png = cv2.imread(str(out.with_suffix(".png")))
     assert png.shape == (180, 320, 3)
     ref = cv2.imread(str(scene / "frames" / "center" / "000000.png"))

@@ -38,17 +38,19 @@ class TestHeightMapper:
         assert isinstance(res, HeightMapResult)
         assert res.labels.shape == (180, 320) and res.labels.dtype == np.int16
         assert res.heights.shape == (180, 320) and res.heights.dtype == np.float32
-        # 25 labels in [1.40, 2.00] m and the 8 of the guard band up to 2.20 m
-        assert res.labels.min() >= 0 and res.labels.max() <= hm.n_labels == 33
+        # the 28 labels of the body band from 0.70 m, 25 in [1.40, 2.00] m and the 8 of the
+        # guard band up to 2.20 m
+        assert res.labels.min() >= 0 and res.labels.max() <= hm.n_labels == 61
+        assert hm.n_body == 28
         unknown = res.labels == hm.n_labels
         assert np.all(np.isnan(res.heights[unknown])) and np.all(np.isfinite(res.heights[~unknown]))
         known = res.heights[~unknown]
-        assert known.size == 0 or (known.min() >= 1.4 - 1e-6 and known.max() <= 2.2 + 1e-6)
+        assert known.size == 0 or (known.min() >= 0.7 - 1e-6 and known.max() <= 2.2 + 1e-6)
         np.testing.assert_allclose(hm.heights, HeightmapParams().heights, atol=1e-6)
         assert res.energies.dtype == np.float64 and res.iterations == len(res.energies) <= 5
         assert res.energy == pytest.approx(res.energies.min())
         assert set(res.timings) >= {"descriptors", "cost", "bp"}
-        assert hm.homographies.shape == (2, 33, 3, 3)
+        assert hm.homographies.shape == (2, 61, 3, 3)
         assert HeightMapper(rig, HeightmapParams(h_guard=0)).homographies.shape == (2, 25, 3, 3)
         with pytest.raises(dataclasses.FrozenInstanceError):
             res.iterations = 3

@@ -28,8 +28,10 @@ parameter) is checked with the same rules; they raise :class:`ParameterError`.
 Examples
 --------
 >>> p = HeightmapParams()
->>> p.n_labels, p.n_guard, round(float(p.heights[-1]), 3), p.K_vu_effective
-(25, 8, 2.2, 0.5)
+>>> p.n_labels, p.n_guard, p.n_body, round(float(p.heights[0]), 3), round(float(p.heights[-1]), 3)
+(25, 8, 28, 0.7, 2.2)
+>>> p.K_vu_effective
+0.5
 >>> import dataclasses
 >>> dataclasses.replace(p, lam=-1)
 Traceback (most recent call last):
@@ -232,6 +234,20 @@ class HeightmapParams:
         the band's heights as they are (> ``h_max``).  Default 0.2 m: on held-out synthetic
         scenes (seed 1, 6 frames, with the body check) sparse precision 0.59 -> 0.82 at
         recall 0.89 -> 0.84, dense 0.65 -> 0.72 at 0.66 -> 0.56 (F1 0.65 -> 0.63).
+    h_body : float
+        Body band (an extension of the paper): BP also gets the labels ``h_min - h_body, ...,
+        h_min - dh`` (a multiple of ``dh``, at most ``h_min``; 0 = the paper's label set).
+        Bodies, shoulders and arms (true heights 0.5-1.35 m) have no label in
+        ``[h_min, h_max]``: without the band they take whichever head height matches a
+        little better than ``K_du`` and project to the ground as phantom heads in front of
+        the person (on the dense synthetic scene 390 of 427 false detections, 5 frames of
+        seed 3).  With it they are labelled in the band, height maps report those heights
+        (< ``h_min``) and the detector ignores them (:func:`crowdheads.detect.detect_heads`
+        ``h_min``).  Default 0.7 m (labels from 0.70 m, 28 more): on the tuning scenes
+        (seed 0, 6 frames, theta_l = 1) dense precision / recall 0.745 / 0.618 -> 0.903 /
+        0.649, sparse 0.796 / 0.867 -> 1.000 / 0.978; 0.5 m gave 0.858 / 0.662 and 1.000 /
+        0.967, 0.9 m 0.916 / 0.656 and 1.000 / 0.978 (issue note).  It costs time: the cost
+        volume and BP grow with the number of labels (62 instead of 34).
     """
 
     h_min: float = 1.40
@@ -245,6 +261,7 @@ class HeightmapParams:
     bp_iterations: int = 30
     ground_margin: float | None = 0.2
     h_guard: float = 0.2
+    h_body: float = 0.7
 
     def __post_init__(self):
         f = "heightmap."
@@ -275,6 +292,14 @@ class HeightmapParams:
         if abs(g - round(g)) > 1e-6 * max(1.0, g):
             raise ParameterError(f + "h_guard", f"expected a multiple of dh = {self.dh:g} m, got "
                                                 f"{self.h_guard:g} m ({g:.4g} steps)")
+        _set(self, "h_body", _number(f + "h_body", self.h_body, ge=0))
+        b = self.h_body / self.dh
+        if abs(b - round(b)) > 1e-6 * max(1.0, b):
+            raise ParameterError(f + "h_body", f"expected a multiple of dh = {self.dh:g} m, got "
+                                               f"{self.h_body:g} m ({b:.4g} steps)")
+        if self.h_min - self.n_body * self.dh < -1e-9:
+            raise ParameterError(f + "h_body", f"expected at most h_min = {self.h_min:g} m (the band "
+                                               f"ends on the ground), got {self.h_body:g} m")
 
     @property
     def n_labels(self) -> int:
@@ -287,15 +312,26 @@ class HeightmapParams:
         return int(round(self.h_guard / self.dh))
 
     @property
+    def n_body(self) -> int:
+        """Number of body labels below ``h_min`` (``h_body / dh``)."""
+        return int(round(self.h_body / self.dh))
+
+    @property
+    def h_floor(self) -> float:
+        """Height of label 0, ``h_min - h_body``, metres."""
+        return self.h_min - self.n_body * self.dh
+
+    @property
     def unknown_label(self) -> int:
-        """Index of the *unknown* label (``= n_labels + n_guard``, after the guard band)."""
-        return self.n_labels + self.n_guard
+        """Index of the *unknown* label (``= n_body + n_labels + n_guard``, after the guard band)."""
+        return self.n_body + self.n_labels + self.n_guard
 
     @property
     def heights(self) -> np.ndarray:
-        """Heights of the BP labels, ``h_min + k dh`` up to ``h_max + h_guard``,
-        (n_labels + n_guard,) float32 metres (the first ``n_labels`` are in ``[h_min, h_max]``)."""
-        return (self.h_min + self.dh * np.arange(self.n_labels + self.n_guard)).astype(np.float32)
+        """Heights of the BP labels, ``h_floor + k dh`` up to ``h_max + h_guard``,
+        (n_body + n_labels + n_guard,) float32 metres: the body band, then ``[h_min, h_max]``
+        (labels ``n_body .. n_body + n_labels - 1``), then the guard band."""
+        return (self.h_floor + self.dh * np.arange(self.unknown_label)).astype(np.float32)
 
     @property
     def h_mid(self) -> float:
@@ -312,7 +348,7 @@ class HeightmapParams:
 
         Examples
         --------
-        >>> HeightmapParams(h_guard=0).label_heights(np.array([0, 24, 25]))
+        >>> HeightmapParams(h_guard=0, h_body=0).label_heights(np.array([0, 24, 25]))
         array([1.4, 2. , nan], dtype=float32)
         """
         labels = np.asarray(labels)

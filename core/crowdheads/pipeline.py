@@ -239,7 +239,8 @@ class FrameProcessor:
     def detections(self, index: int, heights: np.ndarray, images: dict | None = None) -> pd.DataFrame:
         return detect_heads(heights, self.rig.ref, self.spec.detect, frame=index,
                             ground_evidence=self.ground_evidence(index, images),
-                            h_max=float(self.spec.heightmap.h_max))
+                            h_max=float(self.spec.heightmap.h_max),
+                            h_min=float(self.spec.heightmap.h_min))
 
     def process(self, index: int) -> FrameResult:
         from .frames import read_rig_frame

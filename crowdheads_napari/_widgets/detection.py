@@ -60,7 +60,7 @@ def _work(session, frames, params, runner):
         except Cancelled:
             return None
         det = _core.detect(hm, rig, f, _core.ground_evidence(mapper, f, lambda: session.images(f)),
-                           h_max=params.h_max)
+                           h_max=params.h_max, h_min=params.h_min)
         costs = _core.cost_volume(mapper, f)  # for the epipolar inspector's plot
         yield (k + 1, n, f"frame {f}: {len(det)} heads ({k + 1}/{n})", (f, hm, det, costs))
     return list(frames)

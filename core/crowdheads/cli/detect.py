@@ -30,6 +30,9 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
     g.add_argument("--h-guard", type=float, metavar="M",
                    help="guard band: also label the heights h_max + dh .. h_max + M, and drop "
                         "clusters made of them (0 turns it off)")
+    g.add_argument("--h-body", type=float, metavar="M",
+                   help="body band: also label the heights h_min - M .. h_min - dh (bodies; never "
+                        "detected as heads; 0 turns it off)")
     g = p.add_argument_group("detector")
     g.add_argument("--peak-radius", type=float, metavar="M",
                    help="a head is the highest point within this ground distance (default 0.25 m)")
@@ -54,7 +57,7 @@ def parameters_from_args(args, scene):
     from ..detect import DetectParams
 
     hm = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "bp_iterations", "ground_margin",
-                                        "h_guard")
+                                        "h_guard", "h_body")
           if getattr(args, k, None) is not None}
     heightmap = dataclasses.replace(scene.heightmap, **hm)
     det = {}

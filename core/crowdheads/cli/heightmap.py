@@ -47,6 +47,8 @@ def add_parser(subparsers) -> None:
                    help="loopy BP (the paper's, default) or the ICM baseline (from winner-take-all)")
     p.add_argument("--h-guard", dest="h_guard", type=float, metavar="M",
                    help="guard band: also label the heights h_max + dh .. h_max + M (0 turns it off)")
+    p.add_argument("--h-body", dest="h_body", type=float, metavar="M",
+                   help="body band: also label the heights h_min - M .. h_min - dh (0 turns it off)")
     p.set_defaults(func=run)
 
 
@@ -105,7 +107,7 @@ def run(args) -> int:
     if args.frame < 0 or (n is not None and args.frame >= n):
         raise UserError(f"--frame {args.frame}: expected 0 <= N < {n} (frames of {scene.path})")
     over = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "iterations", "ground_margin",
-                                          "h_guard")
+                                          "h_guard", "h_body")
             if getattr(args, k) is not None}
     if "iterations" in over:
         over["bp_iterations"] = over.pop("iterations")

@@ -66,7 +66,8 @@ def summarize(scene, rig_status: str | None = None) -> str:
     hm = scene.heightmap
     kvu = f"{hm.K_vu_effective:g}" + (" (= K)" if hm.K_vu is None else "")
     lines.append(f"heightmap: h_min={hm.h_min:g} h_max={hm.h_max:g} dh={hm.dh:g} "
-                 f"({hm.n_labels} height labels + {hm.n_guard} guard + unknown) lam={hm.lam:g} K={hm.K:g} "
+                 f"({hm.n_body} body + {hm.n_labels} height labels + {hm.n_guard} guard + unknown) "
+                 f"lam={hm.lam:g} K={hm.K:g} "
                  f"K_du={hm.K_du:g} K_vu={kvu} head_length={hm.head_length:g} "
                  f"bp_iterations={hm.bp_iterations}")
     tr = scene.tracking

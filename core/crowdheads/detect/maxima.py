@@ -301,7 +301,7 @@ def _quantile_per_group(values: np.ndarray, groups: np.ndarray, n: int, q: float
 def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, frame: int = 0,
                  points: GroundPoints | None = None,
                  ground_evidence: np.ndarray | None = None,
-                 h_max: float | None = None) -> pd.DataFrame:
+                 h_max: float | None = None, h_min: float | None = None) -> pd.DataFrame:
     """Head detections of one frame from its height map (temporal filtering steps 1-3).
 
     Parameters
@@ -322,6 +322,10 @@ def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, 
         Top of the pedestrian height range (``HeightmapParams.h_max``); heights above it
         come from the guard band, and clusters with more than ``params.max_tall_fraction``
         of such points are dropped.  None: no such check.
+    h_min : float, optional
+        Bottom of the pedestrian height range (``HeightmapParams.h_min``); pixels labelled
+        below it come from the body band (bodies, not heads) and are not projected.  None:
+        every labelled pixel is.  Ignored when ``points`` are given.
 
     Returns
     -------
@@ -330,7 +334,13 @@ def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, 
         one row per cluster, sorted by ``x`` then ``y``.
     """
     params = params or DetectParams()
-    pts = points if points is not None else project_heightmap(heights, geom)
+    if points is None:
+        mask = None
+        if h_min is not None:
+            with np.errstate(invalid="ignore"):
+                mask = np.asarray(heights) >= h_min - 1e-4
+        points = project_heightmap(heights, geom, mask)
+    pts = points
     if len(pts) == 0:
         return empty_detections()
     peaks, _ = local_maxima(pts.xy, pts.h, params.cell, params.radius)

@@ -10,8 +10,9 @@ bp        min-sum loopy BP with O(L) messages and an active set (:func:`bp_solve
 icm       iterated conditional modes, a baseline second solver (:func:`icm_solve`)
 solve     :class:`HeightMapper` (per-rig / per-frame caches) and :class:`HeightMapResult`
 
-Label convention: ``0 .. L-1`` for ``h_min + k dh`` (up to ``h_max + h_guard``, the guard
-band included), ``L`` = unknown; height maps are float32 metres with NaN for unknown.
+Label convention: ``0 .. L-1`` for ``h_min - h_body + k dh`` (from the body band below
+``h_min`` up to ``h_max + h_guard``, the guard band included), ``L`` = unknown; height maps
+are float32 metres with NaN for unknown.
 """
 
 from .bp import bp_solve, energy, message, message_reference

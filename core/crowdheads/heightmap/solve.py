@@ -47,7 +47,7 @@ class HeightMapResult:
     Attributes
     ----------
     labels : (H, W) int16
-        ``0 .. L-1`` for ``h_min + k dh``, ``L`` for unknown.
+        ``0 .. L-1`` for ``h_min - h_body + k dh``, ``L`` for unknown.
     heights : (H, W) float32
         Metres, NaN for unknown.
     energies : (n_iter,) float64
@@ -100,7 +100,8 @@ class HeightMapper:
         Calibrated rig; only ``v, l, alpha`` of each camera and ``H0`` per neighbour are used.
     params : crowdheads.config.HeightmapParams or any object with its fields, optional
         ``h_min, h_max, dh, lam, K, K_du, K_vu (None = K), head_length, bp_iterations,
-        ground_margin, h_guard`` (labels run from ``h_min`` to ``h_max + h_guard``);
+        ground_margin, h_guard, h_body`` (labels run from ``h_min - h_body`` to
+        ``h_max + h_guard``);
         without it, :data:`DEFAULTS` (the values tuned on the synthetic scenes).
     daisy : DaisyParams, optional
         Descriptor layout; default 2 rings of 8 histograms of 8 orientations, radius 4 px
@@ -123,8 +124,13 @@ class HeightMapper:
         self.head_length = float(_get(params, "head_length"))
         self.h_guard = float(_get(params, "h_guard"))
         self.n_guard = int(round(self.h_guard / self.dh))
-        # labels h_min .. h_max, then the guard band up to h_max + h_guard (config.HeightmapParams)
-        self.heights = label_heights(self.h_min, self.h_max + self.n_guard * self.dh, self.dh)
+        self.n_body = int(round(float(_get(params, "h_body")) / self.dh))
+        if self.n_body * self.dh > self.h_min + 1e-9:
+            raise ValueError(f"h_body = {self.n_body * self.dh:g} m is more than h_min = {self.h_min:g} m")
+        # the body band from h_min - h_body, labels h_min .. h_max, then the guard band up to
+        # h_max + h_guard (config.HeightmapParams)
+        self.heights = label_heights(max(self.h_min - self.n_body * self.dh, 0.0),
+                                     self.h_max + self.n_guard * self.dh, self.dh)
         self.n_labels = len(self.heights)
         self.neighbours = list(rig.neighbours)
         ref = rig.ref.camera
@@ -319,6 +325,7 @@ class HeightMapper:
                                     ground_margin=ground_margin,
                                     h_min=self.h_min, h_max=self.h_max, dh=self.dh,
                                     h_guard=self.n_guard * self.dh,
+                                    h_body=self.n_body * self.dh,
                                     head_length=self.head_length, sampling=self.sampling,
                                     solver=solver))
 
