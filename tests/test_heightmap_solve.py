@@ -51,7 +51,8 @@ class TestHeightMapper:
         assert res.energy == pytest.approx(res.energies.min())
         assert set(res.timings) >= {"descriptors", "cost", "bp"}
         assert hm.homographies.shape == (2, 61, 3, 3)
-        assert HeightMapper(rig, HeightmapParams(h_guard=0)).homographies.shape == (2, 25, 3, 3)
+        assert HeightMapper(rig, HeightmapParams(h_guard=0, h_body=0)).homographies.shape == (2, 25, 3, 3)
+        assert HeightMapper(rig, HeightmapParams(h_guard=0)).homographies.shape == (2, 53, 3, 3)
         with pytest.raises(dataclasses.FrozenInstanceError):
             res.iterations = 3
 
