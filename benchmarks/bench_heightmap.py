@@ -3,7 +3,7 @@
 Usage::
 
     NUMBA_CACHE_DIR=/tmp/numba_cache python benchmarks/bench_heightmap.py [--sizes 960x540,1920x1080]
-        [--iterations 30] [--preset dense] [--guard 0] [--workdir /tmp/crowdheads_bench_heightmap]
+        [--iterations 30] [--preset dense] [--guard 0] [--body 0] [--workdir /tmp/crowdheads_bench_heightmap]
 
 For each size a synthetic scene (one frame, ``crowdheads.synth``) is rendered once into the
 work folder; then a *fresh subprocess* per size loads the frame and, with the true cameras,
@@ -37,7 +37,7 @@ import time
 from pathlib import Path
 
 
-def _child(scene: str, iterations: int, guard: float) -> dict:
+def _child(scene: str, iterations: int, guard: float, body: float) -> dict:
     import resource
 
     import cv2
@@ -62,7 +62,8 @@ def _child(scene: str, iterations: int, guard: float) -> dict:
     from crowdheads.config import HeightmapParams
     from crowdheads.heightmap.ground import unknown_shift
 
-    params = HeightmapParams(h_guard=guard)   # the defaults, except the guard band (--guard)
+    # the defaults, except the guard and body bands (--guard, --body)
+    params = HeightmapParams(h_guard=guard, h_body=body)
     hm = HeightMapper(rig, params, cache_frames=1)
     tf = time.perf_counter()
     first = hm.solve(0, imgs)           # the first frame of a run (memory not yet mapped)
@@ -112,11 +113,14 @@ def main(argv=None) -> int:
     ap.add_argument("--workdir", default="/tmp/crowdheads_bench_heightmap")
     ap.add_argument("--guard", type=float, default=0.0,
                     help="guard band h_guard, m (default 0: the issue's 25 heights + unknown; "
-                         "0.2 = the library default, 33 heights + unknown)")
+                         "0.2 = the library default)")
+    ap.add_argument("--body", type=float, default=0.0,
+                    help="body band h_body, m (default 0: the issue's 25 heights + unknown; "
+                         "0.7 = the library default; --guard 0.2 --body 0.7: 61 heights + unknown)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
-        print(json.dumps(_child(args.child, args.iterations, args.guard)))
+        print(json.dumps(_child(args.child, args.iterations, args.guard, args.body)))
         return 0
     from crowdheads.synth import render_scene
 
@@ -128,7 +132,8 @@ def main(argv=None) -> int:
             print(f"rendering {scene} ...", file=sys.stderr)
             render_scene(args.preset, 1, seed=0, size=(w, h), out=scene, progress=False, overwrite=True)
         out = subprocess.run([sys.executable, __file__, "--child", str(scene), "--iterations",
-                              str(args.iterations), "--guard", str(args.guard)], capture_output=True, text=True,
+                              str(args.iterations), "--guard", str(args.guard), "--body", str(args.body)],
+                             capture_output=True, text=True,
                              env=dict(os.environ))
         if out.returncode != 0:
             print(out.stderr, file=sys.stderr)
