@@ -18,7 +18,29 @@ Prints one table per scene: precision, recall, F1, MODA, MODP at the defaults (t
 the scene file, 1) and the sweep; the issue's targets are >= 85 % precision and recall on
 60-frame scenes.
 
-Measured 2026-12-13 (session 2: body check, guard band) on the quiet 2-core machine,
+Measured 2026-12-13 (session 3: body band, ``HeightmapParams.h_body = 0.7``, 62 labels) on
+the 2-core machine, 960x540, true cameras, seed 2 (the same 60-frame scenes as below)::
+
+    --scene d60 --scene s60 --detect-frames 0:12 --workers 2 --sweep-frames 6 --lam 0.2,0.6,0.8
+    scene frames lam theta_l precision recall   f1   moda  modp detect_fps workers
+      d60     12 0.6    1     0.852    0.612  0.712 0.506 0.832   0.234      1
+      d60     12 0.6    1     0.852    0.612  0.712 0.506 0.832   0.249      2
+      s60     12 0.6    1     0.921    0.839  0.878 0.767 0.888   0.288      1
+      s60     12 0.6    1     0.921    0.839  0.878 0.767 0.888   0.281      2
+    sweep (frames 0:6, precision / recall):
+    d60 lam 0.2: theta_l 0 .659/.736  1 .834/.630  2 .935/.540  3 .963/.429
+        lam 0.6: theta_l 0 .750/.689  1 .885/.597  2 .947/.522  3 .979/.430
+        lam 0.8: theta_l 0 .787/.555  1 .882/.490  2 .936/.411  3 .977/.358
+    s60 lam 0.2: theta_l 0 .474/.800  1 .529/.700  2 .663/.656  3 .838/.633
+        lam 0.6: theta_l 0 .833/.833  1 .910/.789  2 .921/.778  3 .918/.744
+        lam 0.8: theta_l 0 .616/.589  1 .703/.578  2 .769/.556  3 1.00/.522
+
+Held-out seed 3, all 60 frames (``crowdheads detect`` + ``evaluate``, defaults, theta_l = 1):
+dense 0.858 / 0.656 at 0.215 fps, sparse 0.924 / 0.936 at 0.275 fps (session 2: 0.709 /
+0.640 and 0.755 / 0.888 at about 0.34 fps).  The scene folders must not hold results of
+other settings (``bench_detect*`` is refused by the resume check: delete them first).
+
+Session 2 (body check, guard band) on the quiet 2-core machine,
 960x540, true cameras, held-out seed 2 (60-frame scenes rendered with
 ``crowdheads synth --preset dense|sparse --frames 60 --seed 2``)::
 
