@@ -15,7 +15,7 @@ the default parameters (``crowdheads.config.HeightmapParams``) and 25 heights + 
   frame of a process also pays for mapping its memory, shown in brackets);
 * then times BP alone on that frame's costs for ``--iterations`` iterations (stopping rule
   off), once updating every pixel ("full") and once with the active-set schedule of
-  :mod:`crowdheads.heightmap.bp` (the default, ``active_tol = 1e-4``), and checks whether
+  :mod:`crowdheads.heightmap.bp` (the default, ``active_tol = 1e-3``), and checks whether
   both give the same labels.
 
 BP speed is given in milliseconds per megapixel x label x iteration.  The peak resident

@@ -58,10 +58,15 @@ Active set
     16 % of the pixels are still updated after 20 iterations (ground far from people stops
     changing first).  Many of those only move in the last bits of a float, so by default a
     message counts as changed when the sum of its absolute differences exceeds
-    ``active_tol = 1e-4`` (data-cost units; ``lam K`` is 3): on that scene the labels and
-    the energies of 30 iterations were the same as with every pixel updated, and BP ran
-    2.4-2.7 ms per megapixel x label x iteration instead of 3.2 (exact active set) and 6.3-6.8
-    (every pixel).
+    ``active_tol = 1e-3`` (data-cost units; ``lam K`` is 3).  The float32 round-off of a
+    normalised message summed over its labels is of the order of 1e-5 - 1e-4 (it grows with
+    the number of labels), so session 2's 1e-4 still followed that jitter on large label sets:
+    measured on the dense scene, 30 iterations, stopping rule off, labels compared with every
+    pixel updated (ms per megapixel x label x iteration, tolerance 1e-4 / 3e-4 / 1e-3 / 3e-3):
+    960x540 and 26 labels 2.78 / 2.24 / 2.19 / 2.14 (99.93 % of the labels the same for all
+    four, energies equal to 0.2 in 356325); 960x540 and the default 62 labels 3.68 / 2.78 /
+    2.76 / 2.76 (labels and energy identical); 1920x1080 and 26 labels 4.34 / 3.54 / 3.51 /
+    3.54 (99.999 %); every pixel: 5.9-7.0.
 
 Stopping rule and output
     After every iteration the MAP labelling ``argmin_l (D_p(l) + sum incoming)`` and its true
@@ -487,7 +492,7 @@ def map_labels(D, msg, K_du) -> np.ndarray:
 
 
 def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energy_tol=2.5e-4,
-             messages=None, callback=None, active_set=True, active_tol=1e-4):
+             messages=None, callback=None, active_set=True, active_tol=1e-3):
     """Loopy min-sum BP for Eq. (2) (checkerboard schedule, O(L) messages).
 
     Parameters
@@ -513,7 +518,7 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
     active_tol : float
         A message "changed" when the sum of its absolute differences exceeds this (data-cost
         units).  0: exact, the same messages and labels as ``active_set=False``; the default
-        1e-4 also skips round-off jitter (module docstring).
+        1e-3 also skips round-off jitter (module docstring).
 
     Returns
     -------
