@@ -297,7 +297,10 @@ class DetectionWidget(ViewerRef, Container):
             return
         upsert_layer(self.viewer, HEIGHTMAP, "image", hm, self._meta("heightmap"),
                      translate=lay.translate2d(lay.reference), colormap="turbo",
-                     contrast_limits=(hp.h_min, hp.h_max), opacity=0.6, blending="translucent")
+                     # the whole label range: the body band (below h_min) in the cold colours,
+                     # the heads above it, the guard band (above h_max) in the hottest
+                     contrast_limits=(hp.h_floor, float(hp.heights[-1])), opacity=0.6,
+                     blending="translucent")
 
     def _show_detections(self):
         s = self.session

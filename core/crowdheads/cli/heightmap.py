@@ -3,8 +3,10 @@
 Computes the dense pedestrian height map of one rig frame (paper section 3) and writes
 
 * ``out.npy``: (H, W) float32 heights in metres on the reference pixel grid, NaN = unknown;
-* ``out.png``: a preview, the heights through a colour map (``h_min`` blue .. ``h_max``
-  red, OpenCV's JET) blended over the reference image, unknown pixels showing the image.
+* ``out.png``: a preview, the heights through a colour map (OpenCV's JET over the whole label
+  range: ``h_min - h_body`` blue, the body band in the cold colours, heads from cyan to
+  orange, ``h_max + h_guard`` red) blended over the reference image, unknown pixels showing
+  the image.
 
 The calibration defaults to the scene's ``calibration`` field.  ``--lam``, ``--K``,
 ``--K-du``, ``--K-vu`` and ``--iterations`` override the scene's ``[heightmap]`` values.
@@ -129,7 +131,8 @@ def run(args) -> int:
     dt = time.perf_counter() - t0
     atomic_save_npy(out, res.heights.astype(np.float32))
     png = out.with_suffix(".png")
-    ok, buf = cv2.imencode(".png", preview(ref_img, res.heights, params.h_min, params.h_max))
+    ok, buf = cv2.imencode(".png", preview(ref_img, res.heights, params.h_floor,
+                                           float(params.heights[-1])))
     if not ok:  # pragma: no cover
         raise UserError(f"{png}: could not encode the preview")
     atomic_write_bytes(png, buf.tobytes())
