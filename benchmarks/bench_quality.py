@@ -36,7 +36,7 @@ the 2-core machine, 960x540, true cameras, seed 2 (the same 60-frame scenes as b
         lam 0.8: theta_l 0 .616/.589  1 .703/.578  2 .769/.556  3 1.00/.522
 
 Held-out seed 3, all 60 frames (``crowdheads detect`` + ``evaluate``, defaults, theta_l = 1):
-dense 0.858 / 0.656 at 0.215 fps, sparse 0.924 / 0.936 at 0.275 fps (session 2: 0.709 /
+dense 0.858 / 0.656 at 0.242 fps, sparse 0.924 / 0.936 at 0.303 fps (session 2: 0.709 /
 0.640 and 0.755 / 0.888 at about 0.34 fps).  The scene folders must not hold results of
 other settings (``bench_detect*`` is refused by the resume check: delete them first).
 
