@@ -163,3 +163,23 @@ class TestCostVolume:
         cams, rig, imgs, maps, hs, Hs = wall
         with pytest.raises(ValueError, match="sampling"):
             cost_volume(maps["center"], [maps["left"]], Hs[:1], rig.ref, [rig.cameras["left"]], hs, 0.3, "cubic")
+
+
+class TestCompileVectorized:
+    """numba's global vectoriser flags are switched only while a kernel is compiled."""
+
+    def test_flags_restored_and_signature_compiled(self):
+        import numba
+
+        from crowdheads.heightmap._jit import compile_vectorized, run_vectorized
+        from crowdheads.heightmap.bp import _count_changes
+
+        a = np.zeros((3, 4), np.int32)
+        b = a.copy()
+        b[1, 2] = 5
+        before = (numba.config.SLP_VECTORIZE, numba.config.LOOP_VECTORIZE)
+        compile_vectorized(_count_changes, a, b, loop=False)
+        assert (numba.config.SLP_VECTORIZE, numba.config.LOOP_VECTORIZE) == before
+        assert (numba.typeof(a), numba.typeof(b)) in _count_changes.overloads
+        assert run_vectorized(_count_changes, a, b, loop=False) == 1
+        assert (numba.config.SLP_VECTORIZE, numba.config.LOOP_VECTORIZE) == before

@@ -14,7 +14,13 @@ On AVX-512 machines it vectorises the loop over the S histograms of a DAISY dist
 ``vgatherqps`` (one gather per orientation bin, since each histogram lives at its own row
 offset), which is slower than the 8-bin contiguous loads SLP makes of the inner loop: the
 cost volume of the dense scene at 960x540 took 0.52 s instead of 0.88 s, with identical
-output (``benchmarks/bench_heightmap.py``; the kernels that use it say so).
+output (``benchmarks/bench_heightmap.py``; ``cost_volume`` and the ground evidence use it).
+
+The flags are global numba settings, so :func:`run_vectorized` switches them only while the
+kernel is compiled (or loaded from numba's cache) for the types of its arguments, under a
+lock, and runs the kernel afterwards: a kernel another thread compiles during that short
+window (the first call of a process only) gets the same flags.  ``CROWDHEADS_NUMBA_SLP=0``
+keeps SLP off; ``loop=False`` is honoured either way.
 """
 
 from __future__ import annotations
@@ -38,13 +44,12 @@ def slp_vectorized(loop: bool = True):
         Keep LLVM's loop vectoriser on (numba's default); ``False`` turns it off (see the
         module docstring).
     """
-    if os.environ.get("CROWDHEADS_NUMBA_SLP", "1") == "0":
-        yield
-        return
+    slp = os.environ.get("CROWDHEADS_NUMBA_SLP", "1") != "0"
     with _lock:
         old = numba.config.SLP_VECTORIZE
         old_loop = numba.config.LOOP_VECTORIZE
-        numba.config.SLP_VECTORIZE = 1
+        if slp:
+            numba.config.SLP_VECTORIZE = 1
         if not loop:
             numba.config.LOOP_VECTORIZE = 0
         try:
@@ -52,3 +57,20 @@ def slp_vectorized(loop: bool = True):
         finally:
             numba.config.SLP_VECTORIZE = old
             numba.config.LOOP_VECTORIZE = old_loop
+
+
+def compile_vectorized(kernel, *args, loop: bool = True):
+    """Compile (or load from the cache) ``kernel`` for the types of ``args`` inside
+    :func:`slp_vectorized`; a no-op once that signature exists.  Returns ``kernel``."""
+    sig = tuple(numba.typeof(a) for a in args)
+    if sig not in kernel.overloads:
+        with slp_vectorized(loop):
+            kernel.compile(sig)
+    return kernel
+
+
+def run_vectorized(kernel, *args, loop: bool = True):
+    """``kernel(*args)``, compiled by :func:`compile_vectorized` (the flags are not held while
+    it runs)."""
+    compile_vectorized(kernel, *args, loop=loop)
+    return kernel(*args)

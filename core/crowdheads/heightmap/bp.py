@@ -86,7 +86,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ._jit import slp_vectorized
+from ._jit import compile_vectorized, run_vectorized
 
 __all__ = ["message", "message_reference", "pairwise_matrix", "bp_solve", "energy", "beliefs",
            "map_labels", "FROM_LEFT", "FROM_RIGHT", "FROM_UP", "FROM_DOWN"]
@@ -186,8 +186,7 @@ def message(h: np.ndarray, m: float, g: float, lam: float, K: float, K_vu: float
     -------
     (L + 1,) float32
     """
-    with slp_vectorized():
-        return _message_py(np.ascontiguousarray(h, dtype=np.float32), m, g, lam, K, K_vu)
+    return run_vectorized(_message_py, np.ascontiguousarray(h, dtype=np.float32), m, g, lam, K, K_vu)
 
 
 def pairwise_matrix(L: int, m: float, g: float, K: float, K_vu: float) -> np.ndarray:
@@ -473,10 +472,9 @@ def energy(D, labels, edges, lam, K, K_vu, K_du) -> float:
     lam, K, K_vu, K_du : float
     """
     mr, gr, md, gd = (_f32(e) for e in edges)
-    with slp_vectorized():
-        return float(_energy_kernel(_f32(D), np.ascontiguousarray(labels, dtype=np.int32), mr, gr, md,
-                                    gd, np.float32(lam), np.float32(K), np.float32(K_vu),
-                                    np.float32(K_du)))
+    return float(run_vectorized(_energy_kernel, _f32(D), np.ascontiguousarray(labels, dtype=np.int32),
+                                mr, gr, md, gd, np.float32(lam), np.float32(K), np.float32(K_vu),
+                                np.float32(K_du)))
 
 
 def beliefs(D, msg, K_du) -> np.ndarray:
@@ -548,23 +546,27 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
     energies = []
     converged = False
     n = H * W
-    with slp_vectorized():
-        for it in range(int(iterations)):
-            _half_step(D, msg, mr, gr, md, gd, 0, lam32, K32, Kvu32, Kdu32, labels, dirty, skip, tol32)
-            _half_step(D, msg, mr, gr, md, gd, 1, lam32, K32, Kvu32, Kdu32, labels, dirty, skip, tol32)
-            e = float(_energy_kernel(D, labels, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32))
-            energies.append(e)
-            if callback is not None:
-                callback(it, labels, e)
-            if e < best_e:
-                best_e = e
-                best = labels.copy()
-            changed = _count_changes(labels, prev)
-            if it > 0 and changed <= change_tol * n and \
-                    abs(energies[-2] - e) <= energy_tol * max(abs(e), 1.0):
-                converged = True
-                break
-            prev[...] = labels    # skipped pixels keep their label in ``labels``
+    # compiled (or loaded) once with SLP vectorisation; the loop runs without the global flags
+    compile_vectorized(_half_step, D, msg, mr, gr, md, gd, 0, lam32, K32, Kvu32, Kdu32, labels, dirty,
+                       skip, tol32)
+    compile_vectorized(_energy_kernel, D, labels, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32)
+    compile_vectorized(_count_changes, labels, prev)
+    for it in range(int(iterations)):
+        _half_step(D, msg, mr, gr, md, gd, 0, lam32, K32, Kvu32, Kdu32, labels, dirty, skip, tol32)
+        _half_step(D, msg, mr, gr, md, gd, 1, lam32, K32, Kvu32, Kdu32, labels, dirty, skip, tol32)
+        e = float(_energy_kernel(D, labels, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32))
+        energies.append(e)
+        if callback is not None:
+            callback(it, labels, e)
+        if e < best_e:
+            best_e = e
+            best = labels.copy()
+        changed = _count_changes(labels, prev)
+        if it > 0 and changed <= change_tol * n and \
+                abs(energies[-2] - e) <= energy_tol * max(abs(e), 1.0):
+            converged = True
+            break
+        prev[...] = labels    # skipped pixels keep their label in ``labels``
     if best is None:  # iterations == 0
         best = map_labels(D, msg, K_du)
     return best, np.array(energies, dtype=np.float64), converged, msg

@@ -48,7 +48,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ._jit import slp_vectorized
+from ._jit import run_vectorized
 from .daisy import DaisyMaps
 
 __all__ = ["INVALID_COST", "label_heights", "label_homographies", "visibility_factors",
@@ -261,10 +261,10 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
     lf = [visibility_factors(g, heights) for g in neighbour_geometries]
     l_nb = np.array([a for a, _ in lf], dtype=np.float64).reshape(J, 3)
     f_nb = np.array([b for _, b in lf], dtype=np.float64).reshape(J, len(heights))
-    with slp_vectorized(loop=False):
-        return _cost_kernel(ref_rows, np.array(ref.shape, dtype=np.int64), int(ref.pad), ref_off, neigh,
-                            neigh_pad, neigh_hw, neigh_wp, row_off_nb, Hs, l_ref, f_ref, l_nb,
-                            f_nb, np.float32(K_du), sampling == "bilinear", np.float32(INVALID_COST))
+    return run_vectorized(_cost_kernel, ref_rows, np.array(ref.shape, dtype=np.int64), int(ref.pad),
+                          ref_off, neigh, neigh_pad, neigh_hw, neigh_wp, row_off_nb, Hs, l_ref, f_ref,
+                          l_nb, f_nb, np.float32(K_du), sampling == "bilinear",
+                          np.float32(INVALID_COST), loop=False)
 
 
 def cost_volume_reference(ref_desc: np.ndarray, neigh_descs: list, homographies: np.ndarray,

@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 from numba import njit, prange
 
-from ._jit import slp_vectorized
+from ._jit import run_vectorized
 from .daisy import DaisyMaps, DaisyParams, daisy_maps
 
 __all__ = ["descriptor_distance", "warp_to_reference", "ground_cost", "unknown_shift"]
@@ -93,10 +93,9 @@ def descriptor_distance(a: DaisyMaps, b: DaisyMaps) -> np.ndarray:
     acc = np.zeros((H, W), np.float32)
     cnt = np.zeros((H, W), np.float32)
     z3 = np.zeros(3, np.float64)
-    with slp_vectorized(loop=False):
-        _distance_kernel(np.ascontiguousarray(a.layers, np.float32), np.ascontiguousarray(b.layers, np.float32),
-                         np.ascontiguousarray(a.offsets, np.int64), int(a.pad), np.eye(3), z3, z3, 0, 0,
-                         False, acc, cnt)
+    run_vectorized(_distance_kernel, np.ascontiguousarray(a.layers, np.float32),
+                   np.ascontiguousarray(b.layers, np.float32), np.ascontiguousarray(a.offsets, np.int64),
+                   int(a.pad), np.eye(3), z3, z3, 0, 0, False, acc, cnt, loop=False)
     return acc
 
 
@@ -164,10 +163,9 @@ def ground_cost(ref_image: np.ndarray, neighbour_images: list, ground_homographi
         M = np.asarray(H0, np.float64)
         b = daisy_maps(_warp(img, M, (H, W)), daisy)
         _check_layouts(a, b)
-        with slp_vectorized(loop=False):
-            _distance_kernel(A, np.ascontiguousarray(b.layers, np.float32), off, int(a.pad), M, l,
-                             np.asarray(g.l, np.float64), int(img.shape[1]), int(img.shape[0]), True,
-                             acc, cnt)
+        run_vectorized(_distance_kernel, A, np.ascontiguousarray(b.layers, np.float32), off,
+                       int(a.pad), M, l, np.asarray(g.l, np.float64), int(img.shape[1]),
+                       int(img.shape[0]), True, acc, cnt, loop=False)
     G = np.full((H, W), np.inf, np.float32)
     m = cnt > 0
     G[m] = acc[m] / cnt[m]
