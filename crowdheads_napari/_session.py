@@ -193,7 +193,8 @@ class Session:
 
     def mapper(self, params):
         """The height mapper for the rig and the parameters that need new cost volumes."""
-        key = (id(self.require_rig()), params.h_min, params.h_max, params.dh, params.head_length)
+        key = (id(self.require_rig()), params.h_min, params.h_max, params.dh, params.head_length,
+               params.h_body, params.h_guard)   # the label set; K_du etc. only re-run BP
         with self._lock:
             if self._mapper is None or self._mapper_key != key:
                 self._mapper = _core.make_mapper(self.require_rig(), params)

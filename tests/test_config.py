@@ -518,7 +518,10 @@ class TestHeightmapParams:
         assert p.h_mid == pytest.approx(1.70)
 
     def test_h_body_checked(self):
-        assert HeightmapParams(h_body=1.4).h_floor == pytest.approx(0.0)   # down to the ground
+        assert HeightmapParams(h_body=1.4).h_floor == 0.0 and HeightmapParams(h_body=1.4).heights[0] == 0.0
+        # the default follows dh and h_min (a scene that never names h_body stays valid)
+        assert HeightmapParams(dh=0.04, h_max=2.04).h_body == pytest.approx(0.68)
+        assert HeightmapParams(h_min=0.6, h_max=1.2).h_body == pytest.approx(0.6)
         with pytest.raises(ParameterError, match=r"heightmap\.h_body.*multiple of dh"):
             HeightmapParams(h_body=0.71)
         with pytest.raises(ParameterError, match=r"heightmap\.h_body.*at most h_min"):

@@ -156,6 +156,10 @@ class TestBodyBand:
         det = detect_heads(both, self.rig.ref, p, h_min=1.4)
         assert len(det) == 2
         assert sorted(np.round(det.x, 1).tolist()) == [-1.5, 1.5]
+        # the same with already projected points
+        from crowdheads.detect.ground import project_heightmap
+        pts = project_heightmap(both, self.rig.ref)
+        assert len(detect_heads(both, self.rig.ref, p, points=pts, h_min=1.4)) == 2
         # a short person's head (top 1.55 m, the lower part of the sphere below h_min) is kept
         low = render_heads(self.rig.ref.camera, [(0.0, 8.0, 1.55)])
         assert len(detect_heads(np.where(np.isfinite(hm), hm, low), self.rig.ref, p, h_min=1.4)) == 3

@@ -198,7 +198,9 @@ class HeightmapParams:
     Attributes
     ----------
     h_min, h_max : float
-        Height interval searched, metres (``h_min < h_max``).
+        Pedestrian head heights, metres (``h_min < h_max``): the paper's search interval;
+        BP also searches the body band below ``h_min`` and the guard band above ``h_max``,
+        and the detector keeps only pixels at ``h_min`` or above.
     dh : float
         Height label step ``Delta_h``, metres; must divide ``h_max - h_min``.
     lam : float
@@ -243,7 +245,9 @@ class HeightmapParams:
         the person (on the dense synthetic scene 390 of 427 false detections, 5 frames of
         seed 3).  With it they are labelled in the band, height maps report those heights
         (< ``h_min``) and the detector ignores them (:func:`crowdheads.detect.detect_heads`
-        ``h_min``).  Default 0.7 m (labels from 0.70 m, 28 more): on the tuning scenes
+        ``h_min``).  Default (None): 0.7 m, or the largest multiple of ``dh`` at most
+        ``min(0.7, h_min)`` when ``dh`` does not divide 0.7 or ``h_min`` is lower (labels
+        from 0.70 m with the paper's ``h_min, dh``, 28 more): on the tuning scenes
         (seed 0, 6 frames, theta_l = 1) dense precision / recall 0.745 / 0.618 -> 0.903 /
         0.649, sparse 0.796 / 0.867 -> 1.000 / 0.978; 0.5 m gave 0.858 / 0.662 and 1.000 /
         0.967, 0.9 m 0.916 / 0.656 and 1.000 / 0.978 (issue note).  It costs time: the cost
@@ -261,7 +265,7 @@ class HeightmapParams:
     bp_iterations: int = 30
     ground_margin: float | None = 0.2
     h_guard: float = 0.2
-    h_body: float = 0.7
+    h_body: float | None = None
 
     def __post_init__(self):
         f = "heightmap."
@@ -292,6 +296,9 @@ class HeightmapParams:
         if abs(g - round(g)) > 1e-6 * max(1.0, g):
             raise ParameterError(f + "h_guard", f"expected a multiple of dh = {self.dh:g} m, got "
                                                 f"{self.h_guard:g} m ({g:.4g} steps)")
+        if self.h_body is None:     # the default: 0.7 m, on the label grid and above the ground
+            nb = int(math.floor(min(0.7, self.h_min) / self.dh + 1e-9))
+            _set(self, "h_body", round(nb * self.dh, 10))
         _set(self, "h_body", _number(f + "h_body", self.h_body, ge=0))
         b = self.h_body / self.dh
         if abs(b - round(b)) > 1e-6 * max(1.0, b):
@@ -299,7 +306,8 @@ class HeightmapParams:
                                                f"{self.h_body:g} m ({b:.4g} steps)")
         if self.h_min - self.n_body * self.dh < -1e-9:
             raise ParameterError(f + "h_body", f"expected at most h_min = {self.h_min:g} m (the band "
-                                               f"ends on the ground), got {self.h_body:g} m")
+                                               f"ends on the ground), got {self.h_body:g} m; set "
+                                               f"heightmap.h_body (0 turns the band off)")
 
     @property
     def n_labels(self) -> int:
@@ -318,8 +326,8 @@ class HeightmapParams:
 
     @property
     def h_floor(self) -> float:
-        """Height of label 0, ``h_min - h_body``, metres."""
-        return self.h_min - self.n_body * self.dh
+        """Height of label 0, ``h_min - h_body``, metres (>= 0)."""
+        return max(0.0, round(self.h_min - self.n_body * self.dh, 9))
 
     @property
     def unknown_label(self) -> int:

@@ -9,7 +9,8 @@ Computes the dense pedestrian height map of one rig frame (paper section 3) and 
   the image.
 
 The calibration defaults to the scene's ``calibration`` field.  ``--lam``, ``--K``,
-``--K-du``, ``--K-vu`` and ``--iterations`` override the scene's ``[heightmap]`` values.
+``--K-du``, ``--K-vu``, ``--iterations``, ``--ground-margin``, ``--h-guard`` and ``--h-body``
+override the scene's ``[heightmap]`` values.
 """
 
 from __future__ import annotations

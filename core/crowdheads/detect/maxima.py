@@ -325,7 +325,7 @@ def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, 
     h_min : float, optional
         Bottom of the pedestrian height range (``HeightmapParams.h_min``); pixels labelled
         below it come from the body band (bodies, not heads) and are not projected.  None:
-        every labelled pixel is.  Ignored when ``points`` are given.
+        every labelled pixel is (also applied to ``points`` when they are given).
 
     Returns
     -------
@@ -338,8 +338,11 @@ def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, 
         mask = None
         if h_min is not None:
             with np.errstate(invalid="ignore"):
-                mask = np.asarray(heights) >= h_min - 1e-4
+                mask = np.asarray(heights) >= h_min - 1e-5   # float32 labels at h_min stay
         points = project_heightmap(heights, geom, mask)
+    elif h_min is not None:
+        keep = points.h >= h_min - 1e-5
+        points = GroundPoints(points.xy[keep], points.h[keep], points.pixels[keep])
     pts = points
     if len(pts) == 0:
         return empty_detections()

@@ -4,7 +4,7 @@ Energy (Eq. 2)::
 
     E(l) = sum_p D_p(l_p) + lam sum_{(p,q)} V_pq(l_p, l_q)
 
-with labels ``0 .. L-1`` (heights ``h_min + k dh``) and ``L`` = unknown.  For an edge ``p -> q``
+with labels ``0 .. L-1`` (heights ``h_floor + k dh``, body band included) and ``L`` = unknown.  For an edge ``p -> q``
 (``q`` the right or lower neighbour of ``p``) the pairwise term of Eqs. (5)-(7) is, in label
 units (see :mod:`.pairwise`),
 

@@ -1,6 +1,7 @@
 """Data cost volume of Eq. (3): DAISY dissimilarity along the epipolar segments.
 
-For a reference pixel ``p`` and a height label ``k`` (height ``h_k = h_min + k dh``)
+For a reference pixel ``p`` and a height label ``k`` (height ``h_k = h_floor + k dh``, with
+``h_floor = h_min - h_body``, see :class:`crowdheads.config.HeightmapParams`)
 
     D_p^{i,j}(k) = 1/S sum_s || D_i^[s](p) - D_j^[s](H_ij^{h_k} p) ||           (Eq. 3)
 

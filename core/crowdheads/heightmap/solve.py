@@ -129,7 +129,7 @@ class HeightMapper:
             raise ValueError(f"h_body = {self.n_body * self.dh:g} m is more than h_min = {self.h_min:g} m")
         # the body band from h_min - h_body, labels h_min .. h_max, then the guard band up to
         # h_max + h_guard (config.HeightmapParams)
-        self.heights = label_heights(max(self.h_min - self.n_body * self.dh, 0.0),
+        self.heights = label_heights(max(round(self.h_min - self.n_body * self.dh, 9), 0.0),
                                      self.h_max + self.n_guard * self.dh, self.dh)
         self.n_labels = len(self.heights)
         self.neighbours = list(rig.neighbours)
