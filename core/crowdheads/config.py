@@ -291,19 +291,15 @@ class HeightmapParams:
         if self.ground_margin is not None:
             m = _number(f + "ground_margin", self.ground_margin)
             _set(self, "ground_margin", None if m < 0 else m)     # negative: off
-        _set(self, "h_guard", _number(f + "h_guard", self.h_guard, ge=0))
-        g = self.h_guard / self.dh
-        if abs(g - round(g)) > 1e-6 * max(1.0, g):
-            raise ParameterError(f + "h_guard", f"expected a multiple of dh = {self.dh:g} m, got "
-                                                f"{self.h_guard:g} m ({g:.4g} steps)")
         if self.h_body is None:     # the default: 0.7 m, on the label grid and above the ground
             nb = int(math.floor(min(0.7, self.h_min) / self.dh + 1e-9))
             _set(self, "h_body", round(nb * self.dh, 10))
-        _set(self, "h_body", _number(f + "h_body", self.h_body, ge=0))
-        b = self.h_body / self.dh
-        if abs(b - round(b)) > 1e-6 * max(1.0, b):
-            raise ParameterError(f + "h_body", f"expected a multiple of dh = {self.dh:g} m, got "
-                                               f"{self.h_body:g} m ({b:.4g} steps)")
+        for band in ("h_guard", "h_body"):      # extra labels: whole steps of dh
+            _set(self, band, _number(f + band, getattr(self, band), ge=0))
+            k = getattr(self, band) / self.dh
+            if abs(k - round(k)) > 1e-6 * max(1.0, k):
+                raise ParameterError(f + band, f"expected a multiple of dh = {self.dh:g} m, got "
+                                               f"{getattr(self, band):g} m ({k:.4g} steps)")
         if self.h_min - self.n_body * self.dh < -1e-9:
             raise ParameterError(f + "h_body", f"expected at most h_min = {self.h_min:g} m (the band "
                                                f"ends on the ground), got {self.h_body:g} m; set "

@@ -334,16 +334,10 @@ def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, 
         one row per cluster, sorted by ``x`` then ``y``.
     """
     params = params or DetectParams()
-    if points is None:
-        mask = None
-        if h_min is not None:
-            with np.errstate(invalid="ignore"):
-                mask = np.asarray(heights) >= h_min - 1e-5   # float32 labels at h_min stay
-        points = project_heightmap(heights, geom, mask)
-    elif h_min is not None:
-        keep = points.h >= h_min - 1e-5
-        points = GroundPoints(points.xy[keep], points.h[keep], points.pixels[keep])
-    pts = points
+    pts = points if points is not None else project_heightmap(heights, geom)
+    if h_min is not None:       # body band: not heads (float32 labels at h_min stay)
+        keep = pts.h >= h_min - 1e-5
+        pts = GroundPoints(pts.xy[keep], pts.h[keep], pts.pixels[keep])
     if len(pts) == 0:
         return empty_detections()
     peaks, _ = local_maxima(pts.xy, pts.h, params.cell, params.radius)

@@ -471,8 +471,8 @@ def energy(D, labels, edges, lam, K, K_vu, K_du) -> float:
     edges : tuple ``(m_right, g_right, m_down, g_down)`` of (H, W) float32, label units
     lam, K, K_vu, K_du : float
     """
-    mr, gr, md, gd = (_f32(e) for e in edges)
-    return float(run_vectorized(_energy_kernel, _f32(D), np.ascontiguousarray(labels, dtype=np.int32),
+    D, mr, gr, md, gd = _grid_inputs(D, edges)
+    return float(run_vectorized(_energy_kernel, D, np.ascontiguousarray(labels, dtype=np.int32),
                                 mr, gr, md, gd, np.float32(lam), np.float32(K), np.float32(K_vu),
                                 np.float32(K_du)))
 

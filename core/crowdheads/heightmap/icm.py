@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from ._jit import compile_vectorized
 from .bp import _energy_kernel, _grid_inputs, _pair
 
 __all__ = ["icm_solve", "winner_take_all"]
@@ -93,6 +94,7 @@ def icm_solve(D, edges, lam, K, K_vu, K_du, iterations=30, init=None):
     if lab.shape != (H, W) or lab.min(initial=0) < 0 or lab.max(initial=0) > L1 - 1:
         raise ValueError(f"init must be an (H, W) = {(H, W)} labelling in 0..{L1 - 1}")
     a = tuple(np.float32(v) for v in (lam, K, K_vu, K_du))
+    compile_vectorized(_energy_kernel, D, lab, mr, gr, md, gd, *a)   # built as bp_solve builds it
     energies = [float(_energy_kernel(D, lab, mr, gr, md, gd, *a))]
     changed = np.zeros(H, np.int64)
     converged = False

@@ -122,15 +122,14 @@ class HeightMapper:
         self.h_max = float(_get(params, "h_max"))
         self.dh = float(_get(params, "dh"))
         self.head_length = float(_get(params, "head_length"))
-        self.h_guard = float(_get(params, "h_guard"))
-        self.n_guard = int(round(self.h_guard / self.dh))
-        self.n_body = int(round(float(_get(params, "h_body")) / self.dh))
-        if self.n_body * self.dh > self.h_min + 1e-9:
-            raise ValueError(f"h_body = {self.n_body * self.dh:g} m is more than h_min = {self.h_min:g} m")
         # the body band from h_min - h_body, labels h_min .. h_max, then the guard band up to
-        # h_max + h_guard (config.HeightmapParams)
-        self.heights = label_heights(max(round(self.h_min - self.n_body * self.dh, 9), 0.0),
-                                     self.h_max + self.n_guard * self.dh, self.dh)
+        # h_max + h_guard: counted and checked by config.HeightmapParams (h_body None = its
+        # default for this dh and h_min)
+        grid = HeightmapParams(h_min=self.h_min, h_max=self.h_max, dh=self.dh,
+                               h_guard=float(_get(params, "h_guard")),
+                               h_body=getattr(params, "h_body", None))
+        self.n_guard, self.n_body = grid.n_guard, grid.n_body
+        self.heights = label_heights(grid.h_floor, self.h_max + self.n_guard * self.dh, self.dh)
         self.n_labels = len(self.heights)
         self.neighbours = list(rig.neighbours)
         ref = rig.ref.camera
