@@ -219,3 +219,24 @@ class TestDetectorOptions:
         assert det.min_head_px == 0.0 and det.radius == 0.3
         _, det, _ = parameters_from_args(argparse.Namespace(), scene)
         assert det == DetectParams()
+
+    def test_references_options(self):
+        import argparse
+
+        from crowdheads.cli import main
+        from crowdheads.cli.detect import parameters_from_args
+        from crowdheads.config import HeightmapParams, ParameterError, TrackingParams
+        from crowdheads.errors import UserError
+
+        scene = argparse.Namespace(heightmap=HeightmapParams(), tracking=TrackingParams())
+        _, det, tr = parameters_from_args(argparse.Namespace(references="all", fuse_radius=0.4,
+                                                             min_refs=3), scene)
+        assert det.references == "all" and det.fuse_radius == 0.4 and tr.min_refs == 3
+        _, det, tr = parameters_from_args(argparse.Namespace(), scene)
+        assert det.references == "reference" and tr.min_refs == 2
+        with pytest.raises(UserError, match="fuse_radius"):
+            parameters_from_args(argparse.Namespace(fuse_radius=0.0), scene)
+        with pytest.raises(ParameterError, match="tracking.min_refs"):
+            parameters_from_args(argparse.Namespace(min_refs=0), scene)
+        with pytest.raises(SystemExit):
+            main(["detect", "scene.toml", "-o", "out", "--references", "some"])

@@ -143,7 +143,8 @@ class TestRunDetect:
         r = json.loads((out / "run.json").read_text())
         assert r["format"] == "crowdheads-run" and r["status"] == "complete"
         assert r["parameters"]["heightmap"]["bp_iterations"] == 2
-        assert r["parameters"]["tracking"] == {"theta_d": 0.2, "theta_h": 0.15, "theta_l": 1}
+        assert r["parameters"]["tracking"] == {"theta_d": 0.2, "theta_h": 0.15, "theta_l": 1,
+                                                "min_refs": 2}
         assert r["parameters"]["detect"]["radius"] == 0.25
         assert {"crowdheads", "numpy", "python"} <= set(r["versions"])
         assert r["frames"] == {"first": 0, "last": N_FRAMES - 1, "step": 1, "count": N_FRAMES}
@@ -224,3 +225,42 @@ class TestRunDetect:
             _run(tiny_scene, tmp_path / "x", frames="2:99")
         with pytest.raises(UserError, match="calibration file not found"):
             _run(tiny_scene, tmp_path / "x", calibration=tmp_path / "nope.json")
+
+
+class TestMultiReference:
+    """``detect.references = "all"``: one height map per camera as the reference, fused."""
+
+    @pytest.fixture(scope="class")
+    def run_all(self, tiny_scene, tmp_path_factory):
+        out = tmp_path_factory.mktemp("all_refs")
+        s = _run(tiny_scene, out, detect=DetectParams(references="all"))
+        return out, s
+
+    def test_outputs_keep_the_contract_and_find_the_people(self, run_all):
+        out, s = run_all
+        det = pd.read_csv(out / "detections.csv")
+        assert list(det.columns) == ["frame", "x", "y", "height", "support", "score", "u", "v", "track_id"]
+        for i in range(N_FRAMES):
+            p = _people(i)
+            f = det[det.frame == i]
+            d = np.linalg.norm(f[["x", "y"]].to_numpy()[:, None] - p[None, :, :2], axis=2)
+            assert (d.min(axis=0) < 0.2).mean() >= 0.9
+            assert (d.min(axis=1) < 0.2).mean() >= 0.9
+
+    def test_per_frame_tables_count_the_references(self, run_all):
+        out, _ = run_all
+        t = read_frame_table(out / "frames" / "000000.csv")
+        assert "n_refs" in t.columns and t.n_refs.between(1, 3).all()
+        # the rendered heads are seen from every camera: most are found by all three
+        assert (t.n_refs == 3).mean() >= 0.7
+
+    def test_resume_and_parameters_recorded(self, run_all, tiny_scene):
+        out, _ = run_all
+        before = _files(out)
+        s2 = _run(tiny_scene, out, detect=DetectParams(references="all"))
+        assert s2.computed == 0 and _files(out) == before
+        r = json.loads((out / "run.json").read_text())
+        assert r["parameters"]["detect"]["references"] == "all"
+        # another setting in the same folder is refused (the per-frame files differ)
+        with pytest.raises(UserError):
+            _run(tiny_scene, out)

@@ -372,16 +372,22 @@ class TrackingParams:
         Max difference to the tracklet's mean height, metres, ``>= 0``.
     theta_l : int
         Tracklets of length ``<= theta_l`` are dropped (0 keeps all), ``>= 0``.
+    min_refs : int
+        With multi-reference detection only (``crowdheads detect --references all``, an
+        extension, :mod:`crowdheads.detect.fuse`): a tracklet is kept only if at least one
+        of its detections was seen by this many references, ``>= 1`` (1 keeps all).
     """
 
     theta_d: float = 0.20
     theta_h: float = 0.15
     theta_l: int = 1
+    min_refs: int = 2
 
     def __post_init__(self):
         _set(self, "theta_d", _number("tracking.theta_d", self.theta_d, ge=0))
         _set(self, "theta_h", _number("tracking.theta_h", self.theta_h, ge=0))
         _set(self, "theta_l", _number("tracking.theta_l", self.theta_l, ge=0, integer=True))
+        _set(self, "min_refs", _number("tracking.min_refs", self.min_refs, ge=1, integer=True))
 
 
 # --------------------------------------------------------------------------- scene

@@ -195,7 +195,13 @@ class FrameResult:
 
 
 class FrameProcessor:
-    """Process single frames of one scene with one rig and one set of parameters."""
+    """Process single frames of one scene with one rig and one set of parameters.
+
+    With ``detect.references = "all"`` every camera in turn is the reference
+    (:meth:`crowdheads.rig.Rig.with_reference`, one estimator and cache each) and the
+    detections are fused (:func:`crowdheads.detect.fuse.fuse_detections`, an ``n_refs``
+    column); the height map kept is the main reference's.
+    """
 
     def __init__(self, spec: FrameSpec, scene=None, rig=None):
         from .config import load_scene
@@ -203,22 +209,45 @@ class FrameProcessor:
         self.spec = spec
         self.scene = scene if scene is not None else load_scene(spec.scene_path, check_frames=False)
         self.rig = rig if rig is not None else load_calibration(spec.calibration_path, self.scene.reference)
-        self._estimator = None
+        self._estimators: dict = {}
+        self._rigs = {self.rig.reference: self.rig}
 
-    def heights(self, index: int, images: dict | None = None, params=None) -> np.ndarray:
-        """Height map (H, W) float32 of frame ``index`` (``params``: height-map overrides)."""
+    @property
+    def references(self) -> list[str]:
+        """Reference cameras used per frame, the main one first."""
+        if self.spec.detect.references == "all":
+            return [self.rig.reference] + self.rig.neighbours
+        return [self.rig.reference]
+
+    def _rig(self, ref: str | None):
+        ref = ref or self.rig.reference
+        if ref not in self._rigs:
+            self._rigs[ref] = self.rig.with_reference(ref)
+        return self._rigs[ref]
+
+    def _estimator(self, ref: str | None) -> "HeightmapEstimator":
+        rig = self._rig(ref)
+        est = self._estimators.get(rig.reference)
+        if est is None:
+            est = self._estimators[rig.reference] = HeightmapEstimator(rig, self.spec.heightmap)
+        return est
+
+    def heights(self, index: int, images: dict | None = None, params=None, ref: str | None = None
+                ) -> np.ndarray:
+        """Height map (H, W) float32 of frame ``index`` (``params``: height-map overrides;
+        ``ref``: the reference camera, default the rig's)."""
         from .frames import read_rig_frame
 
         params = params or self.spec.heightmap
         if images is None:
             images = read_rig_frame(self.scene, index)
         if self.spec.estimator is not None:
-            return np.asarray(self.spec.estimator(self.rig, self.scene, index, images, params), np.float32)
-        if self._estimator is None:
-            self._estimator = HeightmapEstimator(self.rig, self.spec.heightmap)
-        return self._estimator.solve(index, images, params)
+            return np.asarray(self.spec.estimator(self._rig(ref), self.scene, index, images, params),
+                              np.float32)
+        return self._estimator(ref).solve(index, images, params)
 
-    def ground_evidence(self, index: int, images: dict | None = None) -> np.ndarray | None:
+    def ground_evidence(self, index: int, images: dict | None = None, ref: str | None = None
+                        ) -> np.ndarray | None:
         """``G_p`` of the frame for the detector's body check (None: no check).
 
         None when the check is off (``max_ground_seen >= 1``) or a custom ``estimator``
@@ -228,27 +257,41 @@ class FrameProcessor:
             return None
         from .frames import read_rig_frame
 
-        if self._estimator is None:
-            self._estimator = HeightmapEstimator(self.rig, self.spec.heightmap)
+        est = self._estimator(ref)
         try:
-            return self._estimator.ground_evidence(index)
+            return est.ground_evidence(index)
         except KeyError:       # not cached (ground evidence off in the height map)
-            return self._estimator.ground_evidence(index, images if images is not None
-                                                   else read_rig_frame(self.scene, index))
+            return est.ground_evidence(index, images if images is not None
+                                       else read_rig_frame(self.scene, index))
 
-    def detections(self, index: int, heights: np.ndarray, images: dict | None = None) -> pd.DataFrame:
-        return detect_heads(heights, self.rig.ref, self.spec.detect, frame=index,
-                            ground_evidence=self.ground_evidence(index, images),
+    def detections(self, index: int, heights: np.ndarray, images: dict | None = None,
+                   ref: str | None = None) -> pd.DataFrame:
+        return detect_heads(heights, self._rig(ref).ref, self.spec.detect, frame=index,
+                            ground_evidence=self.ground_evidence(index, images, ref),
                             h_max=float(self.spec.heightmap.h_max),
                             h_min=float(self.spec.heightmap.h_min))
+
+    def detect_frame(self, index: int, images: dict, params=None) -> tuple[pd.DataFrame, np.ndarray]:
+        """``(detections, height map of the main reference)`` of one frame: one reference,
+        or every reference fused (with an ``n_refs`` column)."""
+        from .detect.fuse import fuse_detections
+
+        h = self.heights(index, images, params)
+        det = self.detections(index, h, images)
+        if len(self.references) > 1:
+            tables = [det]
+            for ref in self.references[1:]:
+                tables.append(self.detections(index, self.heights(index, images, params, ref=ref),
+                                              images, ref=ref))
+            det = fuse_detections(tables, self.rig.ref, self.spec.detect.fuse_radius)
+        return det, h
 
     def process(self, index: int) -> FrameResult:
         from .frames import read_rig_frame
 
         t0 = time.perf_counter()
         images = read_rig_frame(self.scene, index)
-        h = self.heights(index, images)
-        det = self.detections(index, h, images)
+        det, h = self.detect_frame(index, images)
         return FrameResult(int(index), det, h if self.spec.keep_heights else None,
                            time.perf_counter() - t0)
 
@@ -288,13 +331,19 @@ def _frame_npy(out: Path, index: int) -> Path:
 
 
 _DTYPES = {"frame": np.int64, "x": np.float64, "y": np.float64, "height": np.float64,
-           "support": np.int64, "score": np.float64, "u": np.float64, "v": np.float64}
+           "support": np.int64, "score": np.float64, "u": np.float64, "v": np.float64,
+           "n_refs": np.int64}
 
 
 def read_frame_table(path) -> pd.DataFrame:
-    """Read a per-frame ``frames/NNNNNN.csv`` with the detection dtypes."""
+    """Read a per-frame ``frames/NNNNNN.csv`` with the detection dtypes (and ``n_refs``,
+    the number of references that saw each detection, when the run used several)."""
     df = pd.read_csv(path, dtype=_DTYPES)
-    return df[DETECTION_COLUMNS] if len(df) else empty_detections()
+    cols = DETECTION_COLUMNS + (["n_refs"] if "n_refs" in df.columns else [])
+    if len(df):
+        return df[cols]
+    e = empty_detections()
+    return e.assign(n_refs=pd.Series([], dtype=np.int64)) if "n_refs" in df.columns else e
 
 
 def versions(extra=()) -> dict:
@@ -479,7 +528,8 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
     def write(res: FrameResult):
         if save_heightmaps:
             atomic_save_npy(_frame_npy(out, res.index), res.heights.astype(np.float32))
-        atomic_write_csv(_frame_csv(out, res.index), res.detections[DETECTION_COLUMNS])
+        cols = DETECTION_COLUMNS + (["n_refs"] if "n_refs" in res.detections.columns else [])
+        atomic_write_csv(_frame_csv(out, res.index), res.detections[cols])
 
     t_frames = time.perf_counter()
     bar = _progress(len(idx), skipped, progress)
@@ -666,13 +716,15 @@ def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotat
                 proc = proc or FrameProcessor(spec, scene=scene, rig=rig)
                 images = read_rig_frame(scene, i)
                 for lam in todo:
-                    h = proc.heights(i, images, hm[lam])
-                    atomic_write_csv(path(lam, i), proc.detections(i, h, images)[DETECTION_COLUMNS])
+                    d, _ = proc.detect_frame(i, images, hm[lam])
+                    cols = DETECTION_COLUMNS + (["n_refs"] if "n_refs" in d.columns else [])
+                    atomic_write_csv(path(lam, i), d[cols])
             bar.update(1)
     finally:
         bar.close()
 
     from .detect import filter_tracklets, link_tracklets
+    from .detect.tracklets import filter_refs
 
     rows = []
     for lam in lams:
@@ -681,7 +733,7 @@ def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotat
         det = det.sort_values("frame", kind="stable").reset_index(drop=True)
         ids = link_tracklets(det, trk.theta_d, trk.theta_h, frames=idx)
         for tl in theta_ls:
-            kept = det[filter_tracklets(ids, tl)]
+            kept = det[filter_tracklets(ids, tl) & filter_refs(det, ids, trk.min_refs)]
             ev = evaluate(kept, ann, radius=radius, region=region, frames=idx)
             o = ev.overall
             rows.append({"lam": lam, "theta_l": tl, **{k: o[k] for k in SWEEP_COLUMNS[2:]}})

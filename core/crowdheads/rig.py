@@ -99,6 +99,36 @@ class Rig:
         """End points ``(p_min, p_max)`` (N, 2) in view ``j`` of reference pixels ``x`` (N, 2)."""
         return cm.epipolar_segment(self.H(j, h_min), self.H(j, h_max), x)
 
+    def with_reference(self, reference: str) -> "Rig":
+        """The same rig seen from another reference camera (multi-reference detection).
+
+        ``v, l, alpha`` of every camera are kept; the ground homographies are composed from
+        this rig's, ``H0'_j = H0_j H0_r^-1`` (``r`` the new reference, ``H0'`` of the old
+        reference ``= H0_r^-1``), so a rig inferred from video keeps its own ground plane;
+        ``F`` of each new pair comes from the cameras.  Each ``H0'`` is scaled to unit
+        Frobenius norm.
+
+        Parameters
+        ----------
+        reference : str
+            Id of one of :attr:`cameras`.
+
+        """
+        if reference not in self.cameras:
+            raise RigFileError(f"reference camera {reference!r} is not one of {sorted(self.cameras)}")
+        if reference == self.reference:
+            return self
+        Hr_inv = np.linalg.inv(np.asarray(self.H0[reference], dtype=np.float64))
+        H0, F = {}, {}
+        ref_cam = self.cameras[reference].camera
+        for j, g in self.cameras.items():
+            if j == reference:
+                continue
+            H = Hr_inv if j == self.reference else np.asarray(self.H0[j], np.float64) @ Hr_inv
+            H0[j] = H / np.linalg.norm(H)
+            F[j] = cm.fundamental_matrix(ref_cam, g.camera)
+        return Rig(reference, dict(self.cameras), F, H0, self.source, dict(self.diagnostics))
+
     def to_dict(self) -> dict:
         cams = {}
         for cid, g in self.cameras.items():

@@ -45,11 +45,19 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
                    help="body check: drop detections whose body segment (0-1.2 m above the head's "
                         "ground point) shows the ground on more than this fraction of its samples "
                         "(default 0.3; 1 turns it off)")
+    g.add_argument("--references", choices=("reference", "all"),
+                   help="'all': one height map per camera as the reference, detections merged on "
+                        "the ground (3x the work; default 'reference', the paper's)")
+    g.add_argument("--fuse-radius", type=float, metavar="M",
+                   help="merge radius of --references all (default 0.3 m)")
     if tracking:
         g = p.add_argument_group("tracklets (override the scene's [tracking])")
         g.add_argument("--theta-d", type=float, help="max distance to the predicted position, m")
         g.add_argument("--theta-h", type=float, help="max difference to the mean height, m")
         g.add_argument("--theta-l", type=int, help="drop tracklets of length <= theta_l (0 keeps all)")
+        g.add_argument("--min-refs", type=int, metavar="N",
+                       help="with --references all: keep a tracklet only if one of its detections was "
+                            "seen by N references (default 2; 1 keeps all)")
 
 
 def parameters_from_args(args, scene):
@@ -69,11 +77,16 @@ def parameters_from_args(args, scene):
         det["min_head_px"] = args.min_head_px
     if getattr(args, "max_ground_seen", None) is not None:
         det["max_ground_seen"] = args.max_ground_seen
+    if getattr(args, "references", None) is not None:
+        det["references"] = args.references
+    if getattr(args, "fuse_radius", None) is not None:
+        det["fuse_radius"] = args.fuse_radius
     try:
         detect = DetectParams(**det)
     except ValueError as e:
         raise UserError(f"detector: {e}") from None
-    tr = {k: getattr(args, k) for k in ("theta_d", "theta_h", "theta_l") if getattr(args, k, None) is not None}
+    tr = {k: getattr(args, k) for k in ("theta_d", "theta_h", "theta_l", "min_refs")
+          if getattr(args, k, None) is not None}
     tracking = dataclasses.replace(scene.tracking, **tr)
     return heightmap, detect, tracking
 

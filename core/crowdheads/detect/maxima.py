@@ -102,6 +102,12 @@ class DetectParams:
         Clusters in which more than this fraction of the points lie above ``h_max`` (the
         guard band of :class:`crowdheads.config.HeightmapParams`) are something taller than
         a pedestrian and dropped (needs ``h_max`` in :func:`detect_heads`; 1 keeps all).
+    references : str
+        ``"reference"`` (the paper): one height map per frame, on the rig's reference view.
+        ``"all"`` (an extension, :mod:`.fuse`): one height map per camera as the reference,
+        detections merged on the ground plane (three times the work on a 3-camera rig).
+    fuse_radius : float
+        Merge radius of ``references = "all"``, metres.
     """
 
     cell: float = 0.05
@@ -117,8 +123,14 @@ class DetectParams:
     body_top: float = 1.2
     ground_G: float = 0.25
     max_tall_fraction: float = 0.1
+    references: str = "reference"
+    fuse_radius: float = 0.3
 
     def __post_init__(self):
+        if self.references not in ("reference", "all"):
+            raise ValueError(f"references must be 'reference' or 'all', got {self.references!r}")
+        if not self.fuse_radius > 0:
+            raise ValueError(f"fuse_radius must be > 0 m, got {self.fuse_radius}")
         if not self.cell > 0:
             raise ValueError(f"cell must be > 0 m, got {self.cell}")
         if not self.radius > 0:

@@ -28,7 +28,8 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
-__all__ = ["link_tracklets", "filter_tracklets", "tracklets_table", "track", "TRACKLET_COLUMNS"]
+__all__ = ["link_tracklets", "filter_tracklets", "filter_refs", "tracklets_table", "track",
+           "TRACKLET_COLUMNS"]
 
 TRACKLET_COLUMNS = ["track_id", "frame", "x", "y", "height"]
 
@@ -141,6 +142,25 @@ def filter_tracklets(track_id: np.ndarray, theta_l: int = 1) -> np.ndarray:
     return cnt[inv] > int(theta_l)
 
 
+def filter_refs(detections: pd.DataFrame, track_id: np.ndarray, min_refs: int = 2) -> np.ndarray:
+    """Mask (N,) of the detections whose tracklet has a detection seen by ``min_refs``
+    references (multi-reference detection, :mod:`.fuse`); all True without an ``n_refs``
+    column or for ``min_refs <= 1``.
+
+    >>> import pandas as pd
+    >>> d = pd.DataFrame({"n_refs": [1, 2, 1, 1]})
+    >>> filter_refs(d, np.array([0, 0, 1, 1])).tolist()
+    [True, True, False, False]
+    """
+    track_id = np.asarray(track_id)
+    if "n_refs" not in detections.columns or int(min_refs) <= 1 or len(track_id) == 0:
+        return np.ones(len(track_id), bool)
+    _, inv = np.unique(track_id, return_inverse=True)
+    best = np.zeros(inv.max() + 1, np.int64)
+    np.maximum.at(best, inv, detections["n_refs"].to_numpy(np.int64))
+    return best[inv] >= int(min_refs)
+
+
 def tracklets_table(detections: pd.DataFrame) -> pd.DataFrame:
     """``track_id, frame, x, y, height`` sorted by track then frame (detections with ``track_id``)."""
     t = detections[TRACKLET_COLUMNS].sort_values(["track_id", "frame"], kind="stable")
@@ -148,7 +168,7 @@ def tracklets_table(detections: pd.DataFrame) -> pd.DataFrame:
 
 
 def track(detections: pd.DataFrame, params=None, frames=None, theta_d=None, theta_h=None,
-          theta_l=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+          theta_l=None, min_refs=None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Link, filter and tabulate tracklets.
 
     Parameters
@@ -156,10 +176,14 @@ def track(detections: pd.DataFrame, params=None, frames=None, theta_d=None, thet
     detections : pandas.DataFrame
         Per-frame detections (columns ``frame, x, y, height``, others kept).
     params : object or dict, optional
-        Anything with ``theta_d``, ``theta_h``, ``theta_l`` (e.g. the scene's
-        ``TrackingParams``); the keyword arguments override it.
+        Anything with ``theta_d``, ``theta_h``, ``theta_l`` (and ``min_refs``; e.g. the
+        scene's ``TrackingParams``); the keyword arguments override it.
     frames : sequence of int, optional
         The processed frames (see :func:`link_tracklets`).
+    min_refs : int, optional
+        Multi-reference detections (an ``n_refs`` column, :mod:`.fuse`): a tracklet is kept
+        only if at least one of its detections was seen by ``min_refs`` references
+        (default 2; 1 keeps all).  Ignored without an ``n_refs`` column.
 
     Returns
     -------
@@ -173,5 +197,7 @@ def track(detections: pd.DataFrame, params=None, frames=None, theta_d=None, thet
     tl = _param(params, "theta_l", 1) if theta_l is None else theta_l
     det = detections.sort_values("frame", kind="stable").reset_index(drop=True)
     det["track_id"] = link_tracklets(det, td, th, frames)
-    kept = det[filter_tracklets(det["track_id"].to_numpy(), tl)].reset_index(drop=True)
+    mr = int(_param(params, "min_refs", 2) if min_refs is None else min_refs)
+    ids = det["track_id"].to_numpy()
+    kept = det[filter_tracklets(ids, tl) & filter_refs(det, ids, mr)].reset_index(drop=True)
     return kept, tracklets_table(kept)
