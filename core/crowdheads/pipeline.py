@@ -1,7 +1,9 @@
 """Per-frame orchestration: frames -> height map -> detections; resumable batch runs.
 
 One frame is processed by :class:`FrameProcessor` (the three images of the rig -> the height
-map of the reference view -> :func:`crowdheads.detect.detect_heads`).  :func:`run_detect` runs
+map of the reference view -> :func:`crowdheads.detect.detect_heads`; with
+``DetectParams.references = "all"`` once per camera as the reference, fused by
+:func:`crowdheads.detect.fuse.fuse_detections`).  :func:`run_detect` runs
 it over a range of frames and then links the tracklets (they need all frames, so they are
 computed after the per-frame work):
 
@@ -10,7 +12,8 @@ Output folder ``OUT`` (a user-facing contract)
                          kept by the tracklet filter (``theta_l = 0`` keeps all);
     ``tracklets.csv``    track_id, frame, x, y, height;
     ``run.json``         parameters, frames, versions, timings, counts;
-    ``frames/NNNNNN.csv``  per-frame detections (before tracking), written atomically as each
+    ``frames/NNNNNN.csv``  per-frame detections (before tracking; ``n_refs`` too with
+                         several references), written atomically as each
                          frame finishes; ``frames/key.json`` identifies the per-frame
                          parameters they were computed with;
     ``heightmaps/NNNNNN.npy``  with ``save_heightmaps``: float32 metres, NaN = unknown;
