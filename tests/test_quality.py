@@ -32,6 +32,10 @@ import pytest
 
 N_FRAMES = 6
 LAMS = (0.2, 0.6, 0.8)
+#: every camera as the reference vs the reference alone, on these 6 frames: measured
+#: precision 0.849 -> 0.836, recall 0.589 -> 0.671 (+0.082)
+RECALL_GAIN = 0.04
+FUSED_MIN_PRECISION = 0.78
 THETA_LS = (0, 1, 2)
 
 
@@ -71,3 +75,25 @@ def test_higher_lam_gives_higher_precision(sweep):
     for tl in THETA_LS:
         p = [t.loc[(lam, tl), "precision"] for lam in LAMS]
         assert p[-1] > p[0], (tl, p)
+
+
+def test_every_camera_as_reference_raises_recall(sweep, tmp_path):
+    """``references = "all"`` (:mod:`crowdheads.detect.fuse`): one height map per camera as the
+    reference, fused, tracklets seen by >= 2 references.  Measured here (dense seed 1, frames
+    0:6, defaults): precision 0.849 -> 0.836, recall 0.589 -> 0.671; held-out seed 3 numbers in
+    the issue note and the README."""
+    from crowdheads.detect import DetectParams
+    from crowdheads.pipeline import run_sweep
+
+    scene, t = sweep
+    d = scene.path.parent
+    lam, tl = scene.heightmap.lam, scene.tracking.theta_l
+    res = run_sweep(scene, tmp_path / "all", (lam,), (tl,), calibration=d / "gt" / "cameras.json",
+                    annotations=d / "gt" / "heads.csv", detect=DetectParams(references="all"),
+                    progress=False, plot=False)
+    fused = res.table.iloc[0]
+    single = t.loc[(lam, tl)]
+    print(f"reference: P {single['precision']:.3f} R {single['recall']:.3f}; "
+          f"all: P {fused['precision']:.3f} R {fused['recall']:.3f}")
+    assert fused["recall"] >= single["recall"] + RECALL_GAIN
+    assert fused["precision"] >= FUSED_MIN_PRECISION
