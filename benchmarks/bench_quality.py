@@ -93,16 +93,20 @@ def prepare(d: Path, preset: str, seed: int, frames: int, size: str) -> Path:
 
 
 def bench_scene(d: Path, lams, theta_ls, sweep_frames: int | None, workers: int | None = None,
-                detect_frames: str | None = None) -> dict:
+                detect_frames: str | None = None, references: str = "reference") -> dict:
     from crowdheads.config import load_scene
+    from crowdheads.detect import DetectParams
     from crowdheads.evaluate import evaluate, evaluation_region, load_annotations, load_detections
     from crowdheads.pipeline import prepare_annotations, resolve_rig, run_detect, run_sweep
 
     scene = load_scene(d / "scene.toml")
     cal = d / "calibration.json"
-    out = d / ("bench_detect" if not workers else f"bench_detect_w{workers}")
+    out = d / (("bench_detect" if not workers else f"bench_detect_w{workers}")
+               + ("" if references == "reference" else f"_{references}"))
+    det = DetectParams(references=references)
     t0 = time.perf_counter()
-    s = run_detect(scene, out, frames=detect_frames, calibration=cal, progress=False, workers=workers)
+    s = run_detect(scene, out, frames=detect_frames, calibration=cal, progress=False, workers=workers,
+                   detect=det)
     dt = time.perf_counter() - t0
     n = len(s.frames)
     # frames per second of the frames computed in this run (a resumed run skips finished ones)
@@ -113,11 +117,12 @@ def bench_scene(d: Path, lams, theta_ls, sweep_frames: int | None, workers: int 
     ev = evaluate(load_detections(out / "detections.csv"), ann, radius=0.5, region=region, frames=s.frames)
     row = {"scene": d.name, "frames": n, "lam": scene.heightmap.lam, "theta_l": scene.tracking.theta_l,
            **{k: ev.overall[k] for k in ("precision", "recall", "f1", "moda", "modp")},
-           "detect_fps": fps, "workers": workers or 1}
+           "references": references, "detect_fps": fps, "workers": workers or 1}
     sweep = None
     if lams and theta_ls:
         fr = f"0:{sweep_frames}" if sweep_frames else None
-        res = run_sweep(scene, d / "bench_sweep", lams, theta_ls, frames=fr, calibration=cal,
+        res = run_sweep(scene, d / ("bench_sweep" + ("" if references == "reference" else f"_{references}")),
+                        lams, theta_ls, frames=fr, calibration=cal, detect=det,
                         annotations=d / "gt" / "heads.csv", progress=False, plot=False)
         sweep = res.table
     return {"default": row, "sweep": sweep}
@@ -136,6 +141,9 @@ def main(argv=None) -> int:
     ap.add_argument("--sweep-frames", type=int, default=8, help="frames 0:N for the sweep (0: all)")
     ap.add_argument("--detect-frames", default=None, help="frame range A:B for detect (default: all)")
     ap.add_argument("--workers", type=int, default=0, help="also time detect with N Dask workers")
+    ap.add_argument("--references", default="reference",
+                    help="comma-separated: reference (the paper's single height map) and/or all "
+                         "(every camera as the reference, fused; crowdheads.detect.fuse)")
     a = ap.parse_args(argv)
     dirs = [Path(s) for s in a.scene]
     if not dirs:
@@ -145,19 +153,22 @@ def main(argv=None) -> int:
     tls = [int(x) for x in a.theta_l.split(",") if x]
     rows, sweeps = [], []
     for d in dirs:
-        r = bench_scene(d, lams, tls, a.sweep_frames or None, detect_frames=a.detect_frames)
-        rows.append(r["default"])
-        if a.workers:
-            rows.append(bench_scene(d, [], [], None, workers=a.workers, detect_frames=a.detect_frames)["default"])
-        if r["sweep"] is not None:
-            sweeps.append(r["sweep"].assign(scene=d.name))
+        for refs in [x for x in a.references.split(",") if x]:
+            r = bench_scene(d, lams, tls, a.sweep_frames or None, detect_frames=a.detect_frames,
+                            references=refs)
+            rows.append(r["default"])
+            if a.workers:
+                rows.append(bench_scene(d, [], [], None, workers=a.workers, detect_frames=a.detect_frames,
+                                        references=refs)["default"])
+            if r["sweep"] is not None:
+                sweeps.append(r["sweep"].assign(scene=d.name, references=refs))
     pd.set_option("display.width", 160)
     print("\n== defaults (serial unless workers > 1; detect fps includes height maps) ==")
     print(pd.DataFrame(rows).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     if sweeps:
         print(f"\n== lam x theta_l sweep (frames 0:{a.sweep_frames}) ==")
         t = pd.concat(sweeps, ignore_index=True)
-        cols = ["scene", "lam", "theta_l", "precision", "recall", "f1", "moda", "modp"]
+        cols = ["scene", "references", "lam", "theta_l", "precision", "recall", "f1", "moda", "modp"]
         print(t[[c for c in cols if c in t.columns]].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     return 0
 
