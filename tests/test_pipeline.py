@@ -264,3 +264,10 @@ class TestMultiReference:
         # another setting in the same folder is refused (the per-frame files differ)
         with pytest.raises(UserError):
             _run(tiny_scene, out)
+
+    def test_dask_two_workers_identical(self, run_all, tiny_scene, tmp_path):
+        pytest.importorskip("dask.distributed")
+        out = tmp_path / "dask_all"
+        s = _run(tiny_scene, out, detect=DetectParams(references="all"), workers=2, processes=False)
+        assert s.computed == N_FRAMES
+        assert _files(out) == _files(run_all[0])
