@@ -47,6 +47,18 @@ class TestWithReference:
             b = cm.from_homogeneous(cm.to_homogeneous(x) @ exp.H(j, 1.7).T)
             np.testing.assert_allclose(a, b, atol=1e-6)
 
+    def test_ground_homographies_of_any_scale(self):
+        """A calibration's H0 are known up to scale: the composed H0 do not depend on it."""
+        from dataclasses import replace
+
+        cams = cameras()
+        rig = rig_from_cameras(cams, "center")
+        scaled = replace(rig, H0={j: H * s for (j, H), s in zip(rig.H0.items(), (-3.7, 0.02))})
+        exp = rig_from_cameras(cams, "right")
+        new = scaled.with_reference("right")
+        for j in ("left", "center"):
+            assert up_to_scale(new.H0[j], exp.H0[j]) < 1e-9
+
     def test_same_reference_and_unknown_camera(self):
         rig = rig_from_cameras(cameras(), "center")
         assert rig.with_reference("center") is rig
@@ -84,7 +96,10 @@ class TestFuseDetections:
         b = _det([[0, 0.35, 0.0, 1.7, 8, 0.5, 0, 0]])
         f = fuse_detections([a, b], self.geom, radius=0.3)
         # a0 cannot take a1 (same reference) and b0 is 0.35 m away; a1 takes b0 (0.25 m)
-        assert sorted(f.n_refs.tolist()) == [1, 2] and len(f) == 2
+        assert len(f) == 2
+        alone, pair = f.sort_values("n_refs").itertuples()
+        assert (alone.n_refs, alone.x, alone.support) == (1, 0.0, 10)
+        assert (pair.n_refs, pair.support) == (2, 17) and pair.x == pytest.approx((0.1 + 0.35) / 2)
 
     def test_empty_and_errors(self):
         e = fuse_detections([_det([]), _det([])], self.geom)
@@ -115,6 +130,9 @@ class TestMinRefs:
         assert len(kept) == 3 and np.allclose(kept.y, 0.0)
         kept1, _ = track(det, theta_l=1, min_refs=1)
         assert len(kept1) == 6
+        # theta_l = 0 and min_refs = 1 keep everything; theta_l = 0 alone still applies min_refs
+        assert len(track(det, theta_l=0, min_refs=1)[0]) == 6
+        assert len(track(det, theta_l=0)[0]) == 3
         # without n_refs (one reference) nothing is dropped by the rule
         kept2, _ = track(det.drop(columns="n_refs"), theta_l=1)
         assert len(kept2) == 6

@@ -271,3 +271,14 @@ class TestMultiReference:
         s = _run(tiny_scene, out, detect=DetectParams(references="all"), workers=2, processes=False)
         assert s.computed == N_FRAMES
         assert _files(out) == _files(run_all[0])
+
+    def test_resume_key_of_single_reference_runs_is_unchanged(self):
+        """The key of a single-reference run has no ``references`` / ``fuse_radius`` (folders
+        made before they existed resume), a multi-reference key has both."""
+        from crowdheads.pipeline import _detect_key
+
+        single = _detect_key(DetectParams(fuse_radius=0.5))
+        assert "references" not in single and "fuse_radius" not in single
+        assert single == _detect_key(DetectParams())
+        multi = _detect_key(DetectParams(references="all"))
+        assert multi["references"] == "all" and multi["fuse_radius"] == 0.3

@@ -9,7 +9,8 @@ computed after the per-frame work):
 
 Output folder ``OUT`` (a user-facing contract)
     ``detections.csv``   frame, x, y, height, support, score, u, v, track_id: the detections
-                         kept by the tracklet filter (``theta_l = 0`` keeps all);
+                         kept by the tracklet filter (``theta_l = 0`` keeps all; with several
+                         references also ``min_refs = 1``);
     ``tracklets.csv``    track_id, frame, x, y, height;
     ``run.json``         parameters, frames, versions, timings, counts;
     ``frames/NNNNNN.csv``  per-frame detections (before tracking; ``n_refs`` too with
@@ -189,7 +190,8 @@ class FrameSpec:
 
 @dataclass
 class FrameResult:
-    """Result of one frame: detections (DETECTION_COLUMNS), height map or None, seconds."""
+    """Result of one frame: detections (DETECTION_COLUMNS, and ``n_refs`` with several
+    references), height map of the main reference or None, seconds."""
 
     index: int
     detections: pd.DataFrame
@@ -372,11 +374,21 @@ def _sha256_json(obj) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
 
 
+def _detect_key(p) -> dict:
+    """Detector parameters of the key: ``references`` / ``fuse_radius`` only when several
+    references are used (a single-reference run keeps the key it had before they existed)."""
+    d = _params_dict(p)
+    if d.get("references", "reference") == "reference":
+        d.pop("references", None)
+        d.pop("fuse_radius", None)
+    return d
+
+
 def _frame_key(scene, rig, spec: FrameSpec) -> dict:
     """What per-frame results depend on (see the module docstring, Resuming)."""
     return {"crowdheads": __version__,
             "heightmap": _params_dict(spec.heightmap),
-            "detect": _params_dict(spec.detect),
+            "detect": _detect_key(spec.detect),
             "calibration_sha256": _sha256_json(rig.to_dict()),
             "frames": {c.id: str(c.frames) for c in scene.cameras},
             "distortion": {c.id: None if c.distortion is None else [float(x) for x in c.distortion]

@@ -17,9 +17,13 @@ A detection seen by one reference only is kept by the fusion; whether it survive
 by the tracklet filter (:func:`crowdheads.detect.tracklets.track` ``min_refs``): a tracklet
 is kept only when at least one of its detections was seen by ``min_refs`` references.
 Measured on the held-out synthetic scenes (seed 3, frames 0-11, defaults, ``theta_l = 1``;
-/tmp-style script in the issue note): dense precision / recall 0.893 / 0.655 with the
+``crowdheads detect --references all`` and ``crowdheads evaluate``, README): dense precision / recall 0.893 / 0.655 with the
 reference alone, 0.766 / 0.782 for the plain union, 0.857 / 0.725 with ``min_refs = 2``;
 sparse 0.982 / 0.889, 0.779 / 0.961, 0.966 / 0.961.  It costs one height map per camera.
+
+With several references the columns of a detection mean: ``support`` the pixels of all its
+members (of different images), ``score`` the best member's, ``u, v`` the head top projected into
+the main reference image (it may lie outside the image for a head seen only from the others).
 """
 
 from __future__ import annotations
@@ -48,12 +52,14 @@ def fuse_detections(tables, geom, radius: float = 0.3) -> pd.DataFrame:
     geom : crowdheads.rig.CameraGeometry
         Main reference camera, for ``u, v``.
     radius : float
-        Largest ground distance between members of a fused detection, metres (> 0).
+        Largest ground distance from the first (strongest) member of a fused detection to
+        each other member, metres (> 0).
 
     Returns
     -------
     pandas.DataFrame
-        Columns :data:`FUSED_COLUMNS`, one row per fused detection, strongest first.
+        Columns :data:`FUSED_COLUMNS`, one row per fused detection, in the order of their
+        first members' support (largest first).
 
     Examples
     --------

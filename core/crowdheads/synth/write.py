@@ -56,7 +56,9 @@ def _parameter_tables() -> str:
     lines += [f"{f.name} = {getattr(hm, f.name)!r}" for f in dataclasses.fields(hm)
               if getattr(hm, f.name) is not None]
     lines += ["", "[tracking]                      # paper defaults"]
-    lines += [f"{f.name} = {getattr(tr, f.name)!r}" for f in dataclasses.fields(tr)]
+    # min_refs only matters with `detect --references all` (an extension): not written
+    lines += [f"{f.name} = {getattr(tr, f.name)!r}" for f in dataclasses.fields(tr)
+              if f.name != "min_refs"]
     return "\n".join(lines) + "\n"
 
 
