@@ -282,3 +282,22 @@ class TestMultiReference:
         assert single == _detect_key(DetectParams())
         multi = _detect_key(DetectParams(references="all"))
         assert multi["references"] == "all" and multi["fuse_radius"] == 0.3
+
+    def test_sweep_with_every_reference(self, tiny_scene, tmp_path):
+        from crowdheads.config import TrackingParams
+        from crowdheads.pipeline import run_sweep
+
+        kw = dict(annotations=tiny_scene / "heads.csv", estimator=RenderedHeads(), progress=False,
+                  plot=False, detect=DetectParams(references="all"))
+        res = run_sweep(tiny_scene / "scene.toml", tmp_path / "sw", [0.6], [0, 1], **kw)
+        t = read_frame_table(tmp_path / "sw" / "sweep_frames" / "lam_0.6" / "000000.csv")
+        assert "n_refs" in t.columns and (t.n_refs == 3).mean() >= 0.7
+        row = res.table.set_index("theta_l").loc[1]
+        # measured recall 1.0, precision 0.76 (as with the reference alone at theta_l = 0: at
+        # 320x180 the detector splits some heads in two maxima 0.1 m apart, which the fusion
+        # keeps apart, one detection per reference)
+        assert row["recall"] >= 0.9 and row["precision"] >= 0.7
+        # min_refs = 4 (more references than the rig has) drops every tracklet
+        none = run_sweep(tiny_scene / "scene.toml", tmp_path / "sw", [0.6], [0],
+                         tracking=TrackingParams(min_refs=4), **kw)
+        assert none.table.iloc[0]["recall"] == 0.0
