@@ -109,7 +109,12 @@ def test_masks_are_meaningful(dense):
     "max and geometric mean; with the ground evidence, lam 0.1-0.25 keeps 74-76 % on dense "
     "seed 0 but labels 8-22 % of the ground (test below needs <= 5 %).  BP loses heads "
     "because integer labels cannot follow the fractional slope m_pq of Eq. (5) (a quantisation "
-    "cost of ~0.3 label per vertical edge), which lam 0.6 makes dearer than a head's data gain"))
+    "cost of ~0.3 label per vertical edge), which lam 0.6 makes dearer than a head's data gain.  "
+    "Session 4: by distance, 57 % of the head-top pixels at 10-15 m are labelled (96 % of those "
+    "within 5 cm), 83 % at 15-20 m (90 %), 81 % at 20-25 m (68 %); a pairwise dead zone of "
+    "0.25-0.5 label (no cost for |a - b - m| <= dz) gives 68.7-68.9 % but labels 17-25 % of the "
+    "ground, 61.4 % once lam keeps the ground >= 95 % unknown; a coarse-to-fine BP start reaches a "
+    "lower energy with fewer heads"))
 def test_head_tops_within_5cm(dense):
     res, masks = dense
     acc = _head_accuracy(res, masks)

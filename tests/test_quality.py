@@ -12,6 +12,10 @@ Measured with the default parameters, 960x540, true cameras (commands in the iss
   heads hidden in one view in 30 %; most missed heads are labelled, at a wrong height;
 * dense seed 1, frames 0:6 (this test), theta_l = 1: precision 0.849, recall 0.589
   (0.744 / 0.559 before the body band).
+* every camera as the reference (``crowdheads detect --references all``, an extension,
+  :mod:`crowdheads.detect.fuse`; 3x the time): held-out dense seed 3, 60 frames, precision
+  0.820, recall 0.745; sparse seed 3 frames 0:12 0.966 / 0.961 (reference alone 0.982 / 0.889);
+  dense seed 1 frames 0:6 (the last test here) 0.836 / 0.671.
 
 So this test asserts what is measured minus a margin (precision >= 0.78, recall >= 0.52 on
 frames 0:6), to catch regressions, NOT the issue's 85 % / 85 %.  It also checks the paper's
