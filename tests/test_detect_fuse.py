@@ -1,69 +1,26 @@
-"""Multi-reference detection: Rig.with_reference, fuse_detections, the min_refs tracklet filter."""
+"""Multi-reference detection: fuse_detections and the min_refs tracklet filter
+(``Rig.with_reference`` is tested in test_rig.py)."""
+
+import importlib.util
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from crowdheads import camera as cm
 from crowdheads.detect import track
 from crowdheads.detect.fuse import FUSED_COLUMNS, fuse_detections
 from crowdheads.detect.ground import head_pixels
 from crowdheads.detect.tracklets import filter_refs
-from crowdheads.rig import RigFileError, rig_from_cameras
-
-K = cm.intrinsics(800.0, 800.0, 479.5, 269.5)
+from crowdheads.rig import rig_from_cameras
 
 
-def cameras():
-    eyes = {"left": (-9.0, -10.0, 6.0), "center": (0.0, -14.0, 7.0), "right": (10.0, -9.0, 5.5)}
-    return {cid: cm.look_at(K, eye=e, target=(0.0, 2.0, 0.0), width=960, height=540, id=cid)
-            for cid, e in eyes.items()}
-
-
-def up_to_scale(A, B):
-    A = np.asarray(A).ravel() / np.linalg.norm(A)
-    B = np.asarray(B).ravel() / np.linalg.norm(B)
-    return min(np.abs(A - B).max(), np.abs(A + B).max())
-
-
-class TestWithReference:
-    def test_equals_the_rig_built_for_that_reference(self):
-        """H0 composed from the centre rig's H0s = H0 of the rig built from the cameras with
-        the left camera as reference (up to scale); v, l, alpha, F unchanged per camera."""
-        cams = cameras()
-        rig = rig_from_cameras(cams, "center")
-        new = rig.with_reference("left")
-        exp = rig_from_cameras(cams, "left")
-        assert new.reference == "left" and new.neighbours == ["center", "right"]
-        assert list(new.cameras) == list(rig.cameras)
-        for j in ("center", "right"):
-            assert up_to_scale(new.H0[j], exp.H0[j]) < 1e-9
-            assert up_to_scale(new.F[j], exp.F[j]) < 1e-9
-            assert np.linalg.norm(new.H0[j]) == pytest.approx(1.0)
-        # the variable-height homographies agree: a point 1.7 m up maps to the same pixel
-        x = np.array([[400.0, 250.0], [700.0, 300.0]])
-        for j in ("center", "right"):
-            a = cm.from_homogeneous(cm.to_homogeneous(x) @ new.H(j, 1.7).T)
-            b = cm.from_homogeneous(cm.to_homogeneous(x) @ exp.H(j, 1.7).T)
-            np.testing.assert_allclose(a, b, atol=1e-6)
-
-    def test_ground_homographies_of_any_scale(self):
-        """A calibration's H0 are known up to scale: the composed H0 do not depend on it."""
-        from dataclasses import replace
-
-        cams = cameras()
-        rig = rig_from_cameras(cams, "center")
-        scaled = replace(rig, H0={j: H * s for (j, H), s in zip(rig.H0.items(), (-3.7, 0.02))})
-        exp = rig_from_cameras(cams, "right")
-        new = scaled.with_reference("right")
-        for j in ("left", "center"):
-            assert up_to_scale(new.H0[j], exp.H0[j]) < 1e-9
-
-    def test_same_reference_and_unknown_camera(self):
-        rig = rig_from_cameras(cameras(), "center")
-        assert rig.with_reference("center") is rig
-        with pytest.raises(RigFileError, match="'top'"):
-            rig.with_reference("top")
+def _rig_test_cameras():
+    """The three cameras of test_rig.py (tests cannot import each other: --import-mode=importlib)."""
+    spec = importlib.util.spec_from_file_location("_rig_helpers", Path(__file__).with_name("test_rig.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.cameras()
 
 
 def _det(rows):
@@ -71,7 +28,7 @@ def _det(rows):
 
 
 class TestFuseDetections:
-    geom = rig_from_cameras(cameras(), "center").ref
+    geom = rig_from_cameras(_rig_test_cameras(), "center").ref
 
     def test_hand_computed_merge(self):
         a = _det([[3, 1.0, 2.0, 1.70, 40, 0.6, 0, 0], [3, -2.0, 0.0, 1.60, 10, 0.3, 0, 0]])

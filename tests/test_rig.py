@@ -212,3 +212,43 @@ class TestCheckRigMatchesScene:
         with pytest.raises(RigFileError) as e:
             check_rig_matches_scene(self._rig(), self._scene(**kw), "calibration.json")
         assert "calibration.json" in str(e.value) and words in str(e.value)
+
+
+class TestWithReference:
+    def test_equals_the_rig_built_for_that_reference(self):
+        """H0 composed from the centre rig's H0s = H0 of the rig built from the cameras with
+        the left camera as reference (up to scale); v, l, alpha, F unchanged per camera."""
+        cams = cameras()
+        rig = rig_from_cameras(cams, "center")
+        new = rig.with_reference("left")
+        exp = rig_from_cameras(cams, "left")
+        assert new.reference == "left" and new.neighbours == ["center", "right"]
+        assert list(new.cameras) == list(rig.cameras)
+        for j in ("center", "right"):
+            assert up_to_scale(new.H0[j], exp.H0[j]) < 1e-9
+            assert up_to_scale(new.F[j], exp.F[j]) < 1e-9
+            assert np.linalg.norm(new.H0[j]) == pytest.approx(1.0)
+        # the variable-height homographies agree: a point 1.7 m up maps to the same pixel
+        x = np.array([[400.0, 250.0], [700.0, 300.0]])
+        for j in ("center", "right"):
+            a = cm.from_homogeneous(cm.to_homogeneous(x) @ new.H(j, 1.7).T)
+            b = cm.from_homogeneous(cm.to_homogeneous(x) @ exp.H(j, 1.7).T)
+            np.testing.assert_allclose(a, b, atol=1e-6)
+
+    def test_ground_homographies_of_any_scale(self):
+        """A calibration's H0 are known up to scale: the composed H0 do not depend on it."""
+        from dataclasses import replace
+
+        cams = cameras()
+        rig = rig_from_cameras(cams, "center")
+        scaled = replace(rig, H0={j: H * s for (j, H), s in zip(rig.H0.items(), (-3.7, 0.02))})
+        exp = rig_from_cameras(cams, "right")
+        new = scaled.with_reference("right")
+        for j in ("left", "center"):
+            assert up_to_scale(new.H0[j], exp.H0[j]) < 1e-9
+
+    def test_same_reference_and_unknown_camera(self):
+        rig = rig_from_cameras(cameras(), "center")
+        assert rig.with_reference("center") is rig
+        with pytest.raises(RigFileError, match="'top'"):
+            rig.with_reference("top")

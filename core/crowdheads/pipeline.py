@@ -62,7 +62,8 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from .detect import DetectParams, detect_heads, empty_detections, track
+from .detect import (FUSED_COLUMNS, DetectParams, detect_heads, empty_detections, empty_fused,
+                     fuse_detections, track)
 from .detect.maxima import DETECTION_COLUMNS
 from .detect.tracklets import TRACKLET_COLUMNS
 from .errors import UserError
@@ -279,8 +280,6 @@ class FrameProcessor:
     def detect_frame(self, index: int, images: dict, params=None) -> tuple[pd.DataFrame, np.ndarray]:
         """``(detections, height map of the main reference)`` of one frame: one reference,
         or every reference fused (with an ``n_refs`` column)."""
-        from .detect.fuse import fuse_detections
-
         h = self.heights(index, images, params)
         det = self.detections(index, h, images)
         if len(self.references) > 1:
@@ -340,15 +339,18 @@ _DTYPES = {"frame": np.int64, "x": np.float64, "y": np.float64, "height": np.flo
            "n_refs": np.int64}
 
 
+def frame_table(df: pd.DataFrame) -> pd.DataFrame:
+    """The per-frame columns of a detection table: DETECTION_COLUMNS, and ``n_refs`` (the
+    number of references that saw each detection) when the run used several."""
+    return df[FUSED_COLUMNS if "n_refs" in df.columns else DETECTION_COLUMNS]
+
+
 def read_frame_table(path) -> pd.DataFrame:
-    """Read a per-frame ``frames/NNNNNN.csv`` with the detection dtypes (and ``n_refs``,
-    the number of references that saw each detection, when the run used several)."""
+    """Read a per-frame ``frames/NNNNNN.csv`` with the detection dtypes (:func:`frame_table`)."""
     df = pd.read_csv(path, dtype=_DTYPES)
-    cols = DETECTION_COLUMNS + (["n_refs"] if "n_refs" in df.columns else [])
     if len(df):
-        return df[cols]
-    e = empty_detections()
-    return e.assign(n_refs=pd.Series([], dtype=np.int64)) if "n_refs" in df.columns else e
+        return frame_table(df)
+    return empty_fused() if "n_refs" in df.columns else empty_detections()
 
 
 def versions(extra=()) -> dict:
@@ -543,8 +545,7 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
     def write(res: FrameResult):
         if save_heightmaps:
             atomic_save_npy(_frame_npy(out, res.index), res.heights.astype(np.float32))
-        cols = DETECTION_COLUMNS + (["n_refs"] if "n_refs" in res.detections.columns else [])
-        atomic_write_csv(_frame_csv(out, res.index), res.detections[cols])
+        atomic_write_csv(_frame_csv(out, res.index), frame_table(res.detections))
 
     t_frames = time.perf_counter()
     bar = _progress(len(idx), skipped, progress)
@@ -732,14 +733,12 @@ def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotat
                 images = read_rig_frame(scene, i)
                 for lam in todo:
                     d, _ = proc.detect_frame(i, images, hm[lam])
-                    cols = DETECTION_COLUMNS + (["n_refs"] if "n_refs" in d.columns else [])
-                    atomic_write_csv(path(lam, i), d[cols])
+                    atomic_write_csv(path(lam, i), frame_table(d))
             bar.update(1)
     finally:
         bar.close()
 
-    from .detect import filter_tracklets, link_tracklets
-    from .detect.tracklets import filter_refs
+    from .detect import filter_refs, filter_tracklets, link_tracklets
 
     rows = []
     for lam in lams:

@@ -112,7 +112,6 @@ class Rig:
         ----------
         reference : str
             Id of one of :attr:`cameras`.
-
         """
         if reference not in self.cameras:
             raise RigFileError(f"reference camera {reference!r} is not one of {sorted(self.cameras)}")

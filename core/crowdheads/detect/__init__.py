@@ -5,14 +5,21 @@
   (steps 2-3);
 * :mod:`.body` -- the body check (an extension): a head must hide the ground below it;
 * :mod:`.tracklets` -- tracklet creation / extension / termination with ``theta_d``,
-  ``theta_h`` and the length threshold ``theta_l`` (steps 4-5).
+  ``theta_h`` and the length threshold ``theta_l`` (steps 4-5), and the ``min_refs`` rule
+  of multi-reference detection;
+* :mod:`.fuse` -- detections of every camera as the reference merged on the ground (an
+  extension).
 """
 
 from .body import body_samples, ground_seen_fraction
 from .ground import GroundPoints, ground_points, head_pixels, project_heightmap
 from .maxima import DETECTION_COLUMNS, DetectParams, cluster_points, detect_heads, empty_detections, local_maxima
-from .tracklets import TRACKLET_COLUMNS, filter_tracklets, link_tracklets, track, tracklets_table
+from .fuse import FUSED_COLUMNS, empty_fused, fuse_detections
+from .tracklets import (TRACKLET_COLUMNS, filter_refs, filter_tracklets, link_tracklets, track,
+                        tracklets_table)
 
 __all__ = ["body_samples", "ground_seen_fraction", "GroundPoints", "ground_points", "head_pixels", "project_heightmap", "DETECTION_COLUMNS",
            "DetectParams", "cluster_points", "detect_heads", "empty_detections", "local_maxima",
-           "TRACKLET_COLUMNS", "filter_tracklets", "link_tracklets", "track", "tracklets_table"]
+           "FUSED_COLUMNS", "empty_fused", "fuse_detections",
+           "TRACKLET_COLUMNS", "filter_refs", "filter_tracklets", "link_tracklets", "track",
+           "tracklets_table"]

@@ -35,10 +35,15 @@ from scipy.spatial import cKDTree
 from .ground import head_pixels
 from .maxima import DETECTION_COLUMNS, empty_detections
 
-__all__ = ["fuse_detections", "FUSED_COLUMNS"]
+__all__ = ["fuse_detections", "empty_fused", "FUSED_COLUMNS"]
 
 #: columns of a fused table: the detection columns and ``n_refs``
 FUSED_COLUMNS = DETECTION_COLUMNS + ["n_refs"]
+
+
+def empty_fused() -> pd.DataFrame:
+    """An empty fused table (:data:`FUSED_COLUMNS`, detection dtypes, ``n_refs`` int64)."""
+    return empty_detections().assign(n_refs=pd.Series([], dtype=np.int64))[FUSED_COLUMNS]
 
 
 def fuse_detections(tables, geom, radius: float = 0.3) -> pd.DataFrame:
@@ -83,7 +88,7 @@ def fuse_detections(tables, geom, radius: float = 0.3) -> pd.DataFrame:
         raise ValueError(f"radius must be > 0 m, got {radius}")
     parts = [t for t in tables if len(t)]
     if not parts:
-        return empty_detections().assign(n_refs=pd.Series([], dtype=np.int64))[FUSED_COLUMNS]
+        return empty_fused()
     src = np.concatenate([np.full(len(t), i) for i, t in enumerate(tables) if len(t)])
     a = pd.concat(parts, ignore_index=True)
     frames = a["frame"].unique()
