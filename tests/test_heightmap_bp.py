@@ -44,6 +44,12 @@ class TestMessage:
         assert V[0, 2] == 2.0 and V[3, 1] == 1.5 and V[1, 3] == 1.5 and V[3, 3] == 0.0
 
 
+def _grid_message(h, m, g, lam, K, Kvu):
+    """The brute-force message normalised as the grid kernel stores it: unknown entry 0."""
+    r = message_reference(h, m, g, lam, K, Kvu)
+    return r - r[-1]
+
+
 def _ref_half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu, labels):
     H, W, _ = D.shape
     new = msg.copy()
@@ -56,13 +62,13 @@ def _ref_half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu, labels):
             bel = bel + msg[:, y, x].sum(0)
             labels[y, x] = int(np.argmin(bel))
             if x + 1 < W:
-                new[0, y, x + 1] = message_reference(bel - msg[1, y, x], mr[y, x], gr[y, x], lam, K, Kvu)
+                new[0, y, x + 1] = _grid_message(bel - msg[1, y, x], mr[y, x], gr[y, x], lam, K, Kvu)
             if x > 0:
-                new[1, y, x - 1] = message_reference(bel - msg[0, y, x], -mr[y, x - 1], gr[y, x - 1], lam, K, Kvu)
+                new[1, y, x - 1] = _grid_message(bel - msg[0, y, x], -mr[y, x - 1], gr[y, x - 1], lam, K, Kvu)
             if y + 1 < H:
-                new[2, y + 1, x] = message_reference(bel - msg[3, y, x], md[y, x], gd[y, x], lam, K, Kvu)
+                new[2, y + 1, x] = _grid_message(bel - msg[3, y, x], md[y, x], gd[y, x], lam, K, Kvu)
             if y > 0:
-                new[3, y - 1, x] = message_reference(bel - msg[2, y, x], -md[y - 1, x], gd[y - 1, x], lam, K, Kvu)
+                new[3, y - 1, x] = _grid_message(bel - msg[2, y, x], -md[y - 1, x], gd[y - 1, x], lam, K, Kvu)
     return new
 
 
@@ -140,7 +146,43 @@ def test_energy_matches_brute_force():
         _brute_energy(D, lab, edges, 0.2, 3.0, 1.5, 0.4), rel=1e-5)
 
 
+def test_energy_delta_equals_difference_of_energies():
+    """The per-iteration energy update visits only changed pixels; it equals E(a) - E(b)
+    for scattered changes, adjacent changes (edges with both ends changed) and the unknown."""
+    from crowdheads.heightmap.bp import _energy_delta_kernel
+
+    rng = np.random.default_rng(9)
+    H, W, L = 9, 11, 6
+    D = rng.random((H, W, L + 1)).astype(np.float32)
+    edges = tuple(a.astype(np.float32) for a in (rng.normal(0, 1, (H, W)), rng.random((H, W)) * 0.2,
+                                                  rng.normal(0, 1, (H, W)), rng.random((H, W)) * 0.2))
+    args = tuple(np.float32(v) for v in (0.4, 3.0, 1.5, 0.6))
+    for frac in (0.05, 0.5, 1.0):
+        b = rng.integers(0, L + 1, (H, W)).astype(np.int32)
+        a = b.copy()
+        ch = rng.random((H, W)) < frac
+        a[ch] = rng.integers(0, L + 1, int(ch.sum()))
+        de, n = _energy_delta_kernel(D, a, b, *edges, *args)
+        assert n == int((a != b).sum())
+        assert de == pytest.approx(energy(D, a, edges, *args) - energy(D, b, edges, *args), abs=1e-9)
+
+
 class TestBpSolve:
+    def test_reported_energies_are_those_of_the_labels(self):
+        """bp_solve updates the energy by the label changes; each one equals Eq. (2) of the
+        labelling it belongs to."""
+        rng = np.random.default_rng(4)
+        H, W, L = 16, 18, 7
+        D = rng.random((H, W, L + 1)).astype(np.float32)
+        edges = tuple(a.astype(np.float32) for a in (rng.normal(0, 1, (H, W)), rng.random((H, W)) * 0.2,
+                                                      rng.normal(0.5, 1, (H, W)), rng.random((H, W)) * 0.2))
+        seen = []
+        bp_solve(D, edges, 0.3, 3.0, 1.0, 0.5, iterations=12, change_tol=-1, energy_tol=-1,
+                 callback=lambda it, lab, e: seen.append((lab.copy(), e)))
+        assert len(seen) == 12 and len({round(e, 6) for _, e in seen}) > 1
+        for lab, e in seen:
+            assert e == pytest.approx(energy(D, lab, edges, 0.3, 3.0, 1.0, 0.5), rel=1e-9)
+
     def test_smooths_a_noisy_ramp_and_stops(self):
         """A vertical ramp (the prior's favourite) with noisy data: BP recovers it."""
         rng = np.random.default_rng(5)
@@ -157,6 +199,24 @@ class TestBpSolve:
         assert conv and len(E) < 40
         assert E.min() == pytest.approx(energy(np.clip(D, 0, None), lab, edges, 0.3, 4.0, 4.0, 0.9))
         assert msg.shape == (4, H, W, L + 1) and msg.dtype == np.float32
+
+    @pytest.mark.parametrize("K, Kvu", [(4.0, 1.5), (1.0, 3.0)])
+    def test_messages_are_bounded_by_the_unknown_normalisation(self, K, Kvu):
+        """Stored messages have ``M(u) = 0`` and ``-lam K_vu <= M(b) <= lam max(K, K_vu)``
+        after many iterations (module docstring, "Normalisation"): no drift."""
+        rng = np.random.default_rng(11)
+        H, W, L = 12, 14, 9
+        D = (rng.random((H, W, L + 1)) * 3).astype(np.float32)
+        edges = (rng.normal(0, 2, (H, W)).astype(np.float32), np.abs(rng.normal(0, 0.3, (H, W))).astype(np.float32),
+                 rng.normal(0, 2, (H, W)).astype(np.float32), np.abs(rng.normal(0, 0.3, (H, W))).astype(np.float32))
+        lam = 0.7
+        _, _, _, msg = bp_solve(D, edges, lam, K, Kvu, 0.4, iterations=25, change_tol=-1, energy_tol=-1,
+                                active_set=False)
+        # every message but those sent across the border (never written: zeros) is normalised
+        assert np.all(msg[..., L] == 0.0)
+        assert msg.min() >= -lam * Kvu - 1e-5
+        assert msg.max() <= lam * max(K, Kvu) + 1e-5
+        assert msg.min() < -1e-3 or msg.max() > 1e-3      # not trivially zero
 
     def test_unknown_wins_where_every_height_is_expensive(self):
         D = np.full((6, 6, 5), 2.0, np.float32)

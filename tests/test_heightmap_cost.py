@@ -172,14 +172,14 @@ class TestCompileVectorized:
         import numba
 
         from crowdheads.heightmap._jit import compile_vectorized, run_vectorized
-        from crowdheads.heightmap.bp import _count_changes
+        from crowdheads.heightmap.bp import _message_py, message_reference
 
-        a = np.zeros((3, 4), np.int32)
-        b = a.copy()
-        b[1, 2] = 5
+        h = np.array([0.5, 0.2, 0.9, 3.0], np.float32)
+        args = (h, 0.0, 0.0, 0.1, 2.0, 1.5)
         before = (numba.config.SLP_VECTORIZE, numba.config.LOOP_VECTORIZE)
-        compile_vectorized(_count_changes, a, b, loop=False)
+        compile_vectorized(_message_py, *args, loop=False)
         assert (numba.config.SLP_VECTORIZE, numba.config.LOOP_VECTORIZE) == before
-        assert (numba.typeof(a), numba.typeof(b)) in _count_changes.overloads
-        assert run_vectorized(_count_changes, a, b, loop=False) == 1
+        assert tuple(numba.typeof(a) for a in args) in _message_py.overloads
+        np.testing.assert_allclose(run_vectorized(_message_py, *args, loop=False),
+                                   message_reference(h, *args[1:]), atol=1e-6)
         assert (numba.config.SLP_VECTORIZE, numba.config.LOOP_VECTORIZE) == before

@@ -47,7 +47,17 @@ Schedule
     messages sent by all pixels with ``(x + y)`` even, from the current messages, then those
     sent by the odd pixels (which already see the new even messages).  Updates are in place
     (a half-step only reads messages sent by the other colour), parallel over rows.
-    Messages are normalised (minimum 0) after each update.  No damping.
+    No damping.
+
+Normalisation
+    A min-sum message is defined up to an additive constant.  :func:`message` returns it
+    with minimum 0; the grid kernel stores it minus its *unknown* entry, ``M(u) = 0``.
+    ``M(u) = min(min_a h(a) + lam K_vu, h(u))`` is known before the pass over the labels,
+    so computing, normalising, storing and comparing with the old message (active set) are
+    one loop instead of three (the minimum needs a pass of its own).  The stored values stay
+    bounded: with ``n = min_a h(a)`` over the known labels, ``min(n, h(u)) <= M(b) <=
+    min(n + lam K, h(u) + lam K_vu)`` and ``M(u) = min(n + lam K_vu, h(u))``, so
+    ``-lam K_vu <= M(b) - M(u) <= lam max(K, K_vu)``: no drift over the iterations.
 
 Active set
     A pixel whose four incoming messages are bit for bit those of its last update would send
@@ -72,7 +82,11 @@ Stopping rule and output
     After every iteration the MAP labelling ``argmin_l (D_p(l) + sum incoming)`` and its true
     energy ``E(l)`` (Eq. 2, float64) are computed; the label of a pixel is taken when its
     colour is updated (its belief then holds every message the other colour has sent; this
-    saves a pass over the messages).  BP stops after ``iterations`` iterations,
+    saves a pass over the messages).  The energy of the first iteration is summed over the
+    whole grid; later ones add the change of the terms of the pixels whose label changed
+    and of their edges (:func:`_energy_delta_kernel`: one pass over the labels, the costs
+    read only where a label changed; a full sum took 17-20 ms of a 1920x1080 iteration
+    of ~160 ms).  BP stops after ``iterations`` iterations,
     or earlier (``converged``) when at most ``change_tol`` (fraction, default 0.5 %) of the
     pixels changed label in the last iteration and the energy changed by at most
     ``energy_tol`` (relative, default 2.5e-4).  On the synthetic dense scene at 960x540 this
@@ -218,8 +232,8 @@ PAD = 4
 
 
 @njit(cache=True, inline="always", fastmath=True)
-def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn, y, x, dirty, tol):
-    """Last pass of the O(L) message for direction ``d``, normalised, into ``msg[dirn, y, x]``.
+def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, msg, dirn, y, x, dirty, tol):
+    """Last pass of the O(L) message for direction ``d``, into ``msg[dirn, y, x]``.
 
     With ``P[i] = min_{a <= i} (h(a) - lam a)`` and ``S[i] = min_{a >= i} (h(a) + lam a)``
     (stored at ``PAD + i``), the cone envelope at ``t = b + m`` is
@@ -227,14 +241,22 @@ def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn
     left of 0 and ``P[L-1]`` right of ``L - 1``, ``S = S[0]`` left of 0 and ``inf`` right
     of ``L - 1``, so for ``|m| < PAD - 1`` the pass is one branch-free vector loop; larger
     offsets clamp ``floor t`` into the guard band, which gives the same values.
+
+    The message is normalised by its *unknown* entry (``M(u) = 0``; module docstring,
+    "Normalisation"), which is known before the pass, so computing, normalising, storing
+    and flagging a change are one loop over the labels.
     """
     trunc = minh + lam * K
     tu = hu + lam * Kvu
     if tu < trunc:
         trunc = tu
+    vu = minh + lam * Kvu
+    vu = vu if vu < hu else hu
+    trunc -= vu
     fmi = _floor(m)
     lm = lam * m
-    lg = lam * g
+    lg = lam * g - vu
+    ch = np.float32(0.0)
     if fmi >= 1 - PAD and fmi <= PAD - 2:
         o = np.uint64(PAD + fmi)   # >= 1: unsigned indices, no wrap-around checks
         for b in range(L):
@@ -244,7 +266,8 @@ def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn
             v2 = S[d, o + ub + np.uint64(1)] - t
             v = (v1 if v1 < v2 else v2) + lg
             v = v if v < trunc else trunc
-            out[b] = v
+            ch += abs(v - msg[dirn, y, x, b])
+            msg[dirn, y, x, b] = v
     else:
         for b in range(L):
             i = min(max(b + fmi, -1), L)
@@ -253,21 +276,11 @@ def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, out, msg, dirn
             v2 = S[d, PAD + i + 1] - t
             v = (v1 if v1 < v2 else v2) + lg
             v = v if v < trunc else trunc
-            out[b] = v
-    vu = minh + lam * Kvu
-    vu = vu if vu < hu else hu
-    mn = vu
-    for b in range(L):      # separate reduction: faster than fusing it into the loop above
-        mn = out[b] if out[b] < mn else mn
-    # store, and flag the receiver when the message changed by more than tol (L1, active set)
-    ch = np.float32(0.0)
-    for b in range(L):
-        v = out[b] - mn
-        ch += abs(v - msg[dirn, y, x, b])
-        msg[dirn, y, x, b] = v
-    v = vu - mn
-    ch += abs(v - msg[dirn, y, x, L])
-    msg[dirn, y, x, L] = v
+            ch += abs(v - msg[dirn, y, x, b])
+            msg[dirn, y, x, b] = v
+    # flag the receiver when the message changed by more than tol (L1, active set)
+    ch += abs(msg[dirn, y, x, L])
+    msg[dirn, y, x, L] = 0.0
     if ch > tol:
         dirty[y, x] = 1
 
@@ -299,7 +312,6 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, 
         hh = np.empty((4, L), np.float32)
         P = np.full((4, L + 2 * PAD), inf, np.float32)
         S = np.full((4, L + 2 * PAD), inf, np.float32)
-        out = np.empty(L1, np.float32)
         lamk = np.empty(L, np.float32)
         for k in range(L):
             lamk[k] = lam * np.float32(k)
@@ -309,29 +321,25 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, 
                 if dirty[y, x] == 0:
                     continue
                 dirty[y, x] = 0
-            for k in range(L):
-                bel[k] = D[y, x, k] + ((msg[0, y, x, k] + msg[1, y, x, k]) + (msg[2, y, x, k] + msg[3, y, x, k]))
-            bel[L] = Kdu + ((msg[0, y, x, L] + msg[1, y, x, L]) + (msg[2, y, x, L] + msg[3, y, x, L]))
-            # argmin, unknown on ties, lowest label among equal heights: a vector min,
-            # then a search for its first position (no data-dependent branch per label)
-            bv = bel[0]
-            for k in range(1, L):
-                bv = bel[k] if bel[k] < bv else bv
-            bk = L
-            if bv < bel[L]:
-                bk = 0
-                while bel[bk] != bv:
-                    bk += 1
-            labels[y, x] = bk
+            # one pass: the belief, its minimum over the heights, and the four "belief minus
+            # the receiver's message" vectors with their minima
+            bv = inf
             n0 = inf
             n1 = inf
             n2 = inf
             n3 = inf
             for k in range(L):
-                h0 = bel[k] - msg[FROM_RIGHT, y, x, k]
-                h1 = bel[k] - msg[FROM_LEFT, y, x, k]
-                h2 = bel[k] - msg[FROM_DOWN, y, x, k]
-                h3 = bel[k] - msg[FROM_UP, y, x, k]
+                m0 = msg[0, y, x, k]
+                m1 = msg[1, y, x, k]
+                m2 = msg[2, y, x, k]
+                m3 = msg[3, y, x, k]
+                b = D[y, x, k] + ((m0 + m1) + (m2 + m3))
+                bel[k] = b
+                bv = b if b < bv else bv
+                h0 = b - m1     # to the right: minus the message from the right (FROM_RIGHT)
+                h1 = b - m0     # to the left: FROM_LEFT
+                h2 = b - m3     # down: FROM_DOWN
+                h3 = b - m2     # up: FROM_UP
                 n0 = h0 if h0 < n0 else n0
                 n1 = h1 if h1 < n1 else n1
                 n2 = h2 if h2 < n2 else n2
@@ -340,6 +348,15 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, 
                 hh[1, k] = h1
                 hh[2, k] = h2
                 hh[3, k] = h3
+            bel[L] = Kdu + ((msg[0, y, x, L] + msg[1, y, x, L]) + (msg[2, y, x, L] + msg[3, y, x, L]))
+            # argmin, unknown on ties, lowest label among equal heights: the minimum above,
+            # then a search for its first position (no data-dependent branch per label)
+            bk = L
+            if bv < bel[L]:
+                bk = 0
+                while bel[bk] != bv:
+                    bk += 1
+            labels[y, x] = bk
             hu0 = bel[L] - msg[FROM_RIGHT, y, x, L]
             hu1 = bel[L] - msg[FROM_LEFT, y, x, L]
             hu2 = bel[L] - msg[FROM_DOWN, y, x, L]
@@ -391,17 +408,17 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, 
                 S[2, j] = s2
                 S[3, j] = s3
             if x + 1 < W:   # to the right neighbour: V(a_p, a_q) with m = mr[y, x]
-                _combine_store(P, S, 0, L, lamk, hu0, n0, mr[y, x], gr[y, x], lam, K, Kvu, out,
+                _combine_store(P, S, 0, L, lamk, hu0, n0, mr[y, x], gr[y, x], lam, K, Kvu,
                                msg, FROM_LEFT, y, x + 1, dirty, tol)
             if x > 0:       # to the left neighbour q: edge (q, p) has V(a_q, a_p), offset -m
                 _combine_store(P, S, 1, L, lamk, hu1, n1, -mr[y, x - 1], gr[y, x - 1], lam, K, Kvu,
-                               out, msg, FROM_RIGHT, y, x - 1, dirty, tol)
+                               msg, FROM_RIGHT, y, x - 1, dirty, tol)
             if y + 1 < H:   # down
-                _combine_store(P, S, 2, L, lamk, hu2, n2, md[y, x], gd[y, x], lam, K, Kvu, out,
+                _combine_store(P, S, 2, L, lamk, hu2, n2, md[y, x], gd[y, x], lam, K, Kvu,
                                msg, FROM_UP, y + 1, x, dirty, tol)
             if y > 0:       # up
                 _combine_store(P, S, 3, L, lamk, hu3, n3, -md[y - 1, x], gd[y - 1, x], lam, K, Kvu,
-                               out, msg, FROM_DOWN, y - 1, x, dirty, tol)
+                               msg, FROM_DOWN, y - 1, x, dirty, tol)
 
 
 @njit(cache=True, inline="always")
@@ -433,16 +450,46 @@ def _energy_kernel(D, labels, mr, gr, md, gd, lam, K, Kvu, Kdu):
 
 
 @njit(cache=True, parallel=True, nogil=True)
-def _count_changes(a, b):
-    H, W = a.shape
-    rows = np.zeros(H, np.int64)
+def _energy_delta_kernel(D, labels, prev, mr, gr, md, gd, lam, K, Kvu, Kdu):
+    """``(E(labels) - E(prev), number of pixels whose label differs)`` (Eq. 2).
+
+    Only the pixels that changed and their four edges are visited: an edge is counted by
+    its changed endpoint, by the upper / left one when both changed.  Every term is added
+    (or subtracted) in float64 exactly as :func:`_energy_kernel` adds it, so a running sum
+    of these differences follows the full energy to float64 round-off.
+    """
+    H, W, L1 = D.shape
+    L = L1 - 1
+    rows = np.zeros(H, np.float64)
+    counts = np.zeros(H, np.int64)
     for y in prange(H):
+        e = 0.0
         c = 0
         for x in range(W):
-            if a[y, x] != b[y, x]:
-                c += 1
-        rows[y] = c
-    return rows.sum()
+            a = labels[y, x]
+            b = prev[y, x]
+            if a == b:
+                continue
+            c += 1
+            e += Kdu if a == L else D[y, x, a]
+            e -= Kdu if b == L else D[y, x, b]
+            if x + 1 < W:
+                e += lam * _pair(a, labels[y, x + 1], L, mr[y, x], gr[y, x], K, Kvu)
+                e -= lam * _pair(b, prev[y, x + 1], L, mr[y, x], gr[y, x], K, Kvu)
+            if y + 1 < H:
+                e += lam * _pair(a, labels[y + 1, x], L, md[y, x], gd[y, x], K, Kvu)
+                e -= lam * _pair(b, prev[y + 1, x], L, md[y, x], gd[y, x], K, Kvu)
+            if x > 0 and labels[y, x - 1] == prev[y, x - 1]:
+                q = labels[y, x - 1]
+                e += lam * _pair(q, a, L, mr[y, x - 1], gr[y, x - 1], K, Kvu)
+                e -= lam * _pair(q, b, L, mr[y, x - 1], gr[y, x - 1], K, Kvu)
+            if y > 0 and labels[y - 1, x] == prev[y - 1, x]:
+                q = labels[y - 1, x]
+                e += lam * _pair(q, a, L, md[y - 1, x], gd[y - 1, x], K, Kvu)
+                e -= lam * _pair(q, b, L, md[y - 1, x], gd[y - 1, x], K, Kvu)
+        rows[y] = e
+        counts[y] = c
+    return rows.sum(), counts.sum()
 
 
 def _f32(a):
@@ -550,18 +597,23 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
     compile_vectorized(_half_step, D, msg, mr, gr, md, gd, 0, lam32, K32, Kvu32, Kdu32, labels, dirty,
                        skip, tol32)
     compile_vectorized(_energy_kernel, D, labels, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32)
-    compile_vectorized(_count_changes, labels, prev)
+    compile_vectorized(_energy_delta_kernel, D, labels, prev, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32)
     for it in range(int(iterations)):
         _half_step(D, msg, mr, gr, md, gd, 0, lam32, K32, Kvu32, Kdu32, labels, dirty, skip, tol32)
         _half_step(D, msg, mr, gr, md, gd, 1, lam32, K32, Kvu32, Kdu32, labels, dirty, skip, tol32)
-        e = float(_energy_kernel(D, labels, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32))
+        if it == 0:
+            e = float(_energy_kernel(D, labels, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32))
+            changed = n
+        else:   # only the pixels that changed label (few after the first iterations)
+            de, changed = _energy_delta_kernel(D, labels, prev, mr, gr, md, gd, lam32, K32, Kvu32,
+                                               Kdu32)
+            e = energies[-1] + float(de)
         energies.append(e)
         if callback is not None:
             callback(it, labels, e)
         if e < best_e:
             best_e = e
             best = labels.copy()
-        changed = _count_changes(labels, prev)
         if it > 0 and changed <= change_tol * n and \
                 abs(energies[-2] - e) <= energy_tol * max(abs(e), 1.0):
             converged = True
