@@ -16,7 +16,7 @@ __all__ = ["load_scene", "open_frames", "frame_indices", "load_rig", "save_rig",
            "read_annotations", "write_annotations", "autosave_annotations", "autosave_path",
            "fill_positions", "write_table", "render_sample", "make_mapper", "solve_heightmap",
            "cost_volume", "label_costs", "detect", "track", "evaluate", "evaluation_region", "calibrate",
-           "with_params",
+           "with_params", "reference_rig", "reference_order", "fuse",
            "UserError"]
 
 from crowdheads.errors import UserError  # noqa: E402  (re-exported for the widgets)
@@ -220,6 +220,25 @@ def detect(heights, rig, frame: int, ground_evidence=None, h_max=None, h_min=Non
 
     return detect_heads(heights, rig.ref, frame=int(frame), ground_evidence=ground_evidence,
                         h_max=h_max, h_min=h_min)
+
+
+def reference_rig(rig, camera: str):
+    """The rig with ``camera`` as the reference (:meth:`crowdheads.rig.Rig.with_reference`;
+    ``rig`` itself for its own reference)."""
+    return rig if camera == rig.reference else rig.with_reference(camera)
+
+
+def reference_order(rig) -> list:
+    """Every camera of the rig, the rig's own reference first (multi-reference detection)."""
+    return [rig.reference] + [c for c in rig.cameras if c != rig.reference]
+
+
+def fuse(tables, rig, radius: float):
+    """:func:`crowdheads.detect.fuse_detections` of one frame's per-reference detections
+    (``tables[0]`` from the rig's reference) -> detections with an ``n_refs`` column."""
+    from crowdheads.detect import fuse_detections
+
+    return fuse_detections(tables, rig.ref, radius)
 
 
 def track(detections, tracking, frames=None):

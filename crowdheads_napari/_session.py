@@ -75,8 +75,9 @@ class Session:
         self._rig = None
         self._rig_checked = False
         self._sources = None
-        self._mapper = None
+        self._mappers: dict = {}       # reference camera -> HeightMapper
         self._mapper_key = None
+        self._rigs_for, self._rigs = None, {}
         self._lock = threading.RLock()
         self.heightmaps: dict[int, np.ndarray] = {}
         self.detections: dict[int, pd.DataFrame] = {}
@@ -127,7 +128,7 @@ class Session:
         """Forget everything computed (a new scene or a new rig)."""
         with self._lock:
             self._rig, self._rig_checked, self.rig_error = None, False, None
-            self._mapper, self._mapper_key = None, None
+            self._mappers, self._mapper_key = {}, None
             self._sources = None
             self.clear_results()
 
@@ -174,7 +175,7 @@ class Session:
     def set_rig(self, rig):
         with self._lock:
             self._rig, self._rig_checked, self.rig_error = rig, True, None
-            self._mapper, self._mapper_key = None, None
+            self._mappers, self._mapper_key = {}, None
             self.clear_results()
         self.rig_changed.emit(rig)
 
@@ -191,19 +192,39 @@ class Session:
         with self._lock:
             return {cid: src.read(int(frame)) for cid, src in self.sources().items()}
 
-    def mapper(self, params):
-        """The height mapper for the rig and the parameters that need new cost volumes."""
-        key = (id(self.require_rig()), params.h_min, params.h_max, params.dh, params.head_length,
+    def mapper(self, params, reference: str | None = None):
+        """The height mapper for the rig and the parameters that need new cost volumes.
+
+        ``reference``: another camera as the reference (multi-reference detection); each
+        reference keeps its own mapper and caches.
+        """
+        rig = self.require_rig()
+        key = (id(rig), params.h_min, params.h_max, params.dh, params.head_length,
                params.h_body, params.h_guard)   # the label set; K_du etc. only re-run BP
+        ref = rig.reference if reference is None else reference
         with self._lock:
-            if self._mapper is None or self._mapper_key != key:
-                self._mapper = _core.make_mapper(self.require_rig(), params)
+            if self._mapper_key != key:
+                self._mappers = {}
                 self._mapper_key = key
-            return self._mapper
+            m = self._mappers.get(ref)
+            if m is None:
+                m = self._mappers[ref] = _core.make_mapper(self.reference_rig(ref), params)
+            return m
+
+    def reference_rig(self, reference: str):
+        """The rig with ``reference`` as the reference camera (cached)."""
+        rig = self.require_rig()
+        with self._lock:
+            if self._rigs_for is not rig:
+                self._rigs_for, self._rigs = rig, {}
+            r = self._rigs.get(reference)
+            if r is None:
+                r = self._rigs[reference] = _core.reference_rig(rig, reference)
+            return r
 
     @property
     def has_mapper(self) -> bool:
-        return self._mapper is not None
+        return bool(self._mappers)
 
     def all_detections(self) -> pd.DataFrame:
         """Per-frame detections of every computed frame, concatenated (sorted by frame)."""

@@ -89,6 +89,49 @@ def test_multi_frame_run_gives_tracks(make_napari_viewer, scene_file, qtbot):
     np.testing.assert_array_equal(viewer.layers["height map"].data, w.session.heightmaps[2])
 
 
+def test_every_camera_as_the_reference(make_napari_viewer, scene_file, qtbot):
+    """references = all: one mapper per camera, fused detections with n_refs (equal to the
+    core's fusion of the per-reference detections), min refs relinks without recomputing."""
+    from crowdheads.detect import fuse_detections
+
+    viewer, w = _open(make_napari_viewer, scene_file)
+    w.theta_l.value = 0
+    w.run_all_button.changed.emit(True)
+    _wait(qtbot, w)
+    single = w.session.all_detections()
+    assert "n_refs" not in single.columns
+    w.references.value = "all"      # auto update: the results of the old setting are dropped
+    _wait(qtbot, w)
+    assert len(w.session.detections) == 1
+    w.run_all_button.changed.emit(True)
+    _wait(qtbot, w)
+    s = w.session
+    rig = s.require_rig()
+    assert sorted(s._mappers) == sorted(rig.cameras)
+    assert all(s.mapper(w.params(), c).rig.reference == c for c in rig.cameras)
+    det = s.all_detections()
+    assert sorted(s.detections) == list(range(N_FRAMES)) and "n_refs" in det.columns
+    assert det["n_refs"].between(1, 3).all() and (det["n_refs"] >= 2).any()
+    # frame 1 by hand: each reference's height map -> detections -> the core's fusion
+    f, p = 1, w.params()
+    tables = [_core.detect(_core.solve_heightmap(s.mapper(p, c), f, None, p), s.reference_rig(c), f,
+                           _core.ground_evidence(s.mapper(p, c), f, None), h_max=p.h_max, h_min=p.h_min)
+              for c in _core.reference_order(rig)]
+    exp = fuse_detections(tables, rig.ref, 0.3)
+    got = s.detections[f]
+    assert len(got) == len(exp)
+    np.testing.assert_allclose(got[["x", "y", "height"]].to_numpy(), exp[["x", "y", "height"]].to_numpy())
+    # the height map shown stays the main reference's
+    np.testing.assert_array_equal(s.heightmaps[f], _core.solve_heightmap(s.mapper(p), f, None, p))
+    # min refs only relinks: with 1 every fused tracklet is kept, with 3 at most as many
+    w.min_refs.value = 1
+    n1 = len(s.tracked)
+    assert n1 > 0
+    w.min_refs.value = 3
+    assert len(s.tracked) <= n1 and not w.busy
+    assert (s.tracked.groupby("track_id")["n_refs"].max() >= 3).all()
+
+
 def test_cancel_stops_a_run(make_napari_viewer, scene_file, qtbot):
     viewer, w = _open(make_napari_viewer, scene_file)
     w.bp_iterations.value = 50

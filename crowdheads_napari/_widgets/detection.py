@@ -4,8 +4,14 @@ Every change of ``lam``, ``K``, ``K_du``, ``K_vu`` or the BP iterations re-runs 
 frame in a worker thread (the viewer never freezes; Cancel stops at the next frame); the
 height mapper keeps each frame's descriptors and cost volume, so such a change re-runs only
 BP.  Results of other frames, computed with the old parameters, are dropped, so what is shown
-always matches the parameters.  Changing ``theta_d``, ``theta_h`` or ``theta_l`` only relinks
-the tracklets.
+always matches the parameters.  Changing ``theta_d``, ``theta_h``, ``theta_l`` or ``min refs``
+only relinks the tracklets.
+
+``references``: ``reference`` (the paper's method) or ``all``: every camera in turn as the
+reference, the per-reference detections fused on the ground (``crowdheads detect
+--references all``; three height maps per frame, each mapper with its own caches, so a
+``lam`` change re-runs three BPs).  With ``all``, ``min refs`` keeps a tracklet only if one
+of its heads was seen by that many references (the scene's ``[tracking] min_refs``).
 
 Layers (all on the reference view):
 
@@ -22,8 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 import napari  # noqa: F401  (resolves the viewer annotation napari injects)
-from magicgui.widgets import (CheckBox, Container, FloatSlider, FloatSpinBox, Label, ProgressBar,
-                              PushButton, SpinBox)
+from magicgui.widgets import (CheckBox, ComboBox, Container, FloatSlider, FloatSpinBox, Label,
+                              ProgressBar, PushButton, SpinBox)
 
 from .. import _core
 from .._layers import detections_to_points, detections_to_tracks, layer_meta
@@ -38,30 +44,43 @@ TRACKLETS = "tracklets"
 _BP_FIELDS = ("lam", "K", "K_du", "K_vu", "bp_iterations")
 
 
-def _work(session, frames, params, runner):
+def _work(session, frames, params, runner, references="reference", fuse_radius=0.3):
     """Worker: height map + detections per frame (yields progress and each frame's result).
 
+    ``references = "all"``: a height map and detections with every camera as the reference,
+    fused (:func:`crowdheads.detect.fuse_detections`, an ``n_refs`` column), as
+    ``crowdheads detect --references all``; the height map shown is the main reference's.
     Cancel takes effect after the current BP iteration (the BP callback raises).
     """
     rig = session.require_rig()
-    mapper = session.mapper(params)
+    refs = _core.reference_order(rig) if references == "all" else [rig.reference]
     n = len(frames)
-
     iters = max(int(params.bp_iterations), 1)
+    state = {"r": 0}
 
     def bp_callback(iteration, labels, energy):
         runner.check()
-        runner.sub = 0.2 + 0.8 * (int(iteration) + 1) / iters  # descriptors + costs ~ first 20 %
+        done = 0.2 + 0.8 * (int(iteration) + 1) / iters  # descriptors + costs ~ first 20 %
+        runner.sub = (state["r"] + done) / len(refs)
 
     yield (0, n, f"computing {n} frame(s)...", None)
     for k, f in enumerate(frames):
-        try:
-            hm = _core.solve_heightmap(mapper, f, lambda: session.images(f), params, bp_callback)
-        except Cancelled:
-            return None
-        det = _core.detect(hm, rig, f, _core.ground_evidence(mapper, f, lambda: session.images(f)),
-                           h_max=params.h_max, h_min=params.h_min)
-        costs = _core.cost_volume(mapper, f)  # for the epipolar inspector's plot
+        tables = []
+        hm = None
+        for r, ref in enumerate(refs):
+            state["r"] = r
+            mapper = session.mapper(params, ref)
+            try:
+                h = _core.solve_heightmap(mapper, f, lambda: session.images(f), params, bp_callback)
+            except Cancelled:
+                return None
+            tables.append(_core.detect(h, session.reference_rig(ref), f,
+                                       _core.ground_evidence(mapper, f, lambda: session.images(f)),
+                                       h_max=params.h_max, h_min=params.h_min))
+            if r == 0:
+                hm = h
+                costs = _core.cost_volume(mapper, f)  # for the epipolar inspector's plot
+        det = tables[0] if len(tables) == 1 else _core.fuse(tables, rig, fuse_radius)
         yield (k + 1, n, f"frame {f}: {len(det)} heads ({k + 1}/{n})", (f, hm, det, costs))
     return list(frames)
 
@@ -83,6 +102,13 @@ class DetectionWidget(ViewerRef, Container):
         self.theta_d = FloatSpinBox(value=0.20, min=0.0, max=5.0, step=0.05, label="theta_d (m)")
         self.theta_h = FloatSpinBox(value=0.15, min=0.0, max=2.0, step=0.05, label="theta_h (m)")
         self.theta_l = SpinBox(value=1, min=0, max=100, label="theta_l")
+        self.references = ComboBox(choices=["reference", "all"], value="reference",
+                                   label="references")
+        self.references.tooltip = ("all: every camera as the reference, detections fused "
+                                   "(crowdheads detect --references all; 3x the time)")
+        self.min_refs = SpinBox(value=2, min=1, max=16, label="min refs")
+        self.min_refs.tooltip = ("references = all: keep a tracklet only if one of its heads "
+                                 "was seen by this many references")
         self.auto = CheckBox(value=True, text="update the current frame on change")
         self.first = SpinBox(value=0, min=0, max=10**7, label="from frame")
         self.last = SpinBox(value=0, min=0, max=10**7, label="to frame")
@@ -94,7 +120,8 @@ class DetectionWidget(ViewerRef, Container):
         self.scores = Label(value="")
         super().__init__(widgets=[
             self.lam, self.K, self.K_du, self.K_vu_is_K, self.K_vu, self.bp_iterations,
-            self.theta_d, self.theta_h, self.theta_l, self.auto, self.first, self.last,
+            self.theta_d, self.theta_h, self.theta_l, self.references, self.min_refs,
+            self.auto, self.first, self.last,
             Container(widgets=[self.run_button, self.run_all_button, self.cancel_button],
                       layout="horizontal", labels=False),
             self.progress, self.status, self.scores])
@@ -110,7 +137,8 @@ class DetectionWidget(ViewerRef, Container):
         for w in (self.lam, self.K, self.K_du, self.K_vu, self.bp_iterations):
             w.changed.connect(self._on_bp_param)
         self.K_vu_is_K.changed.connect(self._on_bp_param)
-        for w in (self.theta_d, self.theta_h, self.theta_l):
+        self.references.changed.connect(self._on_bp_param)
+        for w in (self.theta_d, self.theta_h, self.theta_l, self.min_refs):
             w.changed.connect(self._on_tracking_param)
         self.run_button.changed.connect(lambda *a: self.run_current())
         self.run_all_button.changed.connect(lambda *a: self.run_frames())
@@ -124,7 +152,7 @@ class DetectionWidget(ViewerRef, Container):
             return
         hp, tp = scene.heightmap, scene.tracking
         widgets = [self.lam, self.K, self.K_du, self.K_vu, self.bp_iterations, self.theta_d,
-                   self.theta_h, self.theta_l, self.K_vu_is_K, self.first, self.last]
+                   self.theta_h, self.theta_l, self.K_vu_is_K, self.first, self.last, self.min_refs]
         import contextlib
 
         with contextlib.ExitStack() as stack:
@@ -136,6 +164,7 @@ class DetectionWidget(ViewerRef, Container):
             self.K_vu.value = hp.K_vu_effective
             self.bp_iterations.value = hp.bp_iterations
             self.theta_d.value, self.theta_h.value, self.theta_l.value = tp.theta_d, tp.theta_h, tp.theta_l
+            self.min_refs.value = tp.min_refs
             idx = _core.frame_indices(scene)
             self.first.value, self.last.value = idx.start, idx[-1]
         self.K_vu.enabled = not self.K_vu_is_K.value
@@ -151,7 +180,8 @@ class DetectionWidget(ViewerRef, Container):
     def tracking(self):
         scene = self.session.require_scene()
         return _core.with_params(scene.tracking, theta_d=float(self.theta_d.value),
-                                 theta_h=float(self.theta_h.value), theta_l=int(self.theta_l.value))
+                                 theta_h=float(self.theta_h.value), theta_l=int(self.theta_l.value),
+                                 min_refs=int(self.min_refs.value))
 
     @property
     def busy(self) -> bool:
@@ -186,12 +216,13 @@ class DetectionWidget(ViewerRef, Container):
             self._pending = frames
             self.runner.cancel()
             return None
-        key = tuple(getattr(params, f) for f in _BP_FIELDS) + (params.K_vu_effective,)
+        references = str(self.references.value)
+        key = tuple(getattr(params, f) for f in _BP_FIELDS) + (params.K_vu_effective, references)
         if self._ran_with is not None and key != self._ran_with:
             self._drop_results(keep=())
         self._ran_with = key
         self._pending = None
-        return self.runner.start(_work, self.session, frames, params, self.runner,
+        return self.runner.start(_work, self.session, frames, params, self.runner, references,
                                  on_yield=self._on_result,
                                  on_done=self._on_done, on_finish=self._on_finish)
 
