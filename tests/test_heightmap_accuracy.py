@@ -114,7 +114,13 @@ def test_masks_are_meaningful(dense):
     "within 5 cm), 83 % at 15-20 m (90 %), 81 % at 20-25 m (68 %); a pairwise dead zone of "
     "0.25-0.5 label (no cost for |a - b - m| <= dz) gives 68.7-68.9 % but labels 17-25 % of the "
     "ground, 61.4 % once lam keeps the ground >= 95 % unknown; a coarse-to-fine BP start reaches a "
-    "lower energy with fewer heads"))
+    "lower energy with fewer heads.  Session 5: the model, not BP, loses them: for each of the 53 "
+    "persons whose head tops BP misses, the true heights on those pixels raise E (median +60: data "
+    "-0.9, pairwise +62; +306 on the whole person), so a stronger optimiser (TRW-S) cannot help; "
+    "DAISY at the missed heads costs 0.46 at the true height (found heads 0.38), both neighbours "
+    "worse, not a one-view occlusion; ground evidence as the min over the neighbours 63 % at 97 % "
+    "ground; a 3x3 colour SAD added to DAISY lifts winner-take-all 68.7 -> 73.7 % but not BP; a "
+    "per-edge dead zone equal to the quantisation error dist(m_pq, Z) 68 % at 76 % ground"))
 def test_head_tops_within_5cm(dense):
     res, masks = dense
     acc = _head_accuracy(res, masks)
