@@ -76,3 +76,15 @@ def test_guard_band_flag(scene, tmp_path, capsys):
     assert main(base + ["-o", str(tmp_path / "bad.npy"), "--h-guard", "0.03"]) == 2
     err = capsys.readouterr().err
     assert "h_guard" in err and "multiple of dh" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("solver, name", [("icm", "ICM"), ("trws", "TRW-S")])
+def test_other_solvers(scene, tmp_path, capsys, solver, name):
+    out = tmp_path / f"{solver}.npy"
+    rc = main(["heightmap", str(scene / "scene.toml"), "--frame", "0", "--calibration",
+               str(scene / "calibration.json"), "-o", str(out), "--iterations", "3",
+               "--solver", solver])
+    assert rc == 0
+    h = np.load(out)
+    assert h.shape == (180, 320) and np.isfinite(h).any()
+    assert f"{name} iterations" in capsys.readouterr().err

@@ -108,4 +108,17 @@ def test_icm_solver_option(small_scene):
     assert bp.energy < icm.energy
     assert icm.heights.shape == bp.heights.shape and icm.heights.dtype == np.float32
     with pytest.raises(ValueError, match="solver"):
-        hm.solve(0, solver="trws")
+        hm.solve(0, solver="trw")
+
+
+def test_trws_solver_option(small_scene):
+    """solver="trws": TRW-S on the same cached costs, at least as low an energy as ICM."""
+    rig, imgs, _ = small_scene
+    hm = HeightMapper(rig, HeightmapParams(bp_iterations=8))
+    bp = hm.solve(0, imgs)
+    seen = []
+    tr = hm.solve(0, solver="trws", callback=lambda it, lab, e: seen.append(e))
+    icm = hm.solve(0, solver="icm")
+    assert tr.params["solver"] == "trws" and len(seen) == tr.iterations <= 8
+    assert tr.energy < icm.energy and tr.energy <= bp.energy * 1.01
+    assert tr.heights.shape == bp.heights.shape and tr.heights.dtype == np.float32

@@ -46,8 +46,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--ground-margin", dest="ground_margin", type=float, metavar="M",
                    help="ground evidence: unknown costs min(K_du, ground cost + M); "
                         "a negative M turns it off")
-    p.add_argument("--solver", choices=("bp", "icm"), default="bp",
-                   help="loopy BP (the paper's, default) or the ICM baseline (from winner-take-all)")
+    p.add_argument("--solver", choices=("bp", "icm", "trws"), default="bp",
+                   help="loopy BP (the paper's, default), the ICM baseline (from winner-take-all) "
+                        "or TRW-S (sequential, one core: to compare energies)")
     p.add_argument("--h-guard", dest="h_guard", type=float, metavar="M",
                    help="guard band: also label the heights h_max + dh .. h_max + M (0 turns it off)")
     p.add_argument("--h-body", dest="h_body", type=float, metavar="M",
@@ -143,7 +144,7 @@ def run(args) -> int:
           f"{100 * known.mean():.1f}% of pixels with a height "
           f"({np.nanmin(res.heights) if known.any() else float('nan'):.3f}.."
           f"{np.nanmax(res.heights) if known.any() else float('nan'):.3f} m)")
-    name = args.solver.upper()
+    name = {"bp": "BP", "icm": "ICM", "trws": "TRW-S"}[args.solver]
     print(f"  {res.iterations} {name} iterations ({'converged' if res.converged else 'max reached'}), "
           f"energy {res.energies[0]:.1f} -> {res.energy:.1f}; descriptors {t['descriptors']:.2f} s, "
           f"cost volume {t['cost']:.2f} s, {name} {t['bp']:.2f} s, total {dt:.2f} s", file=sys.stderr)

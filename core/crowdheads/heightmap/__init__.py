@@ -8,6 +8,7 @@ pairwise  height-gradient term, Eqs. (4)-(7) (:func:`pairwise_term`)
 ground    ground evidence for the unknown label, an optional extension (:func:`ground_cost`)
 bp        min-sum loopy BP with O(L) messages and an active set (:func:`bp_solve`)
 icm       iterated conditional modes, a baseline second solver (:func:`icm_solve`)
+trws      sequential tree-reweighted message passing, a third solver (:func:`trws_solve`)
 solve     :class:`HeightMapper` (per-rig / per-frame caches) and :class:`HeightMapResult`
 
 Label convention: ``0 .. L-1`` for ``h_min - h_body + k dh`` (from the body band below
@@ -22,9 +23,11 @@ from .ground import ground_cost, unknown_shift
 from .icm import icm_solve, winner_take_all
 from .pairwise import PairwiseTerm, edge_terms, gradient_magnitude, pairwise_term, vertical_directions
 from .solve import HeightMapper, HeightMapResult, compute_heightmap, labels_to_heights
+from .trws import trws_solve
 
 __all__ = ["HeightMapper", "HeightMapResult", "compute_heightmap", "labels_to_heights",
            "DaisyParams", "DaisyMaps", "daisy_maps", "expand", "cost_volume", "label_heights",
            "label_homographies", "INVALID_COST", "PairwiseTerm", "pairwise_term", "edge_terms",
            "gradient_magnitude", "vertical_directions", "bp_solve", "energy", "message",
-           "message_reference", "ground_cost", "unknown_shift", "icm_solve", "winner_take_all"]
+           "message_reference", "ground_cost", "unknown_shift", "icm_solve", "winner_take_all",
+           "trws_solve"]

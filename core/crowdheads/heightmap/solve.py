@@ -29,6 +29,7 @@ from .cost import cost_volume, label_heights, label_homographies
 from .daisy import DaisyParams, daisy_maps, default_radius
 from .ground import ground_cost, unknown_shift
 from .icm import icm_solve
+from .trws import trws_solve
 from .pairwise import PairwiseTerm, pairwise_term
 
 __all__ = ["HeightMapResult", "HeightMapper", "compute_heightmap", "labels_to_heights",
@@ -273,13 +274,14 @@ class HeightMapper:
         warm_start : bool
             Start BP from the messages of the previous solve of this frame.
         callback : callable(iteration, labels, energy), optional
-            Called after each BP iteration (BP only).
-        solver : {"bp", "icm"}
-            Loopy BP (:mod:`.bp`, the paper's) or the ICM baseline (:mod:`.icm`, from
-            winner-take-all; its ``energies`` start with that of the start labelling).
+            Called after each BP (or TRW-S) iteration.
+        solver : {"bp", "icm", "trws"}
+            Loopy BP (:mod:`.bp`, the paper's), the ICM baseline (:mod:`.icm`, from
+            winner-take-all; its ``energies`` start with that of the start labelling) or
+            sequential TRW-S (:mod:`.trws`, one core, to compare energies).
         """
-        if solver not in ("bp", "icm"):
-            raise ValueError(f"solver must be 'bp' or 'icm', got {solver!r}")
+        if solver not in ("bp", "icm", "trws"):
+            raise ValueError(f"solver must be 'bp', 'icm' or 'trws', got {solver!r}")
         timings = {"descriptors": 0.0, "cost": 0.0}
         D = self.cost_volume(frame_index, images, timings)
         H, W = D.shape[:2]
@@ -307,6 +309,11 @@ class HeightMapper:
         t0 = time.perf_counter()
         if solver == "icm":
             labels, energies, converged = icm_solve(D, pw.edges, lam, K, K_vu, K_du, iterations)
+            msg = None
+            warm_start = False
+        elif solver == "trws":
+            labels, energies, converged = trws_solve(D, pw.edges, lam, K, K_vu, K_du, iterations,
+                                                     callback=callback)
             msg = None
             warm_start = False
         else:
