@@ -5,11 +5,9 @@ the rig built from the true cameras (``v, l, alpha, H0``) and the images; ground
 read only here, to score the result.
 """
 
-import json
 
 import cv2
 import numpy as np
-import pandas as pd
 import pytest
 
 from crowdheads.config import HeightmapParams
@@ -19,6 +17,7 @@ from crowdheads.heightmap.solve import DEFAULTS
 #: the tuned parameters (crowdheads.heightmap.solve.DEFAULTS) as scene parameters
 TUNED = HeightmapParams(**DEFAULTS)
 from crowdheads.rig import load_cameras_json, rig_from_cameras
+from crowdheads.synth.truth import ground_unknown, head_top_accuracy, truth_masks
 
 pytestmark = pytest.mark.slow
 
@@ -37,29 +36,7 @@ def _render(tmp_path_factory, preset, size, seed=0):
 
 def _masks(out, cams, ref, frame=0):
     """Head-top pixels and visible ground pixels of the reference view (ground truth)."""
-    gt = np.load(out / "gt" / "height" / f"{frame:06d}.npy")
-    pid = np.load(out / "gt" / "person_id" / f"{frame:06d}.npy")
-    heads = pd.read_csv(out / "gt" / "heads.csv")
-    heads = heads[(heads.frame == frame) & (heads.n_views == 3)]
-    ztop = np.full(max(int(pid.max()), int(heads.person_id.to_numpy().max(initial=0))) + 2, np.nan)
-    ztop[heads.person_id.to_numpy()] = heads.z.to_numpy()
-    zt = np.where(pid >= 0, ztop[np.clip(pid, 0, None)], np.nan)
-    head = np.isfinite(gt) & np.isfinite(zt) & (gt >= zt - 0.25)
-    # ground: no person, the ray meets z = 0 in front of the camera inside the walls
-    cam = cams[ref]
-    H, W = gt.shape
-    ys, xs = np.mgrid[0:H, 0:W]
-    x = np.stack([xs.ravel(), ys.ravel()], 1).astype(float)
-    d = cam.rays(x)
-    s = -cam.center[2] / d[:, 2]
-    X = cam.center + s[:, None] * d
-    walls = json.loads((out / "gt" / "world.json").read_text())["walls"]
-    x_lo = max(w["origin"][0] for w in walls if w["name"] == "left")
-    x_hi = min(w["origin"][0] for w in walls if w["name"] == "right")
-    y_hi = min(w["origin"][1] for w in walls if w["name"] == "back")
-    inside = (s > 0) & (X[:, 0] > x_lo + 0.1) & (X[:, 0] < x_hi - 0.1) & (X[:, 1] < y_hi - 0.1)
-    ground = ~np.isfinite(gt) & inside.reshape(H, W)
-    return gt, head, ground
+    return truth_masks(out, frame, cams, ref)
 
 
 @pytest.fixture(scope="module")
@@ -80,13 +57,11 @@ def sparse(tmp_path_factory):
 
 
 def _head_accuracy(res, masks):
-    gt, head, _ = masks
-    e = res.heights[head]
-    return float(np.mean(np.isfinite(e) & (np.abs(e - gt[head]) <= 0.05)))
+    return head_top_accuracy(res.heights, masks)
 
 
 def _ground_unknown(res, masks):
-    return float(np.mean(~np.isfinite(res.heights[masks[2]])))
+    return ground_unknown(res.heights, masks)
 
 
 def test_masks_are_meaningful(dense):
@@ -117,7 +92,7 @@ def test_masks_are_meaningful(dense):
     "lower energy with fewer heads.  Session 5: the model, not BP, loses them: for each of the 53 "
     "persons whose head tops BP misses, the true heights on those pixels raise E (median +60: data "
     "-0.9, pairwise +62; +306 on the whole person), and TRW-S (solver='trws') reaches a lower "
-    "energy than BP (353125 vs 353653) with 47.1 % of them; lam 0.5 gives 67.2 % at 95.9 % "
+    "energy than BP (279403 vs 279931) with 47.1 % of them; lam 0.5 gives 67.2 % at 95.9 % "
     "ground, with a radius-2 one-ring DAISY cost averaged in 67.6 % at 97.8 %; "
     "DAISY at the missed heads costs 0.46 at the true height (found heads 0.38), both neighbours "
     "worse, not a one-view occlusion; ground evidence as the min over the neighbours 63 % at 97 % "

@@ -438,3 +438,16 @@ class TestCli:
         rc = main(["synth", "--size", "big", "--out", str(tmp_path / "x")])
         assert rc == 2
         assert "--size" in capsys.readouterr().err
+
+
+def test_truth_scores_by_hand():
+    """head_top_accuracy / ground_unknown of crowdheads.synth.truth on hand-made masks."""
+    from crowdheads.synth.truth import ground_unknown, head_top_accuracy
+
+    gt = np.array([[1.70, 1.72, np.nan], [1.60, np.nan, np.nan]], np.float32)
+    head = np.array([[True, True, False], [True, False, False]])
+    ground = np.array([[False, False, True], [False, True, True]])
+    est = np.array([[1.74, 1.80, np.nan], [np.nan, np.nan, 1.5]], np.float32)
+    # 1.74 within 5 cm of 1.70, 1.80 not within 5 cm of 1.72, unknown counts as wrong
+    assert head_top_accuracy(est, (gt, head, ground)) == pytest.approx(1 / 3)
+    assert ground_unknown(est, (gt, head, ground)) == pytest.approx(2 / 3)
