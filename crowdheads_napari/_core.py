@@ -16,7 +16,7 @@ __all__ = ["load_scene", "open_frames", "frame_indices", "load_rig", "save_rig",
            "read_annotations", "write_annotations", "autosave_annotations", "autosave_path",
            "fill_positions", "write_table", "render_sample", "make_mapper", "solve_heightmap",
            "cost_volume", "label_costs", "detect", "track", "evaluate", "evaluation_region", "calibrate",
-           "with_params", "reference_rig", "reference_order", "fuse",
+           "with_params", "reference_rig", "reference_order", "fuse", "default_fuse_radius",
            "UserError"]
 
 from crowdheads.errors import UserError  # noqa: E402  (re-exported for the widgets)
@@ -231,6 +231,13 @@ def reference_rig(rig, camera: str):
 def reference_order(rig) -> list:
     """Every camera of the rig, the rig's own reference first (multi-reference detection)."""
     return [rig.reference] + [c for c in rig.cameras if c != rig.reference]
+
+
+def default_fuse_radius() -> float:
+    """The merge radius of ``crowdheads detect --references all`` (``DetectParams``), metres."""
+    from crowdheads.detect import DetectParams
+
+    return float(DetectParams().fuse_radius)
 
 
 def fuse(tables, rig, radius: float):

@@ -129,6 +129,7 @@ class Session:
         with self._lock:
             self._rig, self._rig_checked, self.rig_error = None, False, None
             self._mappers, self._mapper_key = {}, None
+            self._rigs_for, self._rigs = None, {}
             self._sources = None
             self.clear_results()
 
@@ -176,6 +177,7 @@ class Session:
         with self._lock:
             self._rig, self._rig_checked, self.rig_error = rig, True, None
             self._mappers, self._mapper_key = {}, None
+            self._rigs_for, self._rigs = None, {}
             self.clear_results()
         self.rig_changed.emit(rig)
 
@@ -210,6 +212,13 @@ class Session:
             if m is None:
                 m = self._mappers[ref] = _core.make_mapper(self.reference_rig(ref), params)
             return m
+
+    def drop_mappers(self, keep_main: bool = True) -> None:
+        """Forget the mappers (and their cost-volume caches) of the other references; with
+        ``keep_main=False`` the main reference's too."""
+        with self._lock:
+            main = self._rig.reference if self._rig is not None else None
+            self._mappers = {k: v for k, v in self._mappers.items() if keep_main and k == main}
 
     def reference_rig(self, reference: str):
         """The rig with ``reference`` as the reference camera (cached)."""

@@ -130,6 +130,11 @@ def test_every_camera_as_the_reference(make_napari_viewer, scene_file, qtbot):
     w.min_refs.value = 3
     assert len(s.tracked) <= n1 and not w.busy
     assert (s.tracked.groupby("track_id")["n_refs"].max() >= 3).all()
+    # back to the single reference: the other mappers (and their caches) are let go
+    w.references.value = "reference"
+    _wait(qtbot, w)
+    assert list(s._mappers) == [rig.reference]
+    assert "n_refs" not in s.all_detections().columns
 
 
 def test_cancel_stops_a_run(make_napari_viewer, scene_file, qtbot):

@@ -44,7 +44,7 @@ TRACKLETS = "tracklets"
 _BP_FIELDS = ("lam", "K", "K_du", "K_vu", "bp_iterations")
 
 
-def _work(session, frames, params, runner, references="reference", fuse_radius=0.3):
+def _work(session, frames, params, runner, references="reference", fuse_radius=None):
     """Worker: height map + detections per frame (yields progress and each frame's result).
 
     ``references = "all"``: a height map and detections with every camera as the reference,
@@ -54,7 +54,12 @@ def _work(session, frames, params, runner, references="reference", fuse_radius=0
     """
     rig = session.require_rig()
     refs = _core.reference_order(rig) if references == "all" else [rig.reference]
+    # taken once: a rig changed during the run cancels it, and nothing of the new rig is mixed in
+    mappers = [session.mapper(params, ref) for ref in refs]
+    rigs = [session.reference_rig(ref) for ref in refs]
     n = len(frames)
+    if fuse_radius is None:
+        fuse_radius = _core.default_fuse_radius()
     iters = max(int(params.bp_iterations), 1)
     state = {"r": 0}
 
@@ -67,14 +72,13 @@ def _work(session, frames, params, runner, references="reference", fuse_radius=0
     for k, f in enumerate(frames):
         tables = []
         hm = None
-        for r, ref in enumerate(refs):
+        for r, (mapper, ref_rig) in enumerate(zip(mappers, rigs)):
             state["r"] = r
-            mapper = session.mapper(params, ref)
             try:
                 h = _core.solve_heightmap(mapper, f, lambda: session.images(f), params, bp_callback)
             except Cancelled:
                 return None
-            tables.append(_core.detect(h, session.reference_rig(ref), f,
+            tables.append(_core.detect(h, ref_rig, f,
                                        _core.ground_evidence(mapper, f, lambda: session.images(f)),
                                        h_max=params.h_max, h_min=params.h_min))
             if r == 0:
@@ -222,6 +226,8 @@ class DetectionWidget(ViewerRef, Container):
             self._drop_results(keep=())
         self._ran_with = key
         self._pending = None
+        if references == "reference":
+            self.session.drop_mappers(keep_main=True)   # free the other references' caches
         return self.runner.start(_work, self.session, frames, params, self.runner, references,
                                  on_yield=self._on_result,
                                  on_done=self._on_done, on_finish=self._on_finish)

@@ -2,14 +2,15 @@
 
 A second solver beside loopy BP (:mod:`.bp`), for the same energy, labels and pairwise
 term (``V(a, b) = min(|a - b - m_pq| + g_pq, K)``, ``K_vu`` against the unknown label, 0
-between two unknowns).  The 4-connected grid is covered by its row chains and column
-chains; nodes are visited in raster order, then in reverse:
+between two unknowns).  Nodes are visited in raster order, then in reverse, and each node
+weighs its belief by ``gamma_p = 1 / max(#forward edges, #backward edges)`` (Kolmogorov's
+choice for a given order: the number of monotonic chains through the node that the order
+needs; 1/2 inside the grid):
 
 * forward pass, node ``p``: ``theta_hat = D_p + sum of the four incoming messages``; the
   messages to the right and lower neighbours are ``M(b) = min_a gamma_p theta_hat(a) -
   M_{q->p}(a) + lam V(a, b)`` (the O(L) lower envelope of :func:`.bp.message`), with
-  ``gamma_p = 1 / max(#forward edges, #backward edges)`` (1/2 inside the grid, 1 for the
-  two corners that have one edge each way);
+  ``gamma_p`` as above (1 for the two corners that have one edge each way);
 * backward pass: the same towards the left and upper neighbours.
 
 Labels are chosen during the forward pass, from the labels already chosen:
@@ -21,9 +22,11 @@ labelling is returned.  On a chain (a 1 x N or N x 1 grid) ``gamma = 1`` and one
 exact dynamic programming (tested against brute force).
 
 TRW-S is sequential (one core): on the dense synthetic frame at 960x540 with the default
-62 labels it takes a few times the time of BP's parallel kernel; it is there to check BP's
-optimisation (compare energies: ``crowdheads heightmap --solver trws``), not for production.
-The lower bound of TRW-S is not computed.
+62 labels it takes about 6 times the time of BP's parallel kernel (23 s against 4 s,
+``benchmarks/bench_solvers.py``); it is there to check BP's optimisation (compare energies:
+``crowdheads heightmap --solver trws``), not for production.  The lower bound of TRW-S is not
+computed, and its energies are not monotone: on strongly frustrated random grids it can end
+above BP.
 """
 
 from __future__ import annotations
