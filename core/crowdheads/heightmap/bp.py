@@ -76,7 +76,10 @@ Active set
     960x540 and 26 labels 2.78 / 2.24 / 2.19 / 2.14 (99.93 % of the labels the same for all
     four, energies equal to 0.2 in 356325); 960x540 and the default 62 labels 3.68 / 2.78 /
     2.76 / 2.76 (labels and energy identical); 1920x1080 and 26 labels 4.34 / 3.54 / 3.51 /
-    3.54 (99.999 %); every pixel: 5.9-7.0.
+    3.54 (99.999 %); every pixel: 5.9-7.0.  (Measured with messages of minimum 0; since
+    session 5 they are stored minus their unknown entry, which moves the L1 change of a
+    message that shifts as a whole: on a 270x480, 26-label test the fraction of pixels still
+    updated after 30 iterations was the same to 4 decimals, 9.11 %.)
 
 Stopping rule and output
     After every iteration the MAP labelling ``argmin_l (D_p(l) + sum incoming)`` and its true
