@@ -240,3 +240,16 @@ class TestDetectorOptions:
             parameters_from_args(argparse.Namespace(min_refs=0), scene)
         with pytest.raises(SystemExit):
             main(["detect", "scene.toml", "-o", "out", "--references", "some"])
+
+    def test_fine_weight_option(self):
+        import argparse
+
+        from crowdheads.cli.detect import parameters_from_args
+        from crowdheads.config import HeightmapParams, ParameterError, TrackingParams
+
+        scene = argparse.Namespace(heightmap=HeightmapParams(), tracking=TrackingParams())
+        hm, _, _ = parameters_from_args(argparse.Namespace(fine_weight=0.5, lam=0.45), scene)
+        assert hm.fine_weight == 0.5 and hm.lam == 0.45
+        assert parameters_from_args(argparse.Namespace(), scene)[0].fine_weight == 0.0
+        with pytest.raises(ParameterError, match="heightmap.fine_weight"):
+            parameters_from_args(argparse.Namespace(fine_weight=1.5), scene)

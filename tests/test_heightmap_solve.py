@@ -122,3 +122,27 @@ def test_trws_solver_option(small_scene):
     assert tr.params["solver"] == "trws" and len(seen) == tr.iterations <= 8
     assert tr.energy < icm.energy and tr.energy <= bp.energy * 1.01
     assert tr.heights.shape == bp.heights.shape and tr.heights.dtype == np.float32
+
+
+def test_two_scale_data_term(small_scene):
+    """fine_weight = w: the cost volume is (1 - w) D + w D_fine on the labels a neighbour sees
+    (D_fine: the same Eq. 3 with the finer DAISY), the rest as without it."""
+    from crowdheads.heightmap.cost import INVALID_COST
+
+    rig, imgs, _ = small_scene
+    hm = HeightMapper(rig, HeightmapParams(fine_weight=0.25))
+    mixed = hm.cost_volume(0, imgs)
+    fine_p = hm._fine_daisy_params(imgs[rig.reference].shape[1])
+    assert fine_p.rings == 1 and fine_p.radius == max(1, round(hm._daisy_params(320).radius / 2))
+    D = HeightMapper(rig, HeightmapParams()).cost_volume(0, imgs)
+    F = HeightMapper(rig, HeightmapParams(), daisy=fine_p).cost_volume(0, imgs)
+    seen = D[..., :-1] < INVALID_COST
+    assert seen.mean() > 0.3 and (~seen).any()
+    np.testing.assert_allclose(mixed[..., :-1][seen], 0.75 * D[..., :-1][seen] + 0.25 * F[..., :-1][seen],
+                               rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(mixed[..., :-1][~seen], D[..., :-1][~seen])
+    np.testing.assert_array_equal(mixed[..., -1], D[..., -1])
+    assert not np.allclose(mixed[..., :-1][seen], D[..., :-1][seen])
+    assert hm.solve(0).params["fine_weight"] == 0.25
+    with pytest.raises(ValueError, match="fine_weight"):
+        HeightmapParams(fine_weight=-0.1)

@@ -283,6 +283,15 @@ class TestMultiReference:
         multi = _detect_key(DetectParams(references="all"))
         assert multi["references"] == "all" and multi["fuse_radius"] == 0.3
 
+    def test_resume_key_without_the_fine_data_term_is_unchanged(self):
+        """``fine_weight`` joins the height-map key only when it is on."""
+        from crowdheads.config import HeightmapParams
+        from crowdheads.pipeline import _heightmap_key
+
+        off = _heightmap_key(HeightmapParams())
+        assert "fine_weight" not in off and off["lam"] == 0.6
+        assert _heightmap_key(HeightmapParams(fine_weight=0.5))["fine_weight"] == 0.5
+
     def test_sweep_with_every_reference(self, tiny_scene, tmp_path):
         from crowdheads.config import TrackingParams
         from crowdheads.pipeline import run_sweep

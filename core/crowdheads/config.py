@@ -252,6 +252,16 @@ class HeightmapParams:
         0.649, sparse 0.796 / 0.867 -> 1.000 / 0.978; 0.5 m gave 0.858 / 0.662 and 1.000 /
         0.967, 0.9 m 0.916 / 0.656 and 1.000 / 0.978 (issue note).  It costs time: the cost
         volume and BP grow with the number of labels (62 instead of 34).
+    fine_weight : float
+        Two-scale data term (an extension of the paper, off by default): the cost of Eq. (3)
+        becomes ``(1 - w) D + w D_fine`` with ``D_fine`` the same Eq. (3) on a finer DAISY
+        (half the radius, one ring; :class:`crowdheads.heightmap.HeightMapper`); ``w`` in
+        ``[0, 1]``, 0 = the paper's single descriptor.  The fine descriptor sees less of the
+        background around a small head.  Measured (``benchmarks/bench_params.py`` with it,
+        seeds 0 and 1, 6 frames, theta_l = 1, detection F1): with ``w = 0.5`` and ``lam = 0.45``
+        dense 0.777 / 0.758, sparse 0.989 / 0.953, against the best single-descriptor setting
+        (``lam = 0.5``) 0.759 / 0.707 and 0.978 / 0.953 (issue note, session 5).  Costs a second
+        cost volume with 9 instead of 17 histograms per descriptor.
     """
 
     h_min: float = 1.40
@@ -266,6 +276,7 @@ class HeightmapParams:
     ground_margin: float | None = 0.2
     h_guard: float = 0.2
     h_body: float | None = None
+    fine_weight: float = 0.0
 
     def __post_init__(self):
         f = "heightmap."
@@ -291,6 +302,10 @@ class HeightmapParams:
         if self.ground_margin is not None:
             m = _number(f + "ground_margin", self.ground_margin)
             _set(self, "ground_margin", None if m < 0 else m)     # negative: off
+        w = _number(f + "fine_weight", self.fine_weight, ge=0)
+        if w > 1:
+            raise ParameterError(f + "fine_weight", f"expected a weight in [0, 1], got {w:g}")
+        _set(self, "fine_weight", w)
         if self.h_body is None:     # the default: 0.7 m, on the label grid and above the ground
             nb = int(math.floor(min(0.7, self.h_min) / self.dh + 1e-9))
             _set(self, "h_body", round(nb * self.dh, 10))

@@ -386,10 +386,19 @@ def _detect_key(p) -> dict:
     return d
 
 
+def _heightmap_key(p) -> dict:
+    """Height-map parameters of the key: ``fine_weight`` only when the two-scale data term is
+    on (a run without it keeps the key it had before it existed)."""
+    d = _params_dict(p)
+    if not d.get("fine_weight"):
+        d.pop("fine_weight", None)
+    return d
+
+
 def _frame_key(scene, rig, spec: FrameSpec) -> dict:
     """What per-frame results depend on (see the module docstring, Resuming)."""
     return {"crowdheads": __version__,
-            "heightmap": _params_dict(spec.heightmap),
+            "heightmap": _heightmap_key(spec.heightmap),
             "detect": _detect_key(spec.detect),
             "calibration_sha256": _sha256_json(rig.to_dict()),
             "frames": {c.id: str(c.frames) for c in scene.cameras},

@@ -33,6 +33,9 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
     g.add_argument("--h-body", type=float, metavar="M",
                    help="body band: also label the heights h_min - M .. h_min - dh (bodies; never "
                         "detected as heads; 0 turns it off)")
+    g.add_argument("--fine-weight", type=float, metavar="W",
+                   help="two-scale data term: cost = (1 - W) DAISY + W finer DAISY (half radius, "
+                        "one ring); 0 (default) is the paper's")
     g = p.add_argument_group("detector")
     g.add_argument("--peak-radius", type=float, metavar="M",
                    help="a head is the highest point within this ground distance (default 0.25 m)")
@@ -66,7 +69,7 @@ def parameters_from_args(args, scene):
     from ..detect import DetectParams
 
     hm = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "bp_iterations", "ground_margin",
-                                        "h_guard", "h_body")
+                                        "h_guard", "h_body", "fine_weight")
           if getattr(args, k, None) is not None}
     heightmap = dataclasses.replace(scene.heightmap, **hm)
     det = {}

@@ -27,10 +27,11 @@ from ..config import HeightmapParams
 from .bp import bp_solve
 from .cost import cost_volume, label_heights, label_homographies
 from .daisy import DaisyParams, daisy_maps, default_radius
+from .cost import INVALID_COST
 from .ground import ground_cost, unknown_shift
 from .icm import icm_solve
-from .trws import trws_solve
 from .pairwise import PairwiseTerm, pairwise_term
+from .trws import trws_solve
 
 __all__ = ["HeightMapResult", "HeightMapper", "compute_heightmap", "labels_to_heights",
            "DEFAULTS"]
@@ -101,7 +102,7 @@ class HeightMapper:
         Calibrated rig; only ``v, l, alpha`` of each camera and ``H0`` per neighbour are used.
     params : crowdheads.config.HeightmapParams or any object with its fields, optional
         ``h_min, h_max, dh, lam, K, K_du, K_vu (None = K), head_length, bp_iterations,
-        ground_margin, h_guard, h_body`` (labels run from ``h_min - h_body`` to
+        ground_margin, h_guard, h_body, fine_weight`` (labels run from ``h_min - h_body`` to
         ``h_max + h_guard``);
         without it, :data:`DEFAULTS` (the values tuned on the synthetic scenes).
     daisy : DaisyParams, optional
@@ -168,6 +169,12 @@ class HeightMapper:
     def _daisy_params(self, width: int) -> DaisyParams:
         return self.daisy or DaisyParams(radius=default_radius(width))
 
+    def _fine_daisy_params(self, width: int) -> DaisyParams:
+        """The fine layout of the two-scale data term: half the radius, one ring."""
+        p = self._daisy_params(width)
+        return DaisyParams(radius=max(1, int(round(p.radius / 2))), rings=1,
+                           histograms=p.histograms, orientations=p.orientations)
+
     # ------------------------------------------------------------------ per frame
     def _check_images(self, images: dict) -> None:
         missing = [c for c in [self.rig.reference] + self.neighbours if c not in images]
@@ -206,6 +213,9 @@ class HeightMapper:
                             self._homographies, self.rig.ref,
                             [self.rig.cameras[j] for j in self.neighbours], self.heights,
                             float(_get(self.params, "K_du")), self.sampling)
+            w = float(_get(self.params, "fine_weight") or 0.0)
+            if w > 0:
+                self._add_fine_cost(D, w, images)
             t2 = time.perf_counter()
             if _get(self.params, "ground_margin") is not None and images is not None:
                 self._grounds[frame_index] = self._ground_cost(images, descs[self.rig.reference])
@@ -221,6 +231,24 @@ class HeightMapper:
                 self._messages.pop(old, None)
                 self._grounds.pop(old, None)
             return D
+
+    def _add_fine_cost(self, D: np.ndarray, w: float, images: dict | None) -> None:
+        """``D <- (1 - w) D + w D_fine`` in place on the height labels (``fine_weight``,
+        :class:`crowdheads.config.HeightmapParams`); labels no neighbour sees keep
+        :data:`.cost.INVALID_COST` (the visibility rule does not depend on the descriptor)."""
+        if images is None:
+            raise KeyError("the two-scale data term needs the frame's images")
+        self._check_images(images)
+        p = self._fine_daisy_params(images[self.rig.reference].shape[1])
+        fine = {c: daisy_maps(images[c], p) for c in [self.rig.reference] + self.neighbours}
+        F = cost_volume(fine[self.rig.reference], [fine[j] for j in self.neighbours],
+                        self._homographies, self.rig.ref,
+                        [self.rig.cameras[j] for j in self.neighbours], self.heights, 0.0,
+                        self.sampling)
+        del fine
+        Dk, Fk = D[..., :-1], F[..., :-1]
+        seen = Dk < INVALID_COST
+        np.copyto(Dk, (1.0 - w) * Dk + w * Fk, where=seen)
 
     def _ground_cost(self, images: dict, ref_maps=None) -> np.ndarray:
         self._check_images(images)
@@ -333,6 +361,7 @@ class HeightMapper:
                                     h_guard=self.n_guard * self.dh,
                                     h_body=self.n_body * self.dh,
                                     head_length=self.head_length, sampling=self.sampling,
+                                    fine_weight=float(_get(self.params, "fine_weight") or 0.0),
                                     solver=solver))
 
     __call__ = solve
