@@ -15,7 +15,8 @@ Usage::
 
 Prints one row per scene x setting x theta_l: precision, recall, F1 and the seconds of BP +
 detection for the setting.  This is how the session-2 ``ground_margin`` default (0.2) was
-chosen (table in the issue note).
+chosen (table in the issue note).  ``--fine-weight W`` turns the two-scale data term on
+(``HeightmapParams.fine_weight``; session 5: ``--fine-weight 0.5 --setting 0.45,0.5,0.2,0.7``).
 """
 
 from __future__ import annotations
@@ -28,7 +29,9 @@ from pathlib import Path
 import pandas as pd
 
 
-def run_scene(d: Path, frames: int, settings, theta_ls) -> list[dict]:
+def run_scene(d: Path, frames: int, settings, theta_ls, fine_weight: float = 0.0) -> list[dict]:
+    import dataclasses
+
     import cv2
 
     from crowdheads.config import load_scene
@@ -41,7 +44,8 @@ def run_scene(d: Path, frames: int, settings, theta_ls) -> list[dict]:
     rig, _ = resolve_rig(scene, d / "calibration.json")
     ann = prepare_annotations(load_annotations(d / "gt" / "heads.csv"), rig, scene.heightmap.h_mid)
     region, _ = evaluation_region(scene.path, rig, scene.heightmap.h_max)
-    hm = HeightMapper(rig, scene.heightmap, cache_frames=frames)
+    hm = HeightMapper(rig, dataclasses.replace(scene.heightmap, fine_weight=fine_weight),
+                      cache_frames=frames)
     idx = list(range(frames))
     for f in idx:
         imgs = {c: cv2.cvtColor(cv2.imread(str(d / "frames" / c / f"{f:06d}.png")), cv2.COLOR_BGR2RGB)
@@ -63,7 +67,7 @@ def run_scene(d: Path, frames: int, settings, theta_ls) -> list[dict]:
             kept, _ = track(det, scene.tracking, frames=idx, theta_l=tl)
             o = evaluate(kept, ann, radius=0.5, region=region, frames=idx).overall
             rows.append({"scene": d.name, "lam": lam, "K": hm_K if K is None else K, "K_vu": kvu,
-                         "ground_margin": gm, "K_du": kdu, "theta_l": tl,
+                         "ground_margin": gm, "K_du": kdu, "fine_weight": fine_weight, "theta_l": tl,
                          "precision": o["precision"], "recall": o["recall"], "f1": o["f1"],
                          "seconds": dt})
     return rows
@@ -77,6 +81,8 @@ def main(argv=None) -> int:
                     help="one setting (repeatable); GM < 0 turns the ground evidence off; "
                          "K defaults to the scene's")
     ap.add_argument("--theta-l", default="1", help="comma-separated theta_l values (default 1)")
+    ap.add_argument("--fine-weight", type=float, default=0.0,
+                    help="two-scale data term weight for every setting (default 0: off)")
     a = ap.parse_args(argv)
     settings = []
     for s in a.setting:
@@ -91,7 +97,7 @@ def main(argv=None) -> int:
     tls = [int(v) for v in a.theta_l.split(",") if v]
     rows = []
     for d in a.scene:
-        rows += run_scene(Path(d), a.frames, settings, tls)
+        rows += run_scene(Path(d), a.frames, settings, tls, a.fine_weight)
     pd.set_option("display.width", 160)
     print(pd.DataFrame(rows).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     return 0
