@@ -165,6 +165,30 @@ class TestCostVolume:
             cost_volume(maps["center"], [maps["left"]], Hs[:1], rig.ref, [rig.cameras["left"]], hs, 0.3, "cubic")
 
 
+class TestFineDescriptors:
+    def test_fused_mix_equals_the_two_volumes(self, wall):
+        """``fine`` + ``fine_weight``: one pass gives (1 - w) D + w D_fine where seen; w = 0 and
+        no ``fine`` give D itself."""
+        cams, rig, imgs, maps, hs, Hs = wall
+        fp = DaisyParams(radius=2, rings=1)
+        fm = {c: daisy_maps(imgs[c], fp) for c in imgs}
+        args = ([maps["left"]], Hs[:1], rig.ref, [rig.cameras["left"]], hs, 0.3)
+        D = cost_volume(maps["center"], *args)
+        F = cost_volume(fm["center"], [fm["left"]], *args[1:])
+        M = cost_volume(maps["center"], *args, fine=(fm["center"], [fm["left"]]), fine_weight=0.4)
+        seen = D[..., :-1] < INVALID_COST
+        assert seen.any()
+        np.testing.assert_allclose(M[..., :-1][seen], 0.6 * D[..., :-1][seen] + 0.4 * F[..., :-1][seen],
+                                   rtol=1e-5, atol=1e-6)
+        np.testing.assert_array_equal(M[..., :-1][~seen], D[..., :-1][~seen])
+        np.testing.assert_array_equal(cost_volume(maps["center"], *args, fine=(fm["center"], [fm["left"]]),
+                                                  fine_weight=0.0), D)
+        with pytest.raises(ValueError, match="fine_weight"):
+            cost_volume(maps["center"], *args, fine=(fm["center"], [fm["left"]]), fine_weight=1.5)
+        with pytest.raises(ValueError, match="fine descriptors"):
+            cost_volume(maps["center"], *args, fine=(fm["center"], []), fine_weight=0.5)
+
+
 class TestCompileVectorized:
     """numba's global vectoriser flags are switched only while a kernel is compiled."""
 

@@ -124,18 +124,19 @@ def test_trws_solver_option(small_scene):
     assert tr.heights.shape == bp.heights.shape and tr.heights.dtype == np.float32
 
 
-def test_two_scale_data_term(small_scene):
-    """fine_weight = w: the cost volume is (1 - w) D + w D_fine on the labels a neighbour sees
-    (D_fine: the same Eq. 3 with the finer DAISY), the rest as without it."""
+@pytest.mark.parametrize("sampling", ["nearest", "bilinear"])
+def test_two_scale_data_term(small_scene, sampling):
+    """fine_weight = w: the cost volume (one fused pass) is (1 - w) D + w D_fine on the labels a
+    neighbour sees (D_fine: the same Eq. 3 with the finer DAISY), the rest as without it."""
     from crowdheads.heightmap.cost import INVALID_COST
 
     rig, imgs, _ = small_scene
-    hm = HeightMapper(rig, HeightmapParams(fine_weight=0.25))
+    hm = HeightMapper(rig, HeightmapParams(fine_weight=0.25), sampling=sampling)
     mixed = hm.cost_volume(0, imgs)
     fine_p = hm._fine_daisy_params(imgs[rig.reference].shape[1])
     assert fine_p.rings == 1 and fine_p.radius == max(1, round(hm._daisy_params(320).radius / 2))
-    D = HeightMapper(rig, HeightmapParams()).cost_volume(0, imgs)
-    F = HeightMapper(rig, HeightmapParams(), daisy=fine_p).cost_volume(0, imgs)
+    D = HeightMapper(rig, HeightmapParams(), sampling=sampling).cost_volume(0, imgs)
+    F = HeightMapper(rig, HeightmapParams(), daisy=fine_p, sampling=sampling).cost_volume(0, imgs)
     seen = D[..., :-1] < INVALID_COST
     assert seen.mean() > 0.3 and (~seen).any()
     np.testing.assert_allclose(mixed[..., :-1][seen], 0.75 * D[..., :-1][seen] + 0.25 * F[..., :-1][seen],

@@ -260,8 +260,10 @@ class HeightmapParams:
         background around a small head.  Measured (``benchmarks/bench_params.py`` with it,
         seeds 0 and 1, 6 frames, theta_l = 1, detection F1): with ``w = 0.5`` and ``lam = 0.45``
         dense 0.777 / 0.758, sparse 0.989 / 0.953, against the best single-descriptor setting
-        (``lam = 0.5``) 0.759 / 0.707 and 0.978 / 0.953 (issue note, session 5).  Costs a second
-        cost volume with 9 instead of 17 histograms per descriptor.
+        (``lam = 0.5``) 0.759 / 0.707 and 0.978 / 0.953 (issue note, session 5).  Costs the fine
+        descriptors and a second distance (9 histograms instead of 17) per neighbour pixel, in
+        the same pass of the cost kernel: a 960x540 frame 1.5 -> 1.8 s (26 labels), 3.1 ->
+        3.8 s (62).
     """
 
     h_min: float = 1.40

@@ -111,17 +111,27 @@ def _pixel_cost(rbuf, nb, base, row_off):
 
 @njit(cache=True, parallel=True, fastmath=True, nogil=True)
 def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, neigh_wp,
-                 row_off_nb, Hs, l_ref, f_ref, l_nb, f_nb, k_du, bilinear, invalid):
-    """(H, W, L + 1) cost volume; see :func:`cost_volume` (parallel over rows)."""
+                 row_off_nb, Hs, l_ref, f_ref, l_nb, f_nb, k_du, bilinear, invalid,
+                 w_fine, fref, fref_pad, frow_off_ref, fneigh, fneigh_pad, fneigh_wp, frow_off_nb):
+    """(H, W, L + 1) cost volume; see :func:`cost_volume` (parallel over rows).
+
+    With ``w_fine > 0`` every pixel cost is ``(1 - w) c + w c_fine``, ``c_fine`` Eq. (3) on the
+    second (fine) descriptor set ``f*`` read at the same neighbour pixel (two-scale data term).
+    """
     Hh = ref_hw[0]
     Ww = ref_hw[1]
     Wpr = Ww + 2 * ref_pad
     J = Hs.shape[0]
     L = Hs.shape[1]
     S = row_off_ref.shape[0]
+    Sf = frow_off_ref.shape[0]
+    fine = w_fine > 0
+    w0 = np.float32(1.0) - w_fine
+    Wpf = Ww + 2 * fref_pad
     D = np.empty((Hh, Ww, L + 1), dtype=np.float32)
     for y in prange(Hh):
         rbuf = np.empty((S, 8), dtype=np.float32)
+        fbuf = np.empty((Sf, 8), dtype=np.float32)
         acc = np.empty(L, dtype=np.float32)
         cnt = np.empty(L, dtype=np.int32)
         mx = np.empty(4, dtype=np.int64)   # memo of the previous label's 4 corners
@@ -136,16 +146,25 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
                 r = np.uint64(b0 + row_off_ref[s])
                 for o in range(8):
                     rbuf[s, o] = ref[r, o]
+            if fine:
+                bf = (y + fref_pad) * Wpf + x + fref_pad
+                for s in range(Sf):
+                    r = np.uint64(bf + frow_off_ref[s])
+                    for o in range(8):
+                        fbuf[s, o] = fref[r, o]
             lp = l_ref[0] * x + l_ref[1] * y + l_ref[2]
             for k in range(L):
                 acc[k] = 0.0
                 cnt[k] = 0
             for j in range(J):
                 nb = neigh[j]
+                fnb = fneigh[j]
                 hj = neigh_hw[j, 0]
                 wj = neigh_hw[j, 1]
                 pad = neigh_pad[j]
                 wp = neigh_wp[j]
+                fpad = fneigh_pad[j]
+                fwp = fneigh_wp[j]
                 for i in range(4):
                     mx[i] = -1 << 40
                     my[i] = -1 << 40
@@ -179,6 +198,9 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
                                     v = mc[m]
                             if v < 0.0:
                                 v = _pixel_cost(rbuf, nb, (yy + pad) * wp + xx + pad, row_off_nb[j])
+                                if fine:
+                                    v = w0 * v + w_fine * _pixel_cost(
+                                        fbuf, fnb, (yy + fpad) * fwp + xx + fpad, frow_off_nb[j])
                             cc[i] = v
                         for i in range(4):
                             mx[i] = cx[i]
@@ -193,6 +215,9 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
                             c = mc[0]
                         else:
                             c = _pixel_cost(rbuf, nb, (yi + pad) * wp + xi + pad, row_off_nb[j])
+                            if fine:
+                                c = w0 * c + w_fine * _pixel_cost(
+                                    fbuf, fnb, (yi + fpad) * fwp + xi + fpad, frow_off_nb[j])
                             mx[0] = xi
                             my[0] = yi
                             mc[0] = c
@@ -215,7 +240,8 @@ def _rows(maps: DaisyMaps) -> tuple[np.ndarray, np.ndarray, int]:
 
 def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_geometry,
                 neighbour_geometries: list, heights: np.ndarray, K_du: float,
-                sampling: str = "nearest") -> np.ndarray:
+                sampling: str = "nearest", fine: tuple | None = None,
+                fine_weight: float = 0.0) -> np.ndarray:
     """Data cost ``D_p(l)`` of Eq. (3) for every reference pixel and label, plus the unknown.
 
     Parameters
@@ -234,6 +260,13 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
         Data cost of the unknown label.
     sampling : {"nearest", "bilinear"}
         How Eq. (3) is read at the non-integer point ``H p`` (module docstring).
+    fine : (DaisyMaps, list of DaisyMaps), optional
+        A second, finer descriptor set of the reference and the neighbours (same images):
+        with ``fine_weight = w > 0`` each pixel cost is ``(1 - w) c + w c_fine``, both read at
+        the same neighbour pixel in one pass (the two-scale data term,
+        :class:`crowdheads.config.HeightmapParams` ``fine_weight``).
+    fine_weight : float
+        ``w`` in ``[0, 1]``; 0 ignores ``fine``.
 
     Returns
     -------
@@ -262,10 +295,29 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
     lf = [visibility_factors(g, heights) for g in neighbour_geometries]
     l_nb = np.array([a for a, _ in lf], dtype=np.float64).reshape(J, 3)
     f_nb = np.array([b for _, b in lf], dtype=np.float64).reshape(J, len(heights))
+    w = float(fine_weight) if fine is not None else 0.0
+    if not 0.0 <= w <= 1.0:
+        raise ValueError(f"fine_weight must be in [0, 1], got {fine_weight}")
+    if w > 0:
+        fref, fnbs = fine
+        if len(fnbs) != J or fref.shape != ref.shape or any(a.shape != b.shape for a, b in zip(fnbs, neighbours)):
+            raise ValueError("fine descriptors must cover the reference and every neighbour, same image sizes")
+        f_rows, f_off, _ = _rows(fref)
+        fnb_rows = [_rows(nb) for nb in fnbs]
+        fneigh = tuple(r for r, _, _ in fnb_rows)
+        frow_off_nb = np.array([o for _, o, _ in fnb_rows], dtype=np.int64).reshape(J, -1)
+        fneigh_wp = np.array([wp for _, _, wp in fnb_rows], dtype=np.int64)
+        fneigh_pad = np.array([nb.pad for nb in fnbs], dtype=np.int64)
+        fpad = int(fref.pad)
+    else:   # typed placeholders (never read)
+        f_rows, f_off, fpad = ref_rows[:1], ref_off[:1], 0
+        fneigh, frow_off_nb = tuple(r[:1] for r in neigh), row_off_nb[:, :1].copy()
+        fneigh_wp, fneigh_pad = neigh_wp, neigh_pad
     return run_vectorized(_cost_kernel, ref_rows, np.array(ref.shape, dtype=np.int64), int(ref.pad),
                           ref_off, neigh, neigh_pad, neigh_hw, neigh_wp, row_off_nb, Hs, l_ref, f_ref,
                           l_nb, f_nb, np.float32(K_du), sampling == "bilinear",
-                          np.float32(INVALID_COST), loop=False)
+                          np.float32(INVALID_COST), np.float32(w), f_rows, fpad, f_off, fneigh,
+                          fneigh_pad, fneigh_wp, frow_off_nb, loop=False)
 
 
 def cost_volume_reference(ref_desc: np.ndarray, neigh_descs: list, homographies: np.ndarray,

@@ -27,7 +27,6 @@ from ..config import HeightmapParams
 from .bp import bp_solve
 from .cost import cost_volume, label_heights, label_homographies
 from .daisy import DaisyParams, daisy_maps, default_radius
-from .cost import INVALID_COST
 from .ground import ground_cost, unknown_shift
 from .icm import icm_solve
 from .pairwise import PairwiseTerm, pairwise_term
@@ -209,13 +208,14 @@ class HeightMapper:
             t0 = time.perf_counter()
             descs = self.descriptors(frame_index, images)
             t1 = time.perf_counter()
+            w = float(_get(self.params, "fine_weight") or 0.0)
+            fine = self._fine_descriptors(images) if w > 0 else None
             D = cost_volume(descs[self.rig.reference], [descs[j] for j in self.neighbours],
                             self._homographies, self.rig.ref,
                             [self.rig.cameras[j] for j in self.neighbours], self.heights,
-                            float(_get(self.params, "K_du")), self.sampling)
-            w = float(_get(self.params, "fine_weight") or 0.0)
-            if w > 0:
-                self._add_fine_cost(D, w, images)
+                            float(_get(self.params, "K_du")), self.sampling, fine=fine,
+                            fine_weight=w)
+            del fine
             t2 = time.perf_counter()
             if _get(self.params, "ground_margin") is not None and images is not None:
                 self._grounds[frame_index] = self._ground_cost(images, descs[self.rig.reference])
@@ -232,23 +232,16 @@ class HeightMapper:
                 self._grounds.pop(old, None)
             return D
 
-    def _add_fine_cost(self, D: np.ndarray, w: float, images: dict | None) -> None:
-        """``D <- (1 - w) D + w D_fine`` in place on the height labels (``fine_weight``,
-        :class:`crowdheads.config.HeightmapParams`); labels no neighbour sees keep
-        :data:`.cost.INVALID_COST` (the visibility rule does not depend on the descriptor)."""
+    def _fine_descriptors(self, images: dict | None) -> tuple:
+        """``(reference, [neighbours])`` DAISY maps of the fine layout (two-scale data term,
+        ``fine_weight`` of :class:`crowdheads.config.HeightmapParams`): the cost kernel mixes
+        ``(1 - w) c + w c_fine`` per neighbour pixel in one pass."""
         if images is None:
             raise KeyError("the two-scale data term needs the frame's images")
         self._check_images(images)
         p = self._fine_daisy_params(images[self.rig.reference].shape[1])
-        fine = {c: daisy_maps(images[c], p) for c in [self.rig.reference] + self.neighbours}
-        F = cost_volume(fine[self.rig.reference], [fine[j] for j in self.neighbours],
-                        self._homographies, self.rig.ref,
-                        [self.rig.cameras[j] for j in self.neighbours], self.heights, 0.0,
-                        self.sampling)
-        del fine
-        Dk, Fk = D[..., :-1], F[..., :-1]
-        seen = Dk < INVALID_COST
-        np.copyto(Dk, (1.0 - w) * Dk + w * Fk, where=seen)
+        return (daisy_maps(images[self.rig.reference], p),
+                [daisy_maps(images[j], p) for j in self.neighbours])
 
     def _ground_cost(self, images: dict, ref_maps=None) -> np.ndarray:
         self._check_images(images)
