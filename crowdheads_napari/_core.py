@@ -229,8 +229,9 @@ def reference_rig(rig, camera: str):
 
 
 def reference_order(rig) -> list:
-    """Every camera of the rig, the rig's own reference first (multi-reference detection)."""
-    return [rig.reference] + [c for c in rig.cameras if c != rig.reference]
+    """Every camera of the rig, the rig's own reference first, then its neighbours: the order
+    of ``FrameProcessor.references`` (``crowdheads detect --references all``)."""
+    return [rig.reference] + list(rig.neighbours)
 
 
 def default_fuse_radius() -> float:

@@ -187,6 +187,8 @@ class TestFineDescriptors:
             cost_volume(maps["center"], *args, fine=(fm["center"], [fm["left"]]), fine_weight=1.5)
         with pytest.raises(ValueError, match="fine descriptors"):
             cost_volume(maps["center"], *args, fine=(fm["center"], []), fine_weight=0.5)
+        with pytest.raises(ValueError, match="needs the fine descriptors"):
+            cost_volume(maps["center"], *args, fine_weight=0.5)
 
 
 class TestCompileVectorized:

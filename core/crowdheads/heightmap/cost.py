@@ -229,6 +229,22 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
     return D
 
 
+def _descriptor_set(ref: DaisyMaps, neighbours: list) -> tuple:
+    """One descriptor set as the cost kernel reads it: ``(ref rows, ref row offsets, neighbour
+    rows (tuple), neighbour row offsets (J, S), padded widths (J,), pads (J,))``; the
+    neighbours must use the reference's DAISY layout."""
+    for nb in neighbours:
+        if nb.layers.shape[0] != ref.layers.shape[0] or nb.layers.shape[3] != ref.layers.shape[3] \
+                or not np.array_equal(nb.offsets, ref.offsets):
+            raise ValueError("neighbour descriptors must use the reference's DAISY layout")
+    ref_rows, ref_off, _ = _rows(ref)
+    nb_rows = [_rows(nb) for nb in neighbours]
+    return (ref_rows, ref_off, tuple(r for r, _, _ in nb_rows),
+            np.array([o for _, o, _ in nb_rows], dtype=np.int64).reshape(len(neighbours), -1),
+            np.array([wp for _, _, wp in nb_rows], dtype=np.int64),
+            np.array([nb.pad for nb in neighbours], dtype=np.int64))
+
+
 def _rows(maps: DaisyMaps) -> tuple[np.ndarray, np.ndarray, int]:
     """Layers as (rows, 8) and the row offset of each histogram, plus the padded width."""
     n_lev, hp, wp, O = maps.layers.shape
@@ -266,7 +282,7 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
         the same neighbour pixel in one pass (the two-scale data term,
         :class:`crowdheads.config.HeightmapParams` ``fine_weight``).
     fine_weight : float
-        ``w`` in ``[0, 1]``; 0 ignores ``fine``.
+        ``w`` in ``[0, 1]``; 0 ignores ``fine``, ``> 0`` needs it.
 
     Returns
     -------
@@ -280,34 +296,22 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
     Hs = np.ascontiguousarray(homographies, dtype=np.float64)
     if Hs.shape[:2] != (J, len(heights)):
         raise ValueError(f"homographies have shape {Hs.shape}, expected ({J}, {len(heights)}, 3, 3)")
-    for nb in neighbours:
-        if nb.layers.shape[0] != ref.layers.shape[0] or nb.layers.shape[3] != ref.layers.shape[3] \
-                or not np.array_equal(nb.offsets, ref.offsets):
-            raise ValueError("neighbour descriptors must use the reference's DAISY layout")
-    ref_rows, ref_off, _ = _rows(ref)
-    nb_rows = [_rows(nb) for nb in neighbours]
-    neigh = tuple(r for r, _, _ in nb_rows)
-    row_off_nb = np.array([o for _, o, _ in nb_rows], dtype=np.int64).reshape(J, -1)
-    neigh_wp = np.array([w for _, _, w in nb_rows], dtype=np.int64)
-    neigh_pad = np.array([nb.pad for nb in neighbours], dtype=np.int64)
+    ref_rows, ref_off, neigh, row_off_nb, neigh_wp, neigh_pad = _descriptor_set(ref, neighbours)
     neigh_hw = np.array([nb.shape for nb in neighbours], dtype=np.int64)
     l_ref, f_ref = visibility_factors(ref_geometry, heights)
     lf = [visibility_factors(g, heights) for g in neighbour_geometries]
     l_nb = np.array([a for a, _ in lf], dtype=np.float64).reshape(J, 3)
     f_nb = np.array([b for _, b in lf], dtype=np.float64).reshape(J, len(heights))
-    w = float(fine_weight) if fine is not None else 0.0
+    w = float(fine_weight)
     if not 0.0 <= w <= 1.0:
         raise ValueError(f"fine_weight must be in [0, 1], got {fine_weight}")
     if w > 0:
+        if fine is None:
+            raise ValueError("fine_weight > 0 needs the fine descriptors (fine=(ref, [neighbours]))")
         fref, fnbs = fine
         if len(fnbs) != J or fref.shape != ref.shape or any(a.shape != b.shape for a, b in zip(fnbs, neighbours)):
             raise ValueError("fine descriptors must cover the reference and every neighbour, same image sizes")
-        f_rows, f_off, _ = _rows(fref)
-        fnb_rows = [_rows(nb) for nb in fnbs]
-        fneigh = tuple(r for r, _, _ in fnb_rows)
-        frow_off_nb = np.array([o for _, o, _ in fnb_rows], dtype=np.int64).reshape(J, -1)
-        fneigh_wp = np.array([wp for _, _, wp in fnb_rows], dtype=np.int64)
-        fneigh_pad = np.array([nb.pad for nb in fnbs], dtype=np.int64)
+        f_rows, f_off, fneigh, frow_off_nb, fneigh_wp, fneigh_pad = _descriptor_set(fref, fnbs)
         fpad = int(fref.pad)
     else:   # typed placeholders (never read)
         f_rows, f_off, fpad = ref_rows[:1], ref_off[:1], 0

@@ -123,6 +123,7 @@ class HeightMapper:
         self.h_max = float(_get(params, "h_max"))
         self.dh = float(_get(params, "dh"))
         self.head_length = float(_get(params, "head_length"))
+        self.fine_weight = float(_get(params, "fine_weight") or 0.0)
         # the body band from h_min - h_body, labels h_min .. h_max, then the guard band up to
         # h_max + h_guard: counted and checked by config.HeightmapParams (h_body None = its
         # default for this dh and h_min)
@@ -208,7 +209,7 @@ class HeightMapper:
             t0 = time.perf_counter()
             descs = self.descriptors(frame_index, images)
             t1 = time.perf_counter()
-            w = float(_get(self.params, "fine_weight") or 0.0)
+            w = self.fine_weight
             fine = self._fine_descriptors(images) if w > 0 else None
             D = cost_volume(descs[self.rig.reference], [descs[j] for j in self.neighbours],
                             self._homographies, self.rig.ref,
@@ -354,7 +355,7 @@ class HeightMapper:
                                     h_guard=self.n_guard * self.dh,
                                     h_body=self.n_body * self.dh,
                                     head_length=self.head_length, sampling=self.sampling,
-                                    fine_weight=float(_get(self.params, "fine_weight") or 0.0),
+                                    fine_weight=self.fine_weight,
                                     solver=solver))
 
     __call__ = solve
