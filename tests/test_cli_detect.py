@@ -248,8 +248,8 @@ class TestDetectorOptions:
         from crowdheads.config import HeightmapParams, ParameterError, TrackingParams
 
         scene = argparse.Namespace(heightmap=HeightmapParams(), tracking=TrackingParams())
-        hm, _, _ = parameters_from_args(argparse.Namespace(fine_weight=0.5, lam=0.45), scene)
-        assert hm.fine_weight == 0.5 and hm.lam == 0.45
-        assert parameters_from_args(argparse.Namespace(), scene)[0].fine_weight == 0.0
+        hm, _, _ = parameters_from_args(argparse.Namespace(fine_weight=0.0, lam=0.6), scene)
+        assert hm.fine_weight == 0.0 and hm.lam == 0.6
+        assert parameters_from_args(argparse.Namespace(), scene)[0].fine_weight == 0.5
         with pytest.raises(ParameterError, match="heightmap.fine_weight"):
             parameters_from_args(argparse.Namespace(fine_weight=1.5), scene)

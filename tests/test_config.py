@@ -500,7 +500,8 @@ class TestHeightmapParams:
         p = HeightmapParams()
         # the paper's search interval and step; lam, K, K_du, K_vu tuned on the synthetic scenes
         assert (p.h_min, p.h_max, p.dh) == (1.40, 2.00, 0.025)
-        assert (p.lam, p.K, p.K_du, p.K_vu) == (0.6, 5.0, 0.70, 0.5)
+        assert (p.lam, p.K, p.K_du, p.K_vu) == (0.45, 5.0, 0.70, 0.5)
+        assert p.fine_weight == 0.5  # extension of the paper: the two-scale data term (0 = off)
         assert p.ground_margin == 0.2  # extension of the paper: ground evidence (None = off)
         # (2.00 - 1.40) / 0.025 = 24 steps -> 25 labels 1.400, 1.425, ..., 2.000, below them the
         # body band (extension) 0.700 .. 1.375 = 28 labels, above them the guard band

@@ -70,8 +70,10 @@ def test_masks_are_meaningful(dense):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured 59.6 % of head-top pixels within 5 cm (seed 1, 960x540, defaults: lam 0.6, K 5, "
-    "K_vu 0.5, K_du 0.70, ground_margin 0.2, h_guard 0.2, h_body 0.7, DAISY radius 4 / 2 rings; "
+    "measured 69.8 % of head-top pixels within 5 cm at 96.3 % of the visible ground unknown "
+    "(seed 1, 960x540, session-6 defaults: lam 0.45, fine_weight 0.5, K 5, K_vu 0.5, K_du 0.70, "
+    "ground_margin 0.2, h_guard 0.2, h_body 0.7, DAISY radius 4 / 2 rings + radius 2 / 1 ring); "
+    "59.6 % with the session-5 defaults (lam 0.6, one descriptor); "
     "60.8 % without the body band (h_body 0), 62.3 % with that and ground_margin 0.3; "
     "session 3: at 20-25 m from the reference camera (most of the dense crowd, heads ~8 px "
     "wide) winner-take-all is right on 60-72 % of head-top pixels, under 18 m on 84-91 %; a "

@@ -117,7 +117,11 @@ class TestUnknownShift:
 class TestHeightMapperGround:
     def test_off_by_default_and_same_as_shifted_unknown(self, ground_pair):
         rig, imgs, _ = ground_pair
-        p = HeightmapParams(bp_iterations=5)
+        # lam 0.6, single descriptor: the setting this toy's threshold was measured with (0.954
+        # unknown; the defaults lam 0.45 + fine_weight 0.5 give 0.915, lam 0.45 alone 0.923: on
+        # this 300 px-focal random texture a lower lam labels more of the ground; the rendered
+        # scenes' check is tests/test_heightmap_accuracy.py::test_visible_ground_is_unknown)
+        p = HeightmapParams(bp_iterations=5, lam=0.6, fine_weight=0.0)
         hm = HeightMapper(rig, p)
         off = hm.solve(0, imgs, ground_margin=None)
         on = hm.solve(0, imgs, ground_margin=0.2)

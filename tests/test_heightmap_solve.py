@@ -135,8 +135,9 @@ def test_two_scale_data_term(small_scene, sampling):
     mixed = hm.cost_volume(0, imgs)
     fine_p = hm._fine_daisy_params(imgs[rig.reference].shape[1])
     assert fine_p.rings == 1 and fine_p.radius == max(1, round(hm._daisy_params(320).radius / 2))
-    D = HeightMapper(rig, HeightmapParams(), sampling=sampling).cost_volume(0, imgs)
-    F = HeightMapper(rig, HeightmapParams(), daisy=fine_p, sampling=sampling).cost_volume(0, imgs)
+    single = HeightmapParams(fine_weight=0.0)       # one descriptor (the default mixes two)
+    D = HeightMapper(rig, single, sampling=sampling).cost_volume(0, imgs)
+    F = HeightMapper(rig, single, daisy=fine_p, sampling=sampling).cost_volume(0, imgs)
     seen = D[..., :-1] < INVALID_COST
     assert seen.mean() > 0.3 and (~seen).any()
     np.testing.assert_allclose(mixed[..., :-1][seen], 0.75 * D[..., :-1][seen] + 0.25 * F[..., :-1][seen],

@@ -288,9 +288,9 @@ class TestMultiReference:
         from crowdheads.config import HeightmapParams
         from crowdheads.pipeline import _heightmap_key
 
-        off = _heightmap_key(HeightmapParams())
+        off = _heightmap_key(HeightmapParams(fine_weight=0.0, lam=0.6))
         assert "fine_weight" not in off and off["lam"] == 0.6
-        assert _heightmap_key(HeightmapParams(fine_weight=0.5))["fine_weight"] == 0.5
+        assert _heightmap_key(HeightmapParams())["fine_weight"] == 0.5  # the default is on
 
     def test_sweep_with_every_reference(self, tiny_scene, tmp_path):
         from crowdheads.config import TrackingParams

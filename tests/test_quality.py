@@ -2,31 +2,37 @@
 
 The issue's target, on rendered scenes of at least 60 frames with the default parameters,
 is precision >= 85 % and recall >= 85 % (dense preset, and sparse at the best ``lam``).
-Measured with the default parameters, 960x540, true cameras (commands in the issue note):
+Measured with the default parameters, 960x540, true cameras (commands in the issue note;
+session 6 defaults ``lam = 0.45, fine_weight = 0.5``, before them ``lam = 0.6`` and one
+descriptor):
 
-* held-out sparse seed 3, 60 frames, theta_l = 1: precision 0.924, recall 0.936 (target met;
-  0.755 / 0.888 before the body band of session 3, ``HeightmapParams.h_body``);
-* held-out dense seed 3, 60 frames, theta_l = 1: precision 0.858, recall 0.656 (recall NOT
-  at the target; 0.709 / 0.640 before the body band).  The dense recall is lost before the
+* held-out sparse seed 3, 60 frames, theta_l = 1: precision 0.918, recall 0.937 (target met;
+  0.924 / 0.936 with the session-5 defaults, 0.755 / 0.888 before the body band of session 3,
+  ``HeightmapParams.h_body``);
+* held-out dense seed 3, 60 frames, theta_l = 1: precision 0.832, recall 0.730 (NOT at the
+  target; 0.858 / 0.656 with the session-5 defaults, 0.709 / 0.640 before the body band).  The dense recall is lost before the
   tracklets (0.715 per frame): heads seen by all three views are found in 78 % of the frames,
   heads hidden in one view in 30 %; most missed heads are labelled, at a wrong height;
-* dense seed 1, frames 0:6 (this test), theta_l = 1: precision 0.849, recall 0.589
-  (0.744 / 0.559 before the body band).
+* dense seed 1, frames 0:6 (this test), theta_l = 1: precision 0.837, recall 0.692
+  (session-5 defaults 0.849 / 0.589, 0.744 / 0.559 before the body band).
 * every camera as the reference (``crowdheads detect --references all``, an extension,
   :mod:`crowdheads.detect.fuse`; 3x the time): held-out dense seed 3, 60 frames, precision
-  0.820, recall 0.745; sparse seed 3 frames 0:12 0.966 / 0.961 (reference alone 0.982 / 0.889);
-  dense seed 1 frames 0:6 (the last test here) 0.836 / 0.671.
+  0.766, recall 0.827 (session-5 defaults 0.820 / 0.745); dense seed 1 frames 0:6 (the last
+  test here) 0.774 / 0.791 (session-5 defaults 0.836 / 0.671).
 
-So this test asserts what is measured minus a margin (precision >= 0.78, recall >= 0.52 on
+So this test asserts what is measured minus a margin (precision >= 0.78, recall >= 0.63 on
 frames 0:6), to catch regressions, NOT the issue's 85 % / 85 %.  It also checks the paper's
 trends on the sweep: a higher theta_l gives a higher precision (and a lower recall), and a
 higher lam a higher precision (lam 0.2 -> 0.8; at lam 1.2 BP smooths most heads away and
-the few detections left are less precise: 0.61 at theta_l = 0).
+the few detections left are less precise: 0.61 at theta_l = 0, session 3).  Measured here
+(session 6 defaults), precision / recall at theta_l = 0, 1, 2: lam 0.2 .581/.805 .776/.694
+.904/.579; lam 0.45 .681/.757 .837/.692 .935/.618; lam 0.8 .827/.475 .917/.427 .957/.392.
 
 The detector defaults were tuned on dense seed 0, except the body check's two thresholds,
 which were read off seed 1's first 3 frames (and checked on seed 0), ground_margin 0.2,
-chosen on seeds 0, 1 and 2, and h_body 0.7, chosen on seed 0 (lam 0.6 kept after seeds 0,
-1 and 2); seed 3 (the 60-frame numbers above) was used for nothing else.  The pipeline reads
+chosen on seeds 0, 1 and 2, h_body 0.7, chosen on seed 0, and lam 0.45 with fine_weight 0.5,
+chosen on seeds 0 and 1 (``benchmarks/bench_params.py``, session 5); seed 3 (the 60-frame
+numbers above) was used for nothing else.  The pipeline reads
 only the frames and the true cameras (``gt/cameras.json``, the documented "known cameras"
 calibration); only the evaluation reads ``gt/heads.csv``.
 """
@@ -35,11 +41,12 @@ import numpy as np
 import pytest
 
 N_FRAMES = 6
-LAMS = (0.2, 0.6, 0.8)
+LAMS = (0.2, 0.45, 0.8)
 #: every camera as the reference vs the reference alone, on these 6 frames: measured
-#: precision 0.849 -> 0.836, recall 0.589 -> 0.671 (+0.082)
-RECALL_GAIN = 0.04
-FUSED_MIN_PRECISION = 0.78
+#: precision 0.837 -> 0.774, recall 0.692 -> 0.791 (+0.099; session-5 defaults 0.849 -> 0.836,
+#: 0.589 -> 0.671)
+RECALL_GAIN = 0.05
+FUSED_MIN_PRECISION = 0.72
 THETA_LS = (0, 1, 2)
 
 
@@ -60,9 +67,10 @@ def sweep(tmp_path_factory):
 def test_default_parameters_quality(sweep):
     scene, t = sweep
     row = t.loc[(scene.heightmap.lam, scene.tracking.theta_l)]
-    # issue target 0.85 / 0.85 on 60 frames; measured 0.849 / 0.589 on these 6 frames
+    print(t[["precision", "recall", "f1"]].round(3).to_string())
+    # issue target 0.85 / 0.85 on 60 frames; measured 0.837 / 0.692 on these 6 frames
     assert row["precision"] >= 0.78
-    assert row["recall"] >= 0.52
+    assert row["recall"] >= 0.63
 
 
 def test_higher_theta_l_gives_higher_precision(sweep):
@@ -84,7 +92,7 @@ def test_higher_lam_gives_higher_precision(sweep):
 def test_every_camera_as_reference_raises_recall(sweep, tmp_path):
     """``references = "all"`` (:mod:`crowdheads.detect.fuse`): one height map per camera as the
     reference, fused, tracklets seen by >= 2 references.  Measured here (dense seed 1, frames
-    0:6, defaults): precision 0.849 -> 0.836, recall 0.589 -> 0.671; held-out seed 3 numbers in
+    0:6, defaults): precision 0.837 -> 0.774, recall 0.692 -> 0.791; held-out seed 3 numbers in
     the issue note and the README."""
     from crowdheads.detect import DetectParams
     from crowdheads.pipeline import run_sweep

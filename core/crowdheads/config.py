@@ -204,7 +204,9 @@ class HeightmapParams:
     dh : float
         Height label step ``Delta_h``, metres; must divide ``h_max - h_min``.
     lam : float
-        Regularisation weight ``lambda`` of Eq. (2), ``>= 0``.
+        Regularisation weight ``lambda`` of Eq. (2), ``>= 0``.  Default 0.45, chosen with
+        ``fine_weight = 0.5`` on the tuning seeds 0 and 1 (session 6; 0.6 was the best with the
+        single descriptor, ``fine_weight = 0``).
     K : float
         Truncation of the height-gradient term, Eq. (6), in labels, ``> 0``.
     K_du : float
@@ -253,7 +255,7 @@ class HeightmapParams:
         0.967, 0.9 m 0.916 / 0.656 and 1.000 / 0.978 (issue note).  It costs time: the cost
         volume and BP grow with the number of labels (62 instead of 34).
     fine_weight : float
-        Two-scale data term (an extension of the paper, off by default): the cost of Eq. (3)
+        Two-scale data term (an extension of the paper, default 0.5): the cost of Eq. (3)
         becomes ``(1 - w) D + w D_fine`` with ``D_fine`` the same Eq. (3) on a finer DAISY
         (half the radius, one ring; :class:`crowdheads.heightmap.HeightMapper`); ``w`` in
         ``[0, 1]``, 0 = the paper's single descriptor.  The fine descriptor sees less of the
@@ -263,13 +265,16 @@ class HeightmapParams:
         (``lam = 0.5``) 0.759 / 0.707 and 0.978 / 0.953 (issue note, session 5).  Costs the fine
         descriptors and a second distance (9 histograms instead of 17) per neighbour pixel, in
         the same pass of the cost kernel: a 960x540 frame 1.5 -> 1.8 s (26 labels), 3.1 ->
-        3.8 s (62).
+        3.8 s (62).  Held-out seed 3, 60 frames, one reference (session 6 default against the
+        earlier ``lam = 0.6, fine_weight = 0``): dense precision / recall 0.858 / 0.656 ->
+        0.832 / 0.730 (F1 0.743 -> 0.778).  ``fine_weight = 0`` restores the paper's single
+        descriptor (and its cost).
     """
 
     h_min: float = 1.40
     h_max: float = 2.00
     dh: float = 0.025
-    lam: float = 0.6
+    lam: float = 0.45
     K: float = 5.0
     K_du: float = 0.70
     K_vu: float | None = 0.5
@@ -278,7 +283,7 @@ class HeightmapParams:
     ground_margin: float | None = 0.2
     h_guard: float = 0.2
     h_body: float | None = None
-    fine_weight: float = 0.0
+    fine_weight: float = 0.5
 
     def __post_init__(self):
         f = "heightmap."

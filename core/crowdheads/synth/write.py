@@ -53,9 +53,8 @@ def _parameter_tables() -> str:
 
     hm, tr = HeightmapParams(), TrackingParams()
     lines = ["[heightmap]                     # crowdheads defaults"]
-    # fine_weight (the two-scale data term, an extension, off) is not written
     lines += [f"{f.name} = {getattr(hm, f.name)!r}" for f in dataclasses.fields(hm)
-              if getattr(hm, f.name) is not None and f.name != "fine_weight"]
+              if getattr(hm, f.name) is not None]
     lines += ["", "[tracking]                      # paper defaults"]
     # min_refs only matters with `detect --references all` (an extension): not written
     lines += [f"{f.name} = {getattr(tr, f.name)!r}" for f in dataclasses.fields(tr)
