@@ -253,3 +253,16 @@ class TestDetectorOptions:
         assert parameters_from_args(argparse.Namespace(), scene)[0].fine_weight == 0.5
         with pytest.raises(ParameterError, match="heightmap.fine_weight"):
             parameters_from_args(argparse.Namespace(fine_weight=1.5), scene)
+
+    def test_occlusion_margin_option(self):
+        import argparse
+
+        from crowdheads.cli import main
+        from crowdheads.cli.detect import parameters_from_args
+        from crowdheads.config import HeightmapParams, TrackingParams
+
+        scene = argparse.Namespace(heightmap=HeightmapParams(), tracking=TrackingParams())
+        assert parameters_from_args(argparse.Namespace(occlusion_margin=0.15), scene)[0].occlusion_margin == 0.15
+        assert parameters_from_args(argparse.Namespace(occlusion_margin=-1), scene)[0].occlusion_margin is None
+        with pytest.raises(SystemExit):
+            main(["detect", "scene.toml", "-o", "out", "--occlusion-margin", "x"])

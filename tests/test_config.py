@@ -538,6 +538,13 @@ class TestHeightmapParams:
         assert HeightmapParams(ground_margin=None).ground_margin is None
         assert dataclasses.replace(HeightmapParams(), ground_margin=-0.5).ground_margin is None
 
+    def test_occlusion_margin_negative_is_off(self):
+        assert HeightmapParams(occlusion_margin=0.1).occlusion_margin == 0.1
+        assert HeightmapParams(occlusion_margin=-1).occlusion_margin is None
+        assert HeightmapParams(occlusion_margin=None).occlusion_margin is None
+        with pytest.raises(ParameterError, match=r"heightmap\.occlusion_margin"):
+            HeightmapParams(occlusion_margin="some")
+
     def test_K_vu_none_means_K(self):
         assert HeightmapParams(K=3.0, K_vu=None).K_vu_effective == 3.0
         assert HeightmapParams(K=3.0, K_vu=1.0).K_vu_effective == 1.0

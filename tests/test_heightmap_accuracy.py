@@ -70,10 +70,14 @@ def test_masks_are_meaningful(dense):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured 69.8 % of head-top pixels within 5 cm at 96.3 % of the visible ground unknown "
-    "(seed 1, 960x540, session-6 defaults: lam 0.45, fine_weight 0.5, K 5, K_vu 0.5, K_du 0.70, "
-    "ground_margin 0.2, h_guard 0.2, h_body 0.7, DAISY radius 4 / 2 rings + radius 2 / 1 ring); "
-    "59.6 % with the session-5 defaults (lam 0.6, one descriptor); "
+    "measured 70.8 % of head-top pixels within 5 cm at 96.0 % of the visible ground unknown "
+    "(seed 1, 960x540, session-6 defaults: lam 0.45, fine_weight 0.5, occlusion_margin 0.1, K 5, "
+    "K_vu 0.5, K_du 0.70, ground_margin 0.2, h_guard 0.2, h_body 0.7, DAISY radius 4 / 2 rings + "
+    "radius 2 / 1 ring); 69.8 % / 96.3 % without the occlusion margin, 59.6 % with the "
+    "session-5 defaults (lam 0.6, one descriptor); session 6: a pairwise term free between the "
+    "horizontal and the vertical slope (0 <= a - b <= m) leaves the oracle's pairwise cost of "
+    "the true heads unchanged (+48 instead of +50 per missed person), and the data cost of the "
+    "true heights is still higher than BP's labels there (+0.8); "
     "60.8 % without the body band (h_body 0), 62.3 % with that and ground_margin 0.3; "
     "session 3: at 20-25 m from the reference camera (most of the dense crowd, heads ~8 px "
     "wide) winner-take-all is right on 60-72 % of head-top pixels, under 18 m on 84-91 %; a "

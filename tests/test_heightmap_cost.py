@@ -191,6 +191,66 @@ class TestFineDescriptors:
             cost_volume(maps["center"], *args, fine_weight=0.5)
 
 
+class TestOcclusionMargin:
+    """``occlusion_margin = tau``: a label costs ``min(mean, min + tau)`` over the neighbours
+    that see the point."""
+
+    def _volumes(self, wall, **kw):
+        cams, rig, imgs, maps, hs, Hs = wall
+        nbs = rig.neighbours
+        args = (rig.ref, [rig.cameras[j] for j in nbs], hs, 0.35)
+        both = cost_volume(maps["center"], [maps[j] for j in nbs], Hs, *args, **kw)
+        one = [cost_volume(maps["center"], [maps[j]], Hs[i:i + 1], rig.ref, [rig.cameras[j]], hs,
+                           0.35) for i, j in enumerate(nbs)]
+        return both, one
+
+    def test_rule_against_the_single_neighbour_volumes(self, wall):
+        D, (A, B) = self._volumes(wall, occlusion_margin=0.05)
+        M, _ = self._volumes(wall)
+        a, b, d, m = A[..., :-1], B[..., :-1], D[..., :-1], M[..., :-1]
+        two = (a < INVALID_COST) & (b < INVALID_COST)
+        one = (a < INVALID_COST) ^ (b < INVALID_COST)
+        assert two.mean() > 0.3 and one.any()
+        expect = np.minimum(0.5 * (a + b), np.minimum(a, b) + 0.05)
+        np.testing.assert_allclose(d[two], expect[two], rtol=1e-5, atol=1e-6)
+        # where one neighbour sees the point, min = mean: the margin changes nothing
+        np.testing.assert_array_equal(d[one], m[one])
+        np.testing.assert_array_equal(d[~two & ~one], m[~two & ~one])      # invalid stays invalid
+        # it never raises a cost, and it lowers those where the neighbours disagree by > 2 tau
+        assert np.all(d <= m + 1e-6)
+        gap = np.abs(a - b) > 0.1 + 1e-4
+        assert np.any(gap & two) and np.all(d[gap & two] < m[gap & two])
+        np.testing.assert_array_equal(D[..., -1], M[..., -1])
+
+    def test_equals_numpy_reference(self, wall):
+        cams, rig, imgs, maps, hs, Hs = wall
+        nbs = rig.neighbours
+        D, _ = self._volumes(wall, occlusion_margin=0.1)
+        vis = _visible_3d(cams, "center", nbs, hs)
+        R = cost_volume_reference(expand(maps["center"]), [expand(maps[j]) for j in nbs], Hs, vis,
+                                  0.35, occlusion_margin=0.1)
+        np.testing.assert_allclose(D, R, atol=1e-5)
+
+    def test_hand_computed_two_neighbours(self):
+        """Two neighbours at distance 0.30 (the head is seen) and 0.90 (hidden): mean 0.60,
+        with tau 0.1 ``min(0.60, 0.30 + 0.10) = 0.40``; 0.50 / 0.52 keep their mean 0.51."""
+        ref = np.zeros((1, 2, 8))                      # one histogram of 8 bins per pixel
+        n1, n2 = np.zeros((1, 2, 8)), np.zeros((1, 2, 8))
+        n1[0, :, 0] = [0.30, 0.50]                     # L2 distances to the reference
+        n2[0, :, 0] = [0.90, 0.52]
+        Hs = np.tile(np.eye(3), (2, 1, 1, 1))          # (J = 2, L = 1): the same pixel
+        vis = np.ones((2, 1, 1, 2), bool)
+        mean = cost_volume_reference(ref, [n1, n2], Hs, vis, 0.7)
+        occ = cost_volume_reference(ref, [n1, n2], Hs, vis, 0.7, occlusion_margin=0.1)
+        np.testing.assert_allclose(mean[0, :, 0], [0.60, 0.51])
+        np.testing.assert_allclose(occ[0, :, 0], [0.40, 0.51])
+        np.testing.assert_allclose(occ[0, :, 1], 0.7)
+
+    def test_bad_value(self, wall):
+        with pytest.raises(ValueError, match="occlusion_margin"):
+            self._volumes(wall, occlusion_margin=-0.1)
+
+
 class TestCompileVectorized:
     """numba's global vectoriser flags are switched only while a kernel is compiled."""
 

@@ -131,11 +131,12 @@ def test_two_scale_data_term(small_scene, sampling):
     from crowdheads.heightmap.cost import INVALID_COST
 
     rig, imgs, _ = small_scene
-    hm = HeightMapper(rig, HeightmapParams(fine_weight=0.25), sampling=sampling)
+    # the mean over the neighbours (occlusion margin off): the mix is then linear per neighbour
+    hm = HeightMapper(rig, HeightmapParams(fine_weight=0.25, occlusion_margin=None), sampling=sampling)
     mixed = hm.cost_volume(0, imgs)
     fine_p = hm._fine_daisy_params(imgs[rig.reference].shape[1])
     assert fine_p.rings == 1 and fine_p.radius == max(1, round(hm._daisy_params(320).radius / 2))
-    single = HeightmapParams(fine_weight=0.0)       # one descriptor (the default mixes two)
+    single = HeightmapParams(fine_weight=0.0, occlusion_margin=None)   # one descriptor
     D = HeightMapper(rig, single, sampling=sampling).cost_volume(0, imgs)
     F = HeightMapper(rig, single, daisy=fine_p, sampling=sampling).cost_volume(0, imgs)
     seen = D[..., :-1] < INVALID_COST
@@ -148,3 +149,18 @@ def test_two_scale_data_term(small_scene, sampling):
     assert hm.solve(0).params["fine_weight"] == 0.25
     with pytest.raises(ValueError, match="fine_weight"):
         HeightmapParams(fine_weight=-0.1)
+
+
+def test_occlusion_margin_reaches_the_cost_volume(small_scene):
+    """``occlusion_margin`` of the parameters: the mapper's cost volume is the cost module's
+    ``min(mean, min + tau)`` (tested there), lower than the mean where the neighbours disagree,
+    and the result reports it."""
+    rig, imgs, _ = small_scene
+    mean = HeightMapper(rig, HeightmapParams(occlusion_margin=None)).cost_volume(0, imgs)
+    hm = HeightMapper(rig, HeightmapParams(occlusion_margin=0.05))
+    occ = hm.cost_volume(0, imgs)
+    assert np.all(occ <= mean + 1e-6) and np.mean(occ[..., :-1] < mean[..., :-1] - 1e-4) > 0.01
+    assert hm.solve(0).params["occlusion_margin"] == 0.05
+    off = HeightMapper(rig, HeightmapParams(occlusion_margin=-1)).solve(0, imgs)
+    assert off.params["occlusion_margin"] is None
+    assert HeightMapper(rig, HeightmapParams()).occlusion_margin == 0.1     # the default

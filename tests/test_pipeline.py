@@ -291,6 +291,9 @@ class TestMultiReference:
         off = _heightmap_key(HeightmapParams(fine_weight=0.0, lam=0.6))
         assert "fine_weight" not in off and off["lam"] == 0.6
         assert _heightmap_key(HeightmapParams())["fine_weight"] == 0.5  # the default is on
+        # occlusion_margin joins it only when set
+        assert "occlusion_margin" not in _heightmap_key(HeightmapParams(occlusion_margin=None))
+        assert _heightmap_key(HeightmapParams(occlusion_margin=0.1))["occlusion_margin"] == 0.1
 
     def test_sweep_with_every_reference(self, tiny_scene, tmp_path):
         from crowdheads.config import TrackingParams

@@ -269,6 +269,19 @@ class HeightmapParams:
         earlier ``lam = 0.6, fine_weight = 0``): dense precision / recall 0.858 / 0.656 ->
         0.832 / 0.730 (F1 0.743 -> 0.778).  ``fine_weight = 0`` restores the paper's single
         descriptor (and its cost).
+    occlusion_margin : float or None
+        Occlusion margin (an extension of the paper, default 0.1; None or a negative number:
+        the paper's mean): a height label costs ``min(mean_j D^j, min_j D^j + tau)`` over the
+        neighbours ``j`` that see the point instead of the mean of Eq. (3), so a head hidden
+        behind another one in one neighbour costs at most ``tau`` more than in the neighbour
+        that sees it; where both match alike (``|D^1 - D^2| <= 2 tau``) it is the mean (same
+        units as ``K_du``; :func:`crowdheads.heightmap.cost.cost_volume`).  Chosen on the
+        tuning scenes (session 6, ``crowdheads detect --occlusion-margin T``, 20 frames,
+        theta_l = 1, detection F1 off -> 0.1): at lam 0.45 dense seed 0 0.791 -> 0.813, seed 1
+        0.764 -> 0.761, sparse seed 1 0.935 -> 0.946; at lam 0.6 0.787 -> 0.804, 0.726 ->
+        0.738, 0.921 -> 0.926; 0.05 and 0.2 did worse than 0.1 on 6 dense frames, 0.3 is the
+        mean (DAISY distances of two views rarely differ by 0.6).  Costs nothing measurable
+        (a minimum per label in the cost kernel).
     """
 
     h_min: float = 1.40
@@ -284,6 +297,7 @@ class HeightmapParams:
     h_guard: float = 0.2
     h_body: float | None = None
     fine_weight: float = 0.5
+    occlusion_margin: float | None = 0.1
 
     def __post_init__(self):
         f = "heightmap."
@@ -313,6 +327,9 @@ class HeightmapParams:
         if w > 1:
             raise ParameterError(f + "fine_weight", f"expected a weight in [0, 1], got {w:g}")
         _set(self, "fine_weight", w)
+        if self.occlusion_margin is not None:
+            m = _number(f + "occlusion_margin", self.occlusion_margin)
+            _set(self, "occlusion_margin", None if m < 0 else m)  # negative: off (the mean)
         if self.h_body is None:     # the default: 0.7 m, on the label grid and above the ground
             nb = int(math.floor(min(0.7, self.h_min) / self.dh + 1e-9))
             _set(self, "h_body", round(nb * self.dh, 10))

@@ -35,7 +35,10 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
                         "detected as heads; 0 turns it off)")
     g.add_argument("--fine-weight", type=float, metavar="W",
                    help="two-scale data term: cost = (1 - W) DAISY + W finer DAISY (half radius, "
-                        "one ring); 0 (default) is the paper's")
+                        "one ring); default 0.5, 0 is the paper's single descriptor")
+    g.add_argument("--occlusion-margin", type=float, metavar="T",
+                   help="a height costs min(mean, min + T) over the neighbours (a head hidden in "
+                        "one neighbour; default 0.1); a negative T: the mean, the paper's")
     g = p.add_argument_group("detector")
     g.add_argument("--peak-radius", type=float, metavar="M",
                    help="a head is the highest point within this ground distance (default 0.25 m)")
@@ -69,7 +72,7 @@ def parameters_from_args(args, scene):
     from ..detect import DetectParams
 
     hm = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "bp_iterations", "ground_margin",
-                                        "h_guard", "h_body", "fine_weight")
+                                        "h_guard", "h_body", "fine_weight", "occlusion_margin")
           if getattr(args, k, None) is not None}
     heightmap = dataclasses.replace(scene.heightmap, **hm)
     det = {}

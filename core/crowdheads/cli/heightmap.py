@@ -55,6 +55,9 @@ def add_parser(subparsers) -> None:
                    help="body band: also label the heights h_min - M .. h_min - dh (0 turns it off)")
     p.add_argument("--fine-weight", dest="fine_weight", type=float, metavar="W",
                    help="two-scale data term: cost = (1 - W) DAISY + W finer DAISY (0: off)")
+    p.add_argument("--occlusion-margin", dest="occlusion_margin", type=float, metavar="T",
+                   help="a height costs min(mean, min + T) over the neighbours (default 0.1; "
+                        "negative: the mean, the paper's)")
     p.set_defaults(func=run)
 
 
@@ -113,7 +116,7 @@ def run(args) -> int:
     if args.frame < 0 or (n is not None and args.frame >= n):
         raise UserError(f"--frame {args.frame}: expected 0 <= N < {n} (frames of {scene.path})")
     over = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "iterations", "ground_margin",
-                                          "h_guard", "h_body", "fine_weight")
+                                          "h_guard", "h_body", "fine_weight", "occlusion_margin")
             if getattr(args, k) is not None}
     if "iterations" in over:
         over["bp_iterations"] = over.pop("iterations")

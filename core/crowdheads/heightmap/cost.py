@@ -112,11 +112,14 @@ def _pixel_cost(rbuf, nb, base, row_off):
 @njit(cache=True, parallel=True, fastmath=True, nogil=True)
 def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, neigh_wp,
                  row_off_nb, Hs, l_ref, f_ref, l_nb, f_nb, k_du, bilinear, invalid,
-                 w_fine, fref, fref_pad, frow_off_ref, fneigh, fneigh_pad, fneigh_wp, frow_off_nb):
+                 w_fine, fref, fref_pad, frow_off_ref, fneigh, fneigh_pad, fneigh_wp, frow_off_nb,
+                 occ):
     """(H, W, L + 1) cost volume; see :func:`cost_volume` (parallel over rows).
 
     With ``w_fine > 0`` every pixel cost is ``(1 - w) c + w c_fine``, ``c_fine`` Eq. (3) on the
     second (fine) descriptor set ``f*`` read at the same neighbour pixel (two-scale data term).
+    With ``occ >= 0`` a label costs ``min(mean, min + occ)`` over the neighbours that see it
+    (occlusion margin); ``occ < 0``: the mean.
     """
     Hh = ref_hw[0]
     Ww = ref_hw[1]
@@ -134,6 +137,7 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
         fbuf = np.empty((Sf, 8), dtype=np.float32)
         acc = np.empty(L, dtype=np.float32)
         cnt = np.empty(L, dtype=np.int32)
+        mn = np.empty(L, dtype=np.float32)
         mx = np.empty(4, dtype=np.int64)   # memo of the previous label's 4 corners
         my = np.empty(4, dtype=np.int64)
         mc = np.empty(4, dtype=np.float32)
@@ -156,6 +160,7 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
             for k in range(L):
                 acc[k] = 0.0
                 cnt[k] = 0
+                mn[k] = invalid
             for j in range(J):
                 nb = neigh[j]
                 fnb = fneigh[j]
@@ -223,8 +228,16 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
                             mc[0] = c
                     acc[k] += c
                     cnt[k] += 1
+                    if c < mn[k]:
+                        mn[k] = c
             for k in range(L):
-                D[y, x, k] = acc[k] / cnt[k] if cnt[k] > 0 else invalid
+                if cnt[k] > 0:
+                    v = acc[k] / cnt[k]
+                    if occ >= 0.0 and mn[k] + occ < v:
+                        v = mn[k] + occ
+                    D[y, x, k] = v
+                else:
+                    D[y, x, k] = invalid
             D[y, x, L] = k_du
     return D
 
@@ -257,7 +270,7 @@ def _rows(maps: DaisyMaps) -> tuple[np.ndarray, np.ndarray, int]:
 def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_geometry,
                 neighbour_geometries: list, heights: np.ndarray, K_du: float,
                 sampling: str = "nearest", fine: tuple | None = None,
-                fine_weight: float = 0.0) -> np.ndarray:
+                fine_weight: float = 0.0, occlusion_margin: float | None = None) -> np.ndarray:
     """Data cost ``D_p(l)`` of Eq. (3) for every reference pixel and label, plus the unknown.
 
     Parameters
@@ -283,12 +296,28 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
         :class:`crowdheads.config.HeightmapParams` ``fine_weight``).
     fine_weight : float
         ``w`` in ``[0, 1]``; 0 ignores ``fine``, ``> 0`` needs it.
+    occlusion_margin : float or None
+        ``tau >= 0``: a label costs ``min(mean_j D^j, min_j D^j + tau)`` over the neighbours
+        ``j`` that see the point (an extension of the paper: a head hidden in one neighbour
+        costs at most ``tau`` more than in the other; :class:`crowdheads.config.HeightmapParams`
+        ``occlusion_margin``); None: the mean of Eq. (3) (the paper).
 
     Returns
     -------
     D : (H, W, L + 1) float32
-        Mean DAISY dissimilarity over the neighbours that see the point
-        (:data:`INVALID_COST` if none); column ``L`` is ``K_du``.
+        Mean DAISY dissimilarity over the neighbours that see the point (or the occlusion
+        margin's ``min(mean, min + tau)``; :data:`INVALID_COST` if none); column ``L`` is
+        ``K_du``.
+
+    Examples
+    --------
+    The rule of ``occlusion_margin`` on the costs of two neighbours, 0.30 (it sees the head)
+    and 0.90 (the head is hidden behind another one): the mean is 0.60; with ``tau = 0.1``,
+    ``min(0.60, 0.30 + 0.10) = 0.40``; a pixel both neighbours match equally keeps its mean.
+
+    >>> c = np.array([[0.30, 0.90], [0.50, 0.52]])
+    >>> np.minimum(c.mean(axis=1), c.min(axis=1) + 0.1).round(2).tolist()
+    [0.4, 0.51]
     """
     if sampling not in ("bilinear", "nearest"):
         raise ValueError(f"sampling must be 'bilinear' or 'nearest', got {sampling!r}")
@@ -305,6 +334,9 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
     w = float(fine_weight)
     if not 0.0 <= w <= 1.0:
         raise ValueError(f"fine_weight must be in [0, 1], got {fine_weight}")
+    occ = -1.0 if occlusion_margin is None else float(occlusion_margin)
+    if occlusion_margin is not None and not occ >= 0.0:
+        raise ValueError(f"occlusion_margin must be >= 0 or None, got {occlusion_margin}")
     if w > 0:
         if fine is None:
             raise ValueError("fine_weight > 0 needs the fine descriptors (fine=(ref, [neighbours]))")
@@ -321,11 +353,12 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
                           ref_off, neigh, neigh_pad, neigh_hw, neigh_wp, row_off_nb, Hs, l_ref, f_ref,
                           l_nb, f_nb, np.float32(K_du), sampling == "bilinear",
                           np.float32(INVALID_COST), np.float32(w), f_rows, fpad, f_off, fneigh,
-                          fneigh_pad, fneigh_wp, frow_off_nb, loop=False)
+                          fneigh_pad, fneigh_wp, frow_off_nb, np.float32(occ), loop=False)
 
 
 def cost_volume_reference(ref_desc: np.ndarray, neigh_descs: list, homographies: np.ndarray,
-                          visible: np.ndarray, K_du: float) -> np.ndarray:
+                          visible: np.ndarray, K_du: float,
+                          occlusion_margin: float | None = None) -> np.ndarray:
     """Slow pure-numpy Eq. (3) with nearest sampling on full descriptors, for tests.
 
     Parameters
@@ -336,6 +369,8 @@ def cost_volume_reference(ref_desc: np.ndarray, neigh_descs: list, homographies:
     visible : (J, L, H, W) bool
         Whether neighbour ``j`` sees pixel ``p`` at label ``k`` (besides the image bounds).
     K_du : float
+    occlusion_margin : float or None
+        As in :func:`cost_volume`.
 
     Returns
     -------
@@ -349,6 +384,7 @@ def cost_volume_reference(ref_desc: np.ndarray, neigh_descs: list, homographies:
     pts = np.stack([xs.ravel(), ys.ravel(), np.ones(H * W)], 1).astype(np.float64)
     acc = np.zeros((H * W, L))
     cnt = np.zeros((H * W, L))
+    mn = np.full((H * W, L), np.inf)
     for j in range(J):
         hj, wj = neigh_descs[j].shape[:2]
         for k in range(L):
@@ -359,10 +395,15 @@ def cost_volume_reference(ref_desc: np.ndarray, neigh_descs: list, homographies:
             yi = np.floor(qy[ok] + 0.5).astype(int)
             a = ref_desc.reshape(-1, S, O)[ok]
             b = neigh_descs[j][yi, xi].reshape(-1, S, O)
-            acc[ok, k] += np.linalg.norm(a - b, axis=2).mean(axis=1)
+            c = np.linalg.norm(a - b, axis=2).mean(axis=1)
+            acc[ok, k] += c
             cnt[ok, k] += 1
+            mn[ok, k] = np.minimum(mn[ok, k], c)
     D = np.full((H * W, L + 1), INVALID_COST)
     m = cnt > 0
-    D[:, :L][m] = acc[m] / cnt[m]
+    v = acc[m] / cnt[m]
+    if occlusion_margin is not None:
+        v = np.minimum(v, mn[m] + occlusion_margin)
+    D[:, :L][m] = v
     D[:, L] = K_du
     return D.reshape(H, W, L + 1)

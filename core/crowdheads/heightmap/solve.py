@@ -89,6 +89,8 @@ def _get(params, name):
     v = getattr(params, name, None)
     if name in ("K_vu", "ground_margin"):
         return v      # None = K (the paper's K_vu = K) / no ground evidence when params are given
+    if name == "occlusion_margin":   # None = the mean (the paper's); absent = the default
+        return v if hasattr(params, name) else DEFAULTS[name]
     return DEFAULTS[name] if v is None else v
 
 
@@ -124,6 +126,8 @@ class HeightMapper:
         self.dh = float(_get(params, "dh"))
         self.head_length = float(_get(params, "head_length"))
         self.fine_weight = float(_get(params, "fine_weight") or 0.0)
+        occ = _get(params, "occlusion_margin")
+        self.occlusion_margin = None if occ is None or occ < 0 else float(occ)
         # the body band from h_min - h_body, labels h_min .. h_max, then the guard band up to
         # h_max + h_guard: counted and checked by config.HeightmapParams (h_body None = its
         # default for this dh and h_min)
@@ -215,7 +219,7 @@ class HeightMapper:
                             self._homographies, self.rig.ref,
                             [self.rig.cameras[j] for j in self.neighbours], self.heights,
                             float(_get(self.params, "K_du")), self.sampling, fine=fine,
-                            fine_weight=w)
+                            fine_weight=w, occlusion_margin=self.occlusion_margin)
             del fine
             t2 = time.perf_counter()
             if _get(self.params, "ground_margin") is not None and images is not None:
@@ -356,6 +360,7 @@ class HeightMapper:
                                     h_body=self.n_body * self.dh,
                                     head_length=self.head_length, sampling=self.sampling,
                                     fine_weight=self.fine_weight,
+                                    occlusion_margin=self.occlusion_margin,
                                     solver=solver))
 
     __call__ = solve
