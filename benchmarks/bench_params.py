@@ -15,8 +15,11 @@ Usage::
 
 Prints one row per scene x setting x theta_l: precision, recall, F1 and the seconds of BP +
 detection for the setting.  This is how the session-2 ``ground_margin`` default (0.2) was
-chosen (table in the issue note).  ``--fine-weight W`` turns the two-scale data term on
-(``HeightmapParams.fine_weight``; session 5: ``--fine-weight 0.5 --setting 0.45,0.5,0.2,0.7``).
+chosen (table in the issue note).  ``--fine-weight W`` and ``--occlusion-margin T`` set the
+two-scale data term and the occlusion margin of every setting (default: the scene's, i.e. the
+library defaults 0.5 and 0.1 for a scene file without them; ``--fine-weight 0
+--occlusion-margin -1`` is the paper's data term; session 5: ``--fine-weight 0.5 --setting
+0.45,0.5,0.2,0.7``).
 """
 
 from __future__ import annotations
@@ -29,7 +32,8 @@ from pathlib import Path
 import pandas as pd
 
 
-def run_scene(d: Path, frames: int, settings, theta_ls, fine_weight: float = 0.0) -> list[dict]:
+def run_scene(d: Path, frames: int, settings, theta_ls, fine_weight=None,
+              occlusion_margin=None) -> list[dict]:
     import dataclasses
 
     import cv2
@@ -44,8 +48,14 @@ def run_scene(d: Path, frames: int, settings, theta_ls, fine_weight: float = 0.0
     rig, _ = resolve_rig(scene, d / "calibration.json")
     ann = prepare_annotations(load_annotations(d / "gt" / "heads.csv"), rig, scene.heightmap.h_mid)
     region, _ = evaluation_region(scene.path, rig, scene.heightmap.h_max)
-    hm = HeightMapper(rig, dataclasses.replace(scene.heightmap, fine_weight=fine_weight),
-                      cache_frames=frames)
+    over = {}
+    if fine_weight is not None:
+        over["fine_weight"] = fine_weight
+    if occlusion_margin is not None:
+        over["occlusion_margin"] = occlusion_margin      # negative: off (stored as None)
+    params = dataclasses.replace(scene.heightmap, **over)
+    fine_weight, occlusion_margin = params.fine_weight, params.occlusion_margin
+    hm = HeightMapper(rig, params, cache_frames=frames)
     idx = list(range(frames))
     for f in idx:
         imgs = {c: cv2.cvtColor(cv2.imread(str(d / "frames" / c / f"{f:06d}.png")), cv2.COLOR_BGR2RGB)
@@ -67,7 +77,8 @@ def run_scene(d: Path, frames: int, settings, theta_ls, fine_weight: float = 0.0
             kept, _ = track(det, scene.tracking, frames=idx, theta_l=tl)
             o = evaluate(kept, ann, radius=0.5, region=region, frames=idx).overall
             rows.append({"scene": d.name, "lam": lam, "K": hm_K if K is None else K, "K_vu": kvu,
-                         "ground_margin": gm, "K_du": kdu, "fine_weight": fine_weight, "theta_l": tl,
+                         "ground_margin": gm, "K_du": kdu, "fine_weight": fine_weight,
+                         "occlusion_margin": occlusion_margin, "theta_l": tl,
                          "precision": o["precision"], "recall": o["recall"], "f1": o["f1"],
                          "seconds": dt})
     return rows
@@ -81,8 +92,10 @@ def main(argv=None) -> int:
                     help="one setting (repeatable); GM < 0 turns the ground evidence off; "
                          "K defaults to the scene's")
     ap.add_argument("--theta-l", default="1", help="comma-separated theta_l values (default 1)")
-    ap.add_argument("--fine-weight", type=float, default=0.0,
-                    help="two-scale data term weight for every setting (default 0: off)")
+    ap.add_argument("--fine-weight", type=float, default=None,
+                    help="two-scale data term weight for every setting (default: the scene's)")
+    ap.add_argument("--occlusion-margin", type=float, default=None,
+                    help="occlusion margin for every setting (default: the scene's; negative: off)")
     a = ap.parse_args(argv)
     settings = []
     for s in a.setting:
@@ -97,7 +110,7 @@ def main(argv=None) -> int:
     tls = [int(v) for v in a.theta_l.split(",") if v]
     rows = []
     for d in a.scene:
-        rows += run_scene(Path(d), a.frames, settings, tls, a.fine_weight)
+        rows += run_scene(Path(d), a.frames, settings, tls, a.fine_weight, a.occlusion_margin)
     pd.set_option("display.width", 160)
     print(pd.DataFrame(rows).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     return 0
