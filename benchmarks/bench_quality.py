@@ -18,6 +18,24 @@ Prints one table per scene: precision, recall, F1, MODA, MODP at the defaults (t
 the scene file, 1) and the sweep; the issue's targets are >= 85 % precision and recall on
 60-frame scenes.
 
+Measured 2026-12-14 (session 6 defaults: ``lam = 0.45``, ``fine_weight = 0.5``,
+``occlusion_margin = 0.1``; the scene files' ``lam = 0.6`` line changed to 0.45) on the
+2-core machine, 960x540, true cameras, seed 2, 322 s in all::
+
+    --scene d60 --scene s60 --detect-frames 0:12 --workers 2 --sweep-frames 6 --lam 0.2,0.45,0.8
+    scene frames   lam theta_l precision recall   f1  moda  modp detect_fps workers
+      d60     12  0.45    1      0.828   0.689 0.752 0.546 0.831   0.211      1
+      d60     12  0.45    1      0.828   0.689 0.752 0.546 0.831   0.215      2
+      s60     12  0.45    1      0.907   0.867 0.886 0.778 0.907   0.221      1
+      s60     12  0.45    1      0.907   0.867 0.886 0.778 0.907   0.225      2
+    sweep (frames 0:6, precision / recall):
+    d60 lam 0.2:  theta_l 0 .617/.784  1 .813/.661  2 .928/.563  3 .986/.476
+        lam 0.45: theta_l 0 .682/.781  1 .855/.676  2 .947/.565  3 .979/.496
+        lam 0.8:  theta_l 0 .829/.532  1 .901/.468  2 .956/.409  3 .956/.356
+    s60 lam 0.2:  theta_l 0 .487/.856  1 .624/.756  2 .765/.689  3 .937/.656
+        lam 0.45: theta_l 0 .792/.844  1 .870/.744  2 .918/.744  3 1.00/.678
+        lam 0.8:  theta_l 0 .667/.578  1 .758/.556  2 .806/.556  3 .887/.522
+
 Measured 2026-12-13 (session 3: body band, ``HeightmapParams.h_body = 0.7``, 62 labels) on
 the 2-core machine, 960x540, true cameras, seed 2 (the same 60-frame scenes as below)::
 
