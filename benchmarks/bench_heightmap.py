@@ -4,6 +4,7 @@ Usage::
 
     NUMBA_CACHE_DIR=/tmp/numba_cache python benchmarks/bench_heightmap.py [--sizes 960x540,1920x1080]
         [--iterations 30] [--preset dense] [--guard 0] [--body 0] [--fine-weight W]
+        [--occlusion-margin T]
         [--workdir /tmp/crowdheads_bench_heightmap]
 
 For each size a synthetic scene (one frame, ``crowdheads.synth``) is rendered once into the
@@ -38,7 +39,12 @@ import time
 from pathlib import Path
 
 
-def _child(scene: str, iterations: int, guard: float, body: float, fine_weight=None) -> dict:
+#: data-term options of the benchmark (``--fine-weight``, ``--occlusion-margin``); None = the
+#: library default
+DATA_TERM = ("fine_weight", "occlusion_margin")
+
+
+def _child(scene: str, iterations: int, guard: float, body: float, data_term=None) -> dict:
     import resource
 
     import cv2
@@ -63,9 +69,9 @@ def _child(scene: str, iterations: int, guard: float, body: float, fine_weight=N
     from crowdheads.config import HeightmapParams
     from crowdheads.heightmap.ground import unknown_shift
 
-    # the defaults, except the guard and body bands (--guard, --body) and --fine-weight
-    fw = {} if fine_weight is None else {"fine_weight": fine_weight}
-    params = HeightmapParams(h_guard=guard, h_body=body, **fw)
+    # the defaults, except the guard and body bands (--guard, --body) and the data-term options
+    over = {k: v for k, v in (data_term or {}).items() if v is not None}
+    params = HeightmapParams(h_guard=guard, h_body=body, **over)
     hm = HeightMapper(rig, params, cache_frames=1)
     tf = time.perf_counter()
     first = hm.solve(0, imgs)           # the first frame of a run (memory not yet mapped)
@@ -94,7 +100,8 @@ def _child(scene: str, iterations: int, guard: float, body: float, fine_weight=N
                     "ms_mpx": 1e3 * (te - tb) / len(E) / (H * W / 1e6 * L1), "labels": lab, "E": E}
         del msg     # (4, H, W, L + 1) float32: do not hold two runs' messages at once
     same = float(np.mean(bp["full"]["labels"] == bp["active"]["labels"]))
-    return {"size": f"{W}x{H}", "labels": L1, "fine_weight": params.fine_weight, "descriptors_s": tm["descriptors"], "cost_s": tm["cost"],
+    return {"size": f"{W}x{H}", "labels": L1, "fine_weight": params.fine_weight,
+            "occlusion_margin": params.occlusion_margin, "descriptors_s": tm["descriptors"], "cost_s": tm["cost"],
             "ground_s": tm.get("ground", 0.0), "frame_bp_s": tm["bp"], "frame_bp_it": frame_it,
             "frame_s": t1 - t0, "frame_cpu_s": c1 - c0, "first_frame_s": first_s,
             "bp_full_ms_it": bp["full"]["ms_it"], "bp_full_ms_mpx": bp["full"]["ms_mpx"],
@@ -122,10 +129,14 @@ def main(argv=None) -> int:
     ap.add_argument("--fine-weight", type=float, default=None,
                     help="two-scale data term weight (default: the library default, 0.5; 0 = "
                          "the paper's single descriptor)")
+    ap.add_argument("--occlusion-margin", type=float, default=None,
+                    help="occlusion margin (default: the library default, 0.1; negative = the "
+                         "paper's mean over the neighbours)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
-        print(json.dumps(_child(args.child, args.iterations, args.guard, args.body, args.fine_weight)))
+        print(json.dumps(_child(args.child, args.iterations, args.guard, args.body,
+                                {k: getattr(args, k) for k in DATA_TERM})))
         return 0
     from crowdheads.synth import render_scene
 
@@ -138,20 +149,22 @@ def main(argv=None) -> int:
             render_scene(args.preset, 1, seed=0, size=(w, h), out=scene, progress=False, overwrite=True)
         out = subprocess.run([sys.executable, __file__, "--child", str(scene), "--iterations",
                               str(args.iterations), "--guard", str(args.guard), "--body", str(args.body)]
-                             + ([] if args.fine_weight is None else ["--fine-weight", str(args.fine_weight)]),
+                             + [a for k in DATA_TERM if getattr(args, k) is not None
+                                for a in ("--" + k.replace("_", "-"), str(getattr(args, k)))],
                              capture_output=True, text=True,
                              env=dict(os.environ))
         if out.returncode != 0:
             print(out.stderr, file=sys.stderr)
             return 1
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    hdr = ("size", "labels", "fine w", "desc 3 views s", "cost vol s", "ground s", "BP s (stop rule, it)",
+    hdr = ("size", "labels", "fine w", "occ", "desc 3 views s", "cost vol s", "ground s", "BP s (stop rule, it)",
            "frame s (first frame s)", "BP full ms/it", "full ms/(Mpx*lab*it)", "BP active-set ms/it",
            "active ms/(Mpx*lab*it)", "peak RSS MB")
     print(" | ".join(hdr))
     print(" | ".join("-" * len(x) for x in hdr))
     for r in rows:
-        print(" | ".join([r["size"], str(r["labels"]), f"{r['fine_weight']:g}", f"{r['descriptors_s']:.2f}", f"{r['cost_s']:.2f}",
+        print(" | ".join([r["size"], str(r["labels"]), f"{r['fine_weight']:g}",
+                          "off" if r["occlusion_margin"] is None else f"{r['occlusion_margin']:g}", f"{r['descriptors_s']:.2f}", f"{r['cost_s']:.2f}",
                           f"{r['ground_s']:.2f}", f"{r['frame_bp_s']:.2f} ({r['frame_bp_it']})",
                           f"{r['frame_s']:.2f} ({r['first_frame_s']:.2f})", f"{r['bp_full_ms_it']:.1f}", f"{r['bp_full_ms_mpx']:.2f}",
                           f"{r['bp_active_ms_it']:.1f}", f"{r['bp_active_ms_mpx']:.2f}",

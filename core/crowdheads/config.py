@@ -280,8 +280,11 @@ class HeightmapParams:
         theta_l = 1, detection F1 off -> 0.1): at lam 0.45 dense seed 0 0.791 -> 0.813, seed 1
         0.764 -> 0.761, sparse seed 1 0.935 -> 0.946; at lam 0.6 0.787 -> 0.804, 0.726 ->
         0.738, 0.921 -> 0.926; 0.05 and 0.2 did worse than 0.1 on 6 dense frames, 0.3 is the
-        mean (DAISY distances of two views rarely differ by 0.6).  Costs nothing measurable
-        (a minimum per label in the cost kernel).
+        mean (DAISY distances of two views rarely differ by 0.6).  Cost
+        (``benchmarks/bench_heightmap.py --occlusion-margin -1 / 0.1``, 26 labels, interleaved):
+        a 960x540 frame 1.88-1.91 -> 1.97-2.15 s, mostly because BP's stopping rule fires
+        after 17 iterations instead of 14 (the kernel adds a minimum per label); 1920x1080
+        9.5 -> 9.9 s.
     """
 
     h_min: float = 1.40

@@ -54,7 +54,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--h-body", dest="h_body", type=float, metavar="M",
                    help="body band: also label the heights h_min - M .. h_min - dh (0 turns it off)")
     p.add_argument("--fine-weight", dest="fine_weight", type=float, metavar="W",
-                   help="two-scale data term: cost = (1 - W) DAISY + W finer DAISY (0: off)")
+                   help="two-scale data term: cost = (1 - W) DAISY + W finer DAISY (default "
+                        "0.5; 0: the paper's single descriptor)")
     p.add_argument("--occlusion-margin", dest="occlusion_margin", type=float, metavar="T",
                    help="a height costs min(mean, min + T) over the neighbours (default 0.1; "
                         "negative: the mean, the paper's)")
