@@ -241,12 +241,19 @@ def default_fuse_radius() -> float:
     return float(DetectParams().fuse_radius)
 
 
-def fuse(tables, rig, radius: float):
-    """:func:`crowdheads.detect.fuse_detections` of one frame's per-reference detections
-    (``tables[0]`` from the rig's reference) -> detections with an ``n_refs`` column."""
-    from crowdheads.detect import fuse_detections
+def fuse(tables, height_maps, rig, radius: float | None = None):
+    """One frame's per-reference detections (``tables[0]`` from the rig's reference, in
+    :func:`reference_order`) and height maps -> detections with an ``n_refs`` column: the
+    free-space check and the fusion of ``crowdheads detect --references all``
+    (:func:`crowdheads.detect.fuse_references`, default ``DetectParams``; ``radius``
+    overrides the merge radius)."""
+    import dataclasses
 
-    return fuse_detections(tables, rig.ref, radius)
+    from crowdheads.detect import DetectParams, fuse_references
+
+    params = DetectParams() if radius is None else dataclasses.replace(DetectParams(), fuse_radius=radius)
+    cams = [rig.cameras[c].camera for c in reference_order(rig)]
+    return fuse_references(tables, height_maps, cams, rig.ref, params)
 
 
 def track(detections, tracking, frames=None):

@@ -127,7 +127,14 @@ class TestDetectCommand:
     def test_theta_l_zero_keeps_every_detection(self, detected):
         _, out = detected
         raw = sum(len(pd.read_csv(p)) for p in (out / "frames").glob("*.csv"))
-        assert len(pd.read_csv(out / "detections.csv")) == raw
+        det = pd.read_csv(out / "detections.csv")
+        # every detection, plus the interpolated ones (support 0) of the gaps that max_gap
+        # (default 1) bridged
+        assert (det["support"] > 0).sum() == raw
+        filled = det[det["support"] == 0]
+        for _, r in filled.iterrows():   # each one between two detections of its tracklet
+            t = det[(det.track_id == r.track_id) & (det.support > 0)]
+            assert (t.frame < r.frame).any() and (t.frame > r.frame).any()
 
     def test_rerun_skips_finished_frames(self, main, detected, sparse, capsys):
         _, out = detected
@@ -240,6 +247,23 @@ class TestDetectorOptions:
             parameters_from_args(argparse.Namespace(min_refs=0), scene)
         with pytest.raises(SystemExit):
             main(["detect", "scene.toml", "-o", "out", "--references", "some"])
+
+    def test_gap_options(self):
+        import argparse
+
+        from crowdheads.cli import main
+        from crowdheads.cli.detect import parameters_from_args
+        from crowdheads.config import HeightmapParams, ParameterError, TrackingParams
+
+        scene = argparse.Namespace(heightmap=HeightmapParams(), tracking=TrackingParams())
+        _, _, tr = parameters_from_args(argparse.Namespace(max_gap=2, fill_gaps=False), scene)
+        assert tr.max_gap == 2 and tr.fill_gaps is False
+        _, _, tr = parameters_from_args(argparse.Namespace(), scene)
+        assert (tr.max_gap, tr.fill_gaps) == (TrackingParams().max_gap, TrackingParams().fill_gaps)
+        with pytest.raises(ParameterError, match="tracking.max_gap"):
+            parameters_from_args(argparse.Namespace(max_gap=-1), scene)
+        with pytest.raises(SystemExit):
+            main(["detect", "scene.toml", "-o", "out", "--max-gap", "one"])
 
     def test_fine_weight_option(self):
         import argparse

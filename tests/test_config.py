@@ -281,6 +281,8 @@ MISTAKES = [
     ("negative K_du", _set(["heightmap", "K_du"], -1.0), "heightmap.K_du", ">= 0"),
     ("negative theta_h", _set(["tracking", "theta_h"], -0.1), "tracking.theta_h", ">= 0"),
     ("negative theta_l", _set(["tracking", "theta_l"], -1), "tracking.theta_l", ">= 0"),
+    ("negative max_gap", _set(["tracking", "max_gap"], -2), "tracking.max_gap", ">= 0"),
+    ("text fill_gaps", _set(["tracking", "fill_gaps"], "yes"), "tracking.fill_gaps", "true or false"),
     ("zero bp iterations", _set(["heightmap", "bp_iterations"], 0), "heightmap.bp_iterations", ">= 1"),
     ("text ground_margin", _set(["heightmap", "ground_margin"], "on"), "heightmap.ground_margin",
      "expected a number"),
@@ -596,6 +598,14 @@ class TestTrackingParams:
             TrackingParams(theta_l=1.0)
         with pytest.raises(ParameterError, match="tracking.theta_d"):
             TrackingParams(theta_d=-0.1)
+
+    def test_gap_bridging_fields(self):
+        t = TrackingParams(max_gap=np.int64(2), fill_gaps=np.bool_(False))
+        assert t.max_gap == 2 and type(t.max_gap) is int and t.fill_gaps is False
+        with pytest.raises(ParameterError, match="tracking.max_gap: expected an integer"):
+            TrackingParams(max_gap=1.5)
+        with pytest.raises(ParameterError, match="tracking.fill_gaps: expected true or false, got 1"):
+            TrackingParams(fill_gaps=1)
 
 
 class TestFrameRange:

@@ -114,3 +114,95 @@ class TestTrack:
         det = table([(1, 0.0, 0.0, 1.7), (0, 0.0, 0.0, 1.7)])
         det["track_id"] = [1, 1]
         assert tracklets_table(det)["frame"].tolist() == [0, 1]
+
+
+class TestMaxGap:
+    """Gap bridging (``max_gap``, an extension of the paper's step 5)."""
+
+    # a walker at 0.15 m per frame along x, missed in frame 2 (processed, nothing there)
+    WALK = [(0, 0.0, 0.0, 1.7), (1, 0.15, 0.0, 1.7), (3, 0.45, 0.0, 1.7), (4, 0.60, 0.0, 1.7)]
+
+    def test_zero_is_the_paper(self):
+        ids = link_tracklets(table(self.WALK), frames=range(5), max_gap=0)
+        assert ids.tolist() == [1, 1, 2, 2]
+
+    def test_one_missed_frame_is_bridged_with_the_velocity(self):
+        ids = link_tracklets(table(self.WALK), frames=range(5), max_gap=1)
+        assert ids.tolist() == [1, 1, 1, 1]
+        # across the gap the prediction is 0.15 + 2 * 0.15 = 0.45: a point at 0.50 is 0.05
+        # from it (linked) but 0.20 from the one-frame prediction 0.30 and 0.35 from the last
+        # position, so neither of those would link it
+        rows = [(0, 0.0, 0.0, 1.7), (1, 0.15, 0.0, 1.7), (3, 0.50, 0.0, 1.7)]
+        assert link_tracklets(table(rows), frames=range(4), max_gap=1).tolist() == [1, 1, 1]
+        # a point near the last position is 0.33 behind the prediction: a new tracklet
+        rows = [(0, 0.0, 0.0, 1.7), (1, 0.15, 0.0, 1.7), (3, 0.12, 0.0, 1.7)]
+        assert link_tracklets(table(rows), frames=range(4), max_gap=1).tolist() == [1, 1, 2]
+
+    def test_longer_gaps_need_a_larger_max_gap(self):
+        rows = [(0, 0.0, 0.0, 1.7), (1, 0.0, 0.0, 1.7), (4, 0.0, 0.0, 1.7)]  # 2 and 3 missed
+        assert link_tracklets(table(rows), frames=range(5), max_gap=1).tolist() == [1, 1, 2]
+        assert link_tracklets(table(rows), frames=range(5), max_gap=2).tolist() == [1, 1, 1]
+
+    def test_an_active_tracklet_comes_before_an_open_one(self):
+        # tracklet A (x = 0) missed frame 2; tracklet B (0.3 -> 0.2) was extended there; the
+        # frame-3 centroid at x = 0.03 is admissible for both, nearer to A's prediction (0.0)
+        # than to B's (0.2 + (0.2 - 0.3) = 0.1): B, active, still takes it (step 4 first)
+        rows = [(0, 0.0, 0.0, 1.7), (1, 0.0, 0.0, 1.7),
+                (1, 0.3, 0.0, 1.7), (2, 0.2, 0.0, 1.7),
+                (3, 0.03, 0.0, 1.7)]
+        ids = link_tracklets(table(rows), frames=range(4), max_gap=1)
+        assert ids[4] == ids[3] != ids[0]
+        # without B, A takes it across the gap
+        ids = link_tracklets(table(rows[:2] + rows[4:]), frames=range(4), max_gap=1)
+        assert ids.tolist() == [1, 1, 1]
+
+    def test_height_gate_still_applies(self):
+        rows = [(0, 0.0, 0.0, 1.7), (1, 0.0, 0.0, 1.7), (3, 0.0, 0.0, 1.9)]
+        assert link_tracklets(table(rows), frames=range(4), max_gap=1).tolist() == [1, 1, 2]
+
+    def test_negative_is_refused(self):
+        with pytest.raises(ValueError, match="max_gap"):
+            link_tracklets(table(self.WALK), max_gap=-1)
+
+
+class TestFillGaps:
+    def test_interpolates_position_height_and_marks_support_zero(self):
+        from crowdheads.detect.tracklets import fill_gaps
+
+        det = pd.DataFrame({"frame": [0, 3, 0], "x": [0.0, 0.6, 5.0], "y": [1.0, 1.3, 5.0],
+                            "height": [1.60, 1.75, 1.8], "support": [40, 10, 7],
+                            "score": [0.9, 0.6, 0.5], "u": [10.0, 16.0, 50.0], "v": [20.0, 23.0, 50.0],
+                            "n_refs": [3, 1, 2], "track_id": [1, 1, 2]})
+        f = fill_gaps(det, frames=[0, 1, 2, 3])
+        assert len(f) == 5 and f["frame"].tolist() == [0, 0, 1, 2, 3]
+        g = f[f["support"] == 0]
+        assert g["frame"].tolist() == [1, 2] and (g["track_id"] == 1).all()
+        assert np.allclose(g["x"], [0.2, 0.4]) and np.allclose(g["y"], [1.1, 1.2])
+        assert np.allclose(g["height"], [1.65, 1.70]) and np.allclose(g["score"], [0.8, 0.7])
+        assert np.allclose(g["u"], [12, 14]) and np.allclose(g["v"], [21, 22])
+        assert (g["n_refs"] == 0).all()
+        assert f.dtypes.to_dict() == det.dtypes.to_dict()
+
+    def test_only_processed_frames_are_filled(self):
+        from crowdheads.detect.tracklets import fill_gaps
+
+        det = pd.DataFrame({"frame": [0, 6], "x": [0.0, 0.6], "y": 0.0, "height": 1.7,
+                            "support": 5, "track_id": 1})
+        f = fill_gaps(det, frames=[0, 2, 4, 6])  # a run with step 2
+        assert f["frame"].tolist() == [0, 2, 4, 6] and np.allclose(f["x"], [0, 0.2, 0.4, 0.6])
+        assert len(fill_gaps(det, frames=[0, 6])) == 2
+
+    def test_track_fills_only_kept_tracklets_and_theta_l_counts_detections(self):
+        rows = [(0, 0.0, 0.0, 1.7), (2, 0.0, 0.0, 1.7),            # 2 detections, 1 gap
+                (0, 5.0, 5.0, 1.7), (1, 5.0, 5.0, 1.7), (3, 5.0, 5.0, 1.7)]  # 3 detections
+        det = table(rows)
+        det["support"] = 9
+        kept, tr = track(det, frames=range(4), theta_l=2, max_gap=1)
+        assert kept["track_id"].nunique() == 1 and len(kept) == 4
+        assert kept.loc[kept["support"] == 0, "frame"].tolist() == [2]
+        assert len(tr) == 4
+        kept, _ = track(det, frames=range(4), theta_l=2, max_gap=1, fill=False)
+        assert len(kept) == 3
+        # max_gap 0: nothing to fill, the paper's result
+        kept, _ = track(det, frames=range(4), theta_l=1, max_gap=0)
+        assert (kept["support"] > 0).all() and kept["track_id"].nunique() == 1

@@ -47,10 +47,14 @@ import pytest
 N_FRAMES = 6
 LAMS = (0.2, 0.45, 0.8)
 #: every camera as the reference vs the reference alone, on these 6 frames: measured
-#: precision 0.830 -> 0.777, recall 0.695 -> 0.806 (+0.111; session-5 defaults 0.849 -> 0.836,
-#: 0.589 -> 0.671)
+#: precision 0.810 -> 0.826, recall 0.715 -> 0.804 (+0.089; session 7, with the free-space
+#: check and max_gap 1; session 6 0.830 -> 0.777, 0.695 -> 0.806)
 RECALL_GAIN = 0.05
-FUSED_MIN_PRECISION = 0.72
+FUSED_MIN_PRECISION = 0.78
+#: the free-space check of every-reference detections, off -> on (these 6 frames, session 7):
+#: measured precision 0.736 -> 0.826 (+0.090), recall 0.828 -> 0.804 (-0.024)
+FREE_SPACE_PRECISION_GAIN = 0.05
+FREE_SPACE_RECALL_LOSS = 0.05
 THETA_LS = (0, 1, 2)
 
 
@@ -93,23 +97,70 @@ def test_higher_lam_gives_higher_precision(sweep):
         assert p[-1] > p[0], (tl, p)
 
 
-def test_every_camera_as_reference_raises_recall(sweep, tmp_path):
-    """``references = "all"`` (:mod:`crowdheads.detect.fuse`): one height map per camera as the
-    reference, fused, tracklets seen by >= 2 references.  Measured here (dense seed 1, frames
-    0:6, defaults): precision 0.830 -> 0.777, recall 0.695 -> 0.806; held-out seed 3 numbers in
-    the issue note and the README."""
+@pytest.fixture(scope="module")
+def every_reference(sweep):
+    """Per frame: every camera's height map and detections (``references = "all"``), computed
+    once for the tests below, and what they need to evaluate the fused detections."""
     from crowdheads.detect import DetectParams
-    from crowdheads.pipeline import run_sweep
+    from crowdheads.evaluate import evaluation_region, load_annotations
+    from crowdheads.frames import read_rig_frame
+    from crowdheads.pipeline import FrameProcessor, FrameSpec, load_calibration, prepare_annotations
 
-    scene, t = sweep
+    scene, _ = sweep
     d = scene.path.parent
-    lam, tl = scene.heightmap.lam, scene.tracking.theta_l
-    res = run_sweep(scene, tmp_path / "all", (lam,), (tl,), calibration=d / "gt" / "cameras.json",
-                    annotations=d / "gt" / "heads.csv", detect=DetectParams(references="all"),
-                    progress=False, plot=False)
-    fused = res.table.iloc[0]
-    single = t.loc[(lam, tl)]
+    cal = d / "gt" / "cameras.json"
+    rig = load_calibration(cal, scene.reference)
+    proc = FrameProcessor(FrameSpec(str(scene.path), str(cal), scene.heightmap, DetectParams(references="all")),
+                          scene=scene, rig=rig)
+    frames = []
+    for i in range(N_FRAMES):
+        images = read_rig_frame(scene, i)
+        maps, tables = [], []
+        for ref in proc.references:
+            r = None if ref == rig.reference else ref
+            maps.append(proc.heights(i, images, ref=r))
+            tables.append(proc.detections(i, maps[-1], images, ref=r))
+        frames.append((tables, maps))
+    cams = [rig.cameras[c].camera for c in proc.references]
+    ann = prepare_annotations(load_annotations(d / "gt" / "heads.csv"), rig, scene.heightmap.h_mid)
+    region, _ = evaluation_region(scene.path, rig, scene.heightmap.h_max)
+    return scene, rig, frames, cams, ann, region
+
+
+def _fused_scores(every_reference, **detect):
+    import pandas as pd
+
+    from crowdheads.detect import DetectParams, fuse_references, track
+    from crowdheads.evaluate import evaluate
+
+    scene, rig, frames, cams, ann, region = every_reference
+    params = DetectParams(references="all", **detect)
+    det = pd.concat([fuse_references(t, m, cams, rig.ref, params) for t, m in frames], ignore_index=True)
+    kept, _ = track(det, scene.tracking, frames=range(N_FRAMES))
+    return evaluate(kept, ann, radius=0.5, region=region, frames=list(range(N_FRAMES))).overall
+
+
+def test_every_camera_as_reference_raises_recall(sweep, every_reference):
+    """``references = "all"`` (:mod:`crowdheads.detect.fuse`): one height map per camera as the
+    reference, checked against the other views (:mod:`crowdheads.detect.freespace`) and fused,
+    tracklets seen by >= 2 references.  Measured here (dense seed 1, frames 0:6, defaults):
+    see :data:`RECALL_GAIN`; held-out seed 3 numbers in the issue note and the README."""
+    scene, t = sweep
+    fused = _fused_scores(every_reference)
+    single = t.loc[(scene.heightmap.lam, scene.tracking.theta_l)]
     print(f"reference: P {single['precision']:.3f} R {single['recall']:.3f}; "
           f"all: P {fused['precision']:.3f} R {fused['recall']:.3f}")
     assert fused["recall"] >= single["recall"] + RECALL_GAIN
     assert fused["precision"] >= FUSED_MIN_PRECISION
+
+
+def test_free_space_check_raises_precision(every_reference):
+    """The free-space check drops the per-reference detections that the other cameras see
+    through: on the same height maps, precision rises by :data:`FREE_SPACE_PRECISION_GAIN`
+    or more and recall falls by at most :data:`FREE_SPACE_RECALL_LOSS`."""
+    off = _fused_scores(every_reference, free_space="off")
+    on = _fused_scores(every_reference)
+    print(f"free space off: P {off['precision']:.3f} R {off['recall']:.3f}; "
+          f"any: P {on['precision']:.3f} R {on['recall']:.3f}")
+    assert on["precision"] >= off["precision"] + FREE_SPACE_PRECISION_GAIN
+    assert on["recall"] >= off["recall"] - FREE_SPACE_RECALL_LOSS

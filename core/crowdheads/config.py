@@ -122,6 +122,13 @@ def _number(fld: str, v, *, gt=None, ge=None, integer: bool = False):
     return v if integer else float(v)
 
 
+def _boolean(fld: str, v) -> bool:
+    """Check one boolean parameter (TOML ``true`` / ``false``)."""
+    if not isinstance(v, (bool, np.bool_)):
+        raise ParameterError(fld, f"expected true or false, got {_describe(v)}")
+    return bool(v)
+
+
 def _set(obj, name, value):
     object.__setattr__(obj, name, value)
 
@@ -418,18 +425,29 @@ class TrackingParams:
         With multi-reference detection only (``crowdheads detect --references all``, an
         extension, :mod:`crowdheads.detect.fuse`): a tracklet is kept only if at least one
         of its detections was seen by this many references, ``>= 1`` (1 keeps all).
+    max_gap : int
+        Processed frames a tracklet may miss and still be extended, ``>= 0`` (an extension,
+        :func:`crowdheads.detect.tracklets.link_tracklets`; 0 = the paper's step 5, a
+        tracklet not extended ends).
+    fill_gaps : bool
+        With ``max_gap > 0``: write an interpolated detection (``support = 0``) in each frame
+        a kept tracklet missed (:func:`crowdheads.detect.tracklets.fill_gaps`).
     """
 
     theta_d: float = 0.20
     theta_h: float = 0.15
     theta_l: int = 1
     min_refs: int = 2
+    max_gap: int = 1
+    fill_gaps: bool = True
 
     def __post_init__(self):
         _set(self, "theta_d", _number("tracking.theta_d", self.theta_d, ge=0))
         _set(self, "theta_h", _number("tracking.theta_h", self.theta_h, ge=0))
         _set(self, "theta_l", _number("tracking.theta_l", self.theta_l, ge=0, integer=True))
         _set(self, "min_refs", _number("tracking.min_refs", self.min_refs, ge=1, integer=True))
+        _set(self, "max_gap", _number("tracking.max_gap", self.max_gap, ge=0, integer=True))
+        _set(self, "fill_gaps", _boolean("tracking.fill_gaps", self.fill_gaps))
 
 
 # --------------------------------------------------------------------------- scene

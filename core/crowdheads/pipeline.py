@@ -63,7 +63,7 @@ import pandas as pd
 
 from . import __version__
 from .detect import (FUSED_COLUMNS, DetectParams, detect_heads, empty_detections, empty_fused,
-                     fuse_detections, track)
+                     fuse_references, track)
 from .detect.maxima import DETECTION_COLUMNS
 from .detect.tracklets import TRACKLET_COLUMNS
 from .errors import UserError
@@ -283,11 +283,12 @@ class FrameProcessor:
         h = self.heights(index, images, params)
         det = self.detections(index, h, images)
         if len(self.references) > 1:
-            tables = [det]
+            tables, maps = [det], [h]
             for ref in self.references[1:]:
-                tables.append(self.detections(index, self.heights(index, images, params, ref=ref),
-                                              images, ref=ref))
-            det = fuse_detections(tables, self.rig.ref, self.spec.detect.fuse_radius)
+                maps.append(self.heights(index, images, params, ref=ref))
+                tables.append(self.detections(index, maps[-1], images, ref=ref))
+            det = fuse_references(tables, maps, [self._rig(r).ref.camera for r in self.references],
+                                  self.rig.ref, self.spec.detect)
         return det, h
 
     def process(self, index: int) -> FrameResult:
@@ -377,12 +378,13 @@ def _sha256_json(obj) -> str:
 
 
 def _detect_key(p) -> dict:
-    """Detector parameters of the key: ``references`` / ``fuse_radius`` only when several
-    references are used (a single-reference run keeps the key it had before they existed)."""
+    """Detector parameters of the key: ``references``, ``fuse_radius`` and the ``free_space*``
+    fields only when several references are used (a single-reference run keeps the key it had
+    before they existed)."""
     d = _params_dict(p)
     if d.get("references", "reference") == "reference":
-        d.pop("references", None)
-        d.pop("fuse_radius", None)
+        for k in ("references", "fuse_radius", "free_space", "free_space_window", "free_space_tol"):
+            d.pop(k, None)
     return d
 
 
@@ -750,16 +752,17 @@ def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotat
     finally:
         bar.close()
 
-    from .detect import filter_refs, filter_tracklets, link_tracklets
+    from .detect.tracklets import link_tracklets, select_tracklets
 
     rows = []
     for lam in lams:
         tables = [t for t in (read_frame_table(path(lam, i)) for i in idx) if len(t)]
         det = pd.concat(tables, ignore_index=True) if tables else empty_detections()
         det = det.sort_values("frame", kind="stable").reset_index(drop=True)
-        ids = link_tracklets(det, trk.theta_d, trk.theta_h, frames=idx)
+        ids = link_tracklets(det, trk.theta_d, trk.theta_h, frames=idx, max_gap=trk.max_gap)
         for tl in theta_ls:
-            kept = det[filter_tracklets(ids, tl) & filter_refs(det, ids, trk.min_refs)]
+            kept = select_tracklets(det, ids, tl, trk.min_refs,
+                                    fill=trk.fill_gaps and trk.max_gap > 0, frames=idx)
             ev = evaluate(kept, ann, radius=radius, region=region, frames=idx)
             o = ev.overall
             rows.append({"lam": lam, "theta_l": tl, **{k: o[k] for k in SWEEP_COLUMNS[2:]}})

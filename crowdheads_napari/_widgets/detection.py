@@ -4,8 +4,8 @@ Every change of ``lam``, ``K``, ``K_du``, ``K_vu`` or the BP iterations re-runs 
 frame in a worker thread (the viewer never freezes; Cancel stops at the next frame); the
 height mapper keeps each frame's descriptors and cost volume, so such a change re-runs only
 BP.  Results of other frames, computed with the old parameters, are dropped, so what is shown
-always matches the parameters.  Changing ``theta_d``, ``theta_h``, ``theta_l`` or ``min refs``
-only relinks the tracklets.
+always matches the parameters.  Changing ``theta_d``, ``theta_h``, ``theta_l``, ``min refs``,
+``max gap`` or the gap filling only relinks the tracklets.
 
 ``references``: ``reference`` (the paper's method) or ``all``: every camera in turn as the
 reference, the per-reference detections fused on the ground (``crowdheads detect
@@ -48,7 +48,8 @@ def _work(session, frames, params, runner, references="reference", fuse_radius=N
     """Worker: height map + detections per frame (yields progress and each frame's result).
 
     ``references = "all"``: a height map and detections with every camera as the reference,
-    fused (:func:`crowdheads.detect.fuse_detections`, an ``n_refs`` column), as
+    checked against the other views and fused (:func:`crowdheads.detect.fuse_references`, an
+    ``n_refs`` column), as
     ``crowdheads detect --references all``; the height map shown is the main reference's.
     Cancel takes effect after the current BP iteration (the BP callback raises).
     """
@@ -70,7 +71,7 @@ def _work(session, frames, params, runner, references="reference", fuse_radius=N
 
     yield (0, n, f"computing {n} frame(s)...", None)
     for k, f in enumerate(frames):
-        tables = []
+        tables, maps = [], []
         hm = None
         for r, (mapper, ref_rig) in enumerate(zip(mappers, rigs)):
             state["r"] = r
@@ -78,13 +79,14 @@ def _work(session, frames, params, runner, references="reference", fuse_radius=N
                 h = _core.solve_heightmap(mapper, f, lambda: session.images(f), params, bp_callback)
             except Cancelled:
                 return None
+            maps.append(h)
             tables.append(_core.detect(h, ref_rig, f,
                                        _core.ground_evidence(mapper, f, lambda: session.images(f)),
                                        h_max=params.h_max, h_min=params.h_min))
             if r == 0:
                 hm = h
                 costs = _core.cost_volume(mapper, f)  # for the epipolar inspector's plot
-        det = tables[0] if len(tables) == 1 else _core.fuse(tables, rig, fuse_radius)
+        det = tables[0] if len(tables) == 1 else _core.fuse(tables, maps, rig, fuse_radius)
         yield (k + 1, n, f"frame {f}: {len(det)} heads ({k + 1}/{n})", (f, hm, det, costs))
     return list(frames)
 
@@ -113,6 +115,10 @@ class DetectionWidget(ViewerRef, Container):
         self.min_refs = SpinBox(value=2, min=1, max=16, label="min refs")
         self.min_refs.tooltip = ("references = all: keep a tracklet only if one of its heads "
                                  "was seen by this many references")
+        self.max_gap = SpinBox(value=0, min=0, max=100, label="max gap")
+        self.max_gap.tooltip = ("processed frames a tracklet may miss and still be extended "
+                                "(0 = the paper: a tracklet not extended ends)")
+        self.fill_gaps = CheckBox(value=True, text="fill the gaps (interpolated heads)")
         self.auto = CheckBox(value=True, text="update the current frame on change")
         self.first = SpinBox(value=0, min=0, max=10**7, label="from frame")
         self.last = SpinBox(value=0, min=0, max=10**7, label="to frame")
@@ -125,7 +131,7 @@ class DetectionWidget(ViewerRef, Container):
         super().__init__(widgets=[
             self.lam, self.K, self.K_du, self.K_vu_is_K, self.K_vu, self.bp_iterations,
             self.theta_d, self.theta_h, self.theta_l, self.references, self.min_refs,
-            self.auto, self.first, self.last,
+            self.max_gap, self.fill_gaps, self.auto, self.first, self.last,
             Container(widgets=[self.run_button, self.run_all_button, self.cancel_button],
                       layout="horizontal", labels=False),
             self.progress, self.status, self.scores])
@@ -142,7 +148,8 @@ class DetectionWidget(ViewerRef, Container):
             w.changed.connect(self._on_bp_param)
         self.K_vu_is_K.changed.connect(self._on_bp_param)
         self.references.changed.connect(self._on_bp_param)
-        for w in (self.theta_d, self.theta_h, self.theta_l, self.min_refs):
+        for w in (self.theta_d, self.theta_h, self.theta_l, self.min_refs, self.max_gap,
+                  self.fill_gaps):
             w.changed.connect(self._on_tracking_param)
         self.run_button.changed.connect(lambda *a: self.run_current())
         self.run_all_button.changed.connect(lambda *a: self.run_frames())
@@ -156,7 +163,8 @@ class DetectionWidget(ViewerRef, Container):
             return
         hp, tp = scene.heightmap, scene.tracking
         widgets = [self.lam, self.K, self.K_du, self.K_vu, self.bp_iterations, self.theta_d,
-                   self.theta_h, self.theta_l, self.K_vu_is_K, self.first, self.last, self.min_refs]
+                   self.theta_h, self.theta_l, self.K_vu_is_K, self.first, self.last, self.min_refs,
+                   self.max_gap, self.fill_gaps]
         import contextlib
 
         with contextlib.ExitStack() as stack:
@@ -169,6 +177,7 @@ class DetectionWidget(ViewerRef, Container):
             self.bp_iterations.value = hp.bp_iterations
             self.theta_d.value, self.theta_h.value, self.theta_l.value = tp.theta_d, tp.theta_h, tp.theta_l
             self.min_refs.value = tp.min_refs
+            self.max_gap.value, self.fill_gaps.value = tp.max_gap, tp.fill_gaps
             idx = _core.frame_indices(scene)
             self.first.value, self.last.value = idx.start, idx[-1]
         self.K_vu.enabled = not self.K_vu_is_K.value
@@ -185,7 +194,8 @@ class DetectionWidget(ViewerRef, Container):
         scene = self.session.require_scene()
         return _core.with_params(scene.tracking, theta_d=float(self.theta_d.value),
                                  theta_h=float(self.theta_h.value), theta_l=int(self.theta_l.value),
-                                 min_refs=int(self.min_refs.value))
+                                 min_refs=int(self.min_refs.value), max_gap=int(self.max_gap.value),
+                                 fill_gaps=bool(self.fill_gaps.value))
 
     @property
     def busy(self) -> bool:

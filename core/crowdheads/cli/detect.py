@@ -8,6 +8,7 @@ Interrupted runs resume: run the same command again.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 
 from ..errors import UserError
@@ -56,6 +57,11 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
                         "the ground (3x the work; default 'reference', the paper's)")
     g.add_argument("--fuse-radius", type=float, metavar="M",
                    help="merge radius of --references all (default 0.3 m)")
+    g.add_argument("--free-space", choices=("any", "all", "off"),
+                   help="with --references all: drop a detection that another camera sees through "
+                        "(its height map shows only lower surfaces or unknown there) and none "
+                        "confirms ('any', the default), only if every other camera sees through it "
+                        "('all'), or never ('off')")
     if tracking:
         g = p.add_argument_group("tracklets (override the scene's [tracking])")
         g.add_argument("--theta-d", type=float, help="max distance to the predicted position, m")
@@ -65,6 +71,13 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
         g.add_argument("--min-refs", type=int, metavar="N",
                        help="with --references all: keep a tracklet only if one of its detections was "
                             "seen by N references (default 2; 1 keeps all)")
+        g.add_argument("--max-gap", type=int, metavar="N",
+                       help="a tracklet may miss N processed frames and still be extended "
+                            "(default: the scene's [tracking] max_gap; 0 = the paper: a tracklet "
+                            "not extended ends)")
+        g.add_argument("--fill-gaps", action=argparse.BooleanOptionalAction, default=None,
+                       help="with --max-gap > 0: write an interpolated detection (support 0) in the "
+                            "frames a kept tracklet missed (default: the scene's [tracking] fill_gaps)")
 
 
 def parameters_from_args(args, scene):
@@ -88,11 +101,14 @@ def parameters_from_args(args, scene):
         det["references"] = args.references
     if getattr(args, "fuse_radius", None) is not None:
         det["fuse_radius"] = args.fuse_radius
+    if getattr(args, "free_space", None) is not None:
+        det["free_space"] = args.free_space
     try:
         detect = DetectParams(**det)
     except ValueError as e:
         raise UserError(f"detector: {e}") from None
-    tr = {k: getattr(args, k) for k in ("theta_d", "theta_h", "theta_l", "min_refs")
+    tr = {k: getattr(args, k) for k in ("theta_d", "theta_h", "theta_l", "min_refs", "max_gap",
+                                        "fill_gaps")
           if getattr(args, k, None) is not None}
     tracking = dataclasses.replace(scene.tracking, **tr)
     return heightmap, detect, tracking

@@ -8,18 +8,21 @@
   ``theta_h`` and the length threshold ``theta_l`` (steps 4-5), and the ``min_refs`` rule
   of multi-reference detection;
 * :mod:`.fuse` -- detections of every camera as the reference merged on the ground (an
-  extension).
+  extension);
+* :mod:`.freespace` -- the free-space check of those detections against the other cameras'
+  height maps (an extension).
 """
 
 from .body import body_samples, ground_seen_fraction
 from .ground import GroundPoints, ground_points, head_pixels, project_heightmap
 from .maxima import DETECTION_COLUMNS, DetectParams, cluster_points, detect_heads, empty_detections, local_maxima
-from .fuse import FUSED_COLUMNS, empty_fused, fuse_detections
+from .freespace import free_space_filter
+from .fuse import FUSED_COLUMNS, empty_fused, fuse_detections, fuse_references
 from .tracklets import (TRACKLET_COLUMNS, filter_refs, filter_tracklets, link_tracklets, track,
                         tracklets_table)
 
 __all__ = ["body_samples", "ground_seen_fraction", "GroundPoints", "ground_points", "head_pixels", "project_heightmap", "DETECTION_COLUMNS",
            "DetectParams", "cluster_points", "detect_heads", "empty_detections", "local_maxima",
-           "FUSED_COLUMNS", "empty_fused", "fuse_detections",
+           "FUSED_COLUMNS", "empty_fused", "fuse_detections", "fuse_references", "free_space_filter",
            "TRACKLET_COLUMNS", "filter_refs", "filter_tracklets", "link_tracklets", "track",
            "tracklets_table"]

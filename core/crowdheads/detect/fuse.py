@@ -124,3 +124,36 @@ def fuse_detections(tables, geom, radius: float = 0.3) -> pd.DataFrame:
                          "y": r[:, 1], "height": r[:, 2], "support": r[:, 3].astype(np.int64),
                          "score": r[:, 4], "u": uv[:, 0], "v": uv[:, 1],
                          "n_refs": r[:, 5].astype(np.int64)})
+
+
+def fuse_references(tables, height_maps, cameras, geom, params) -> pd.DataFrame:
+    """One frame's multi-reference detections: the free-space check, then the fusion.
+
+    Parameters
+    ----------
+    tables : sequence of pandas.DataFrame
+        One detection table per reference camera, the main reference first.
+    height_maps : sequence of (H, W) arrays
+        Each reference's height map (metres, NaN = unknown), same order.
+    cameras : sequence of crowdheads.camera.Camera
+        Each reference's camera, same order.
+    geom : crowdheads.rig.CameraGeometry
+        Main reference, for ``u, v``.
+    params : crowdheads.detect.DetectParams
+        ``free_space``, ``free_space_window`` (px at 960 wide, scaled per image),
+        ``free_space_tol`` and ``fuse_radius``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        :data:`FUSED_COLUMNS` (:func:`fuse_detections` of the tables the check kept).
+    """
+    from .freespace import free_space_filter
+
+    tables = list(tables)
+    if params.free_space != "off" and len(tables) > 1:
+        tables = free_space_filter(tables, list(height_maps), list(cameras), params.free_space,
+                                   window=[max(1, int(round(params.free_space_window * h.shape[1] / 960.0)))
+                                           for h in height_maps],
+                                   tol=params.free_space_tol)
+    return fuse_detections(tables, geom, params.fuse_radius)

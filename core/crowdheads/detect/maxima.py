@@ -108,6 +108,16 @@ class DetectParams:
         detections merged on the ground plane (three times the work on a 3-camera rig).
     fuse_radius : float
         Merge radius of ``references = "all"``, metres.
+    free_space : str
+        With ``references = "all"``: the free-space check of :mod:`.freespace` before the
+        fusion, ``"any"`` (drop a detection that another camera sees through and none
+        confirms), ``"all"`` (drop it only if every other camera sees through it) or
+        ``"off"``.
+    free_space_window : float
+        Half-size of the window read in the other cameras' height maps, pixels of a
+        960-pixel-wide image (scaled with each image's width, at least 1).
+    free_space_tol : float
+        Height tolerance of a confirmation in another camera, metres.
     """
 
     cell: float = 0.05
@@ -125,8 +135,17 @@ class DetectParams:
     max_tall_fraction: float = 0.1
     references: str = "reference"
     fuse_radius: float = 0.3
+    free_space: str = "any"
+    free_space_window: float = 3.0
+    free_space_tol: float = 0.1
 
     def __post_init__(self):
+        if self.free_space not in ("any", "all", "off"):
+            raise ValueError(f"free_space must be 'any', 'all' or 'off', got {self.free_space!r}")
+        if not self.free_space_window >= 0:
+            raise ValueError(f"free_space_window must be >= 0 px, got {self.free_space_window}")
+        if not self.free_space_tol > 0:
+            raise ValueError(f"free_space_tol must be > 0 m, got {self.free_space_tol}")
         if self.references not in ("reference", "all"):
             raise ValueError(f"references must be 'reference' or 'all', got {self.references!r}")
         if not self.fuse_radius > 0:

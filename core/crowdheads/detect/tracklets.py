@@ -1,7 +1,7 @@
 """Tracklets: the paper's temporal filtering, steps 4-5 and the length threshold.
 
 Frames are taken in increasing order of their index (the processed frames; a processed
-frame without detections terminates every tracklet).  For each frame:
+frame without detections is a frame where every tracklet is missed).  For each frame:
 
 4. every centroid may extend an *active* tracklet (one extended in the previous processed
    frame) when it is **closer than** ``theta_d`` (m, on the ground) to the tracklet's
@@ -18,6 +18,18 @@ At the end, tracklets of length (number of detections) ``<= theta_l`` are droppe
 ``theta_l = 0`` keeps everything.  Paper defaults ``theta_d = 0.20``, ``theta_h = 0.15``;
 the project's default ``theta_l = 1``.
 
+Gap bridging (``max_gap``, an extension; ``max_gap = 0`` is exactly the paper)
+    A head missed by the detector in one frame cuts its tracklet in two short ones, which
+    ``theta_l`` then drops.  With ``max_gap = g`` step 5 waits: a tracklet not extended stays
+    *open* for ``g`` more processed frames.  After step 4 (the active tracklets first, as in
+    the paper), the centroids left over may extend an open tracklet under the same two tests,
+    its prediction carried over the gap, ``p_k + a (p_k - p_{k-1}) / dt`` for a tracklet last
+    seen ``a`` processed frames ago (``dt``: processed frames between its last two
+    detections; ``p_k`` for a tracklet of length 1), again by a Hungarian assignment.  The
+    length tested by ``theta_l`` still counts detections only.  :func:`fill_gaps` then adds,
+    in each processed frame a kept tracklet missed, a detection interpolated linearly between
+    the two around the gap (``support = 0`` marks it).
+
 Track ids are ``1, 2, ...`` in order of creation (first frame, then the row order of the
 detections table), so they do not change when only ``theta_l`` changes.
 """
@@ -28,8 +40,8 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
-__all__ = ["link_tracklets", "filter_tracklets", "filter_refs", "tracklets_table", "track",
-           "TRACKLET_COLUMNS"]
+__all__ = ["link_tracklets", "filter_tracklets", "filter_refs", "fill_gaps", "select_tracklets",
+           "tracklets_table", "track", "TRACKLET_COLUMNS"]
 
 TRACKLET_COLUMNS = ["track_id", "frame", "x", "y", "height"]
 
@@ -43,8 +55,8 @@ def _param(params, name, default):
 
 
 def link_tracklets(detections: pd.DataFrame, theta_d: float = 0.20, theta_h: float = 0.15,
-                   frames=None) -> np.ndarray:
-    """Tracklet id of every detection (steps 4-5).
+                   frames=None, max_gap: int = 0) -> np.ndarray:
+    """Tracklet id of every detection (steps 4-5, and the gap bridging of ``max_gap``).
 
     Parameters
     ----------
@@ -56,17 +68,31 @@ def link_tracklets(detections: pd.DataFrame, theta_d: float = 0.20, theta_h: flo
         Maximum difference (exclusive) to the tracklet's mean height, metres.
     frames : sequence of int, optional
         The processed frames, in any order.  Default: the frames of ``detections``.  A frame
-        listed here but absent from ``detections`` ends every tracklet.
+        listed here but absent from ``detections`` is a frame where nothing was detected.
+    max_gap : int
+        0 (default): the paper's step 5, a tracklet not extended in a processed frame ends.
+        ``g > 0``: it stays open for ``g`` more processed frames (module docstring).
 
     Returns
     -------
     track_id : (N,) int64
         Aligned with the rows of ``detections``; ids start at 1.
+
+    Examples
+    --------
+    >>> d = pd.DataFrame({"frame": [0, 1, 3], "x": [0.0, 0.1, 0.3], "y": 0.0, "height": 1.7})
+    >>> link_tracklets(d, frames=range(4)).tolist()            # frame 2 missed: two tracklets
+    [1, 1, 2]
+    >>> link_tracklets(d, frames=range(4), max_gap=1).tolist()  # bridged: one
+    [1, 1, 1]
     """
     n = len(detections)
     ids = np.zeros(n, dtype=np.int64)
     if n == 0:
         return ids
+    max_gap = int(max_gap)
+    if max_gap < 0:
+        raise ValueError(f"max_gap must be >= 0, got {max_gap}")
     fr = detections["frame"].to_numpy(dtype=np.int64)
     x = detections["x"].to_numpy(dtype=np.float64)
     y = detections["y"].to_numpy(dtype=np.float64)
@@ -77,51 +103,74 @@ def link_tracklets(detections: pd.DataFrame, theta_d: float = 0.20, theta_h: flo
     starts = np.searchsorted(fr[order], all_frames, side="left")
     stops = np.searchsorted(fr[order], all_frames, side="right")
 
-    # state of active tracklets (parallel lists)
-    act_id = np.zeros(0, np.int64)
-    act_last = np.zeros((0, 2))
-    act_prev = np.zeros((0, 2))
-    act_len = np.zeros(0, np.int64)
-    act_hsum = np.zeros(0)
+    # open tracklets (parallel arrays): id, last and previous position, processed-frame
+    # positions of those two detections, length, summed height
+    t_id = np.zeros(0, np.int64)
+    t_last = np.zeros((0, 2))
+    t_prev = np.zeros((0, 2))
+    t_at = np.zeros(0, np.int64)     # position (in all_frames) of the last detection
+    t_dt = np.ones(0, np.int64)      # positions between the previous and the last detection
+    t_len = np.zeros(0, np.int64)
+    t_hsum = np.zeros(0)
     next_id = 1
-    for a, b in zip(starts, stops):
+    for pos, (a, b) in enumerate(zip(starts, stops)):
         rows = order[a:b]
         m = len(rows)
+        # tracklets whose last detection is more than max_gap + 1 processed frames back end
+        keep = pos - t_at <= max_gap + 1
+        t_id, t_last, t_prev, t_at, t_dt, t_len, t_hsum = (
+            t_id[keep], t_last[keep], t_prev[keep], t_at[keep], t_dt[keep], t_len[keep], t_hsum[keep])
         if m == 0:
-            act_id = act_id[:0]
-            act_last, act_prev, act_len, act_hsum = act_last[:0], act_prev[:0], act_len[:0], act_hsum[:0]
             continue
         c = np.column_stack([x[rows], y[rows]])
         ch = h[rows]
-        assigned = np.full(m, -1, dtype=np.int64)  # index into active tracklets
-        if len(act_id):
-            pred = np.where((act_len >= 2)[:, None], 2 * act_last - act_prev, act_last)
+        assigned = np.full(m, -1, dtype=np.int64)  # index into the open tracklets
+        if len(t_id):
+            age = pos - t_at  # 1: extended in the previous processed frame (the paper's active set)
+            two = t_len >= 2
+            step = np.where(two, 1.0, 0.0)[:, None] * (t_last - t_prev) / t_dt[:, None]
+            # the paper's prediction p_k + (p_k - p_{k-1}), written as such for age 1
+            pred = np.where((two & (age == 1) & (t_dt == 1))[:, None], 2 * t_last - t_prev,
+                            t_last + step * age[:, None])
             d = np.linalg.norm(pred[:, None, :] - c[None, :, :], axis=2)  # (T, m)
-            mean_h = act_hsum / act_len
+            mean_h = t_hsum / t_len
             ok = (d < theta_d) & (np.abs(mean_h[:, None] - ch[None, :]) < theta_h)
-            if ok.any():
+            # step 4 among the active tracklets first, then the open ones for what is left
+            for stage in ((age == 1), (age > 1)):
+                okk = ok & stage[:, None] & (assigned < 0)[None, :]
+                if not okk.any():
+                    continue
                 big = theta_d * (min(d.shape) + 1) + 1.0
-                cost = np.where(ok, d, big)
-                ti, ci = linear_sum_assignment(cost)
-                good = ok[ti, ci]
+                ti, ci = linear_sum_assignment(np.where(okk, d, big))
+                good = okk[ti, ci]
                 assigned[ci[good]] = ti[good]
-        new_id = np.empty(m, np.int64)
-        new_last = c.copy()
-        new_prev = c.copy()
-        new_len = np.ones(m, np.int64)
-        new_hsum = ch.copy()
         ext = assigned >= 0
         t = assigned[ext]
-        new_id[ext] = act_id[t]
-        new_prev[ext] = act_last[t]
-        new_len[ext] = act_len[t] + 1
-        new_hsum[ext] = act_hsum[t] + ch[ext]
+        new_id = np.empty(m, np.int64)
+        new_id[ext] = t_id[t]
         k = int((~ext).sum())
         new_id[~ext] = np.arange(next_id, next_id + k)
         next_id += k
         ids[rows] = new_id
-        # the active set of the next frame: tracklets extended here (others terminate, step 5)
-        act_id, act_last, act_prev, act_len, act_hsum = new_id, new_last, new_prev, new_len, new_hsum
+        new_prev = c.copy()
+        new_prev[ext] = t_last[t]
+        new_dt = np.ones(m, np.int64)
+        new_dt[ext] = pos - t_at[t]
+        new_len = np.ones(m, np.int64)
+        new_len[ext] = t_len[t] + 1
+        new_hsum = ch.copy()
+        new_hsum[ext] = t_hsum[t] + ch[ext]
+        # the open set of the next frame: tracklets extended here, then those not extended
+        # (step 5 ends these at the next frame unless max_gap > 0)
+        rest = np.ones(len(t_id), bool)
+        rest[t] = False
+        t_id = np.concatenate([new_id, t_id[rest]])
+        t_last = np.concatenate([c, t_last[rest]])
+        t_prev = np.concatenate([new_prev, t_prev[rest]])
+        t_at = np.concatenate([np.full(m, pos, np.int64), t_at[rest]])
+        t_dt = np.concatenate([new_dt, t_dt[rest]])
+        t_len = np.concatenate([new_len, t_len[rest]])
+        t_hsum = np.concatenate([new_hsum, t_hsum[rest]])
     return ids
 
 
@@ -161,6 +210,86 @@ def filter_refs(detections: pd.DataFrame, track_id: np.ndarray, min_refs: int = 
     return best[inv] >= int(min_refs)
 
 
+def fill_gaps(kept: pd.DataFrame, frames=None) -> pd.DataFrame:
+    """Interpolated detections in the gaps of the tracklets (``max_gap > 0``).
+
+    For every tracklet of ``kept`` (a ``track_id`` column) and every processed frame between
+    its first and last detection where it has none, one row is added, linearly interpolated
+    in the frame index between the two detections around the gap: ``x, y, height, u, v`` and
+    ``score``; ``support`` (and ``n_refs`` if present) is 0, which marks the row as
+    interpolated (a detection has ``support >= 1``).
+
+    Parameters
+    ----------
+    kept : pandas.DataFrame
+        Detections with ``frame, x, y, height, track_id`` (other columns kept).
+    frames : sequence of int, optional
+        The processed frames; default: the frames of ``kept``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``kept`` followed by the interpolated rows, sorted by frame (stable: within a frame the
+        detections first, then the interpolated rows by track id).
+
+    Examples
+    --------
+    >>> d = pd.DataFrame({"frame": [0, 2], "x": [0.0, 0.4], "y": 0.0, "height": [1.7, 1.8],
+    ...                   "support": [30, 20], "track_id": 1})
+    >>> f = fill_gaps(d, frames=[0, 1, 2])
+    >>> f[["frame", "x", "height", "support"]].round(3).values.tolist()
+    [[0.0, 0.0, 1.7, 30.0], [1.0, 0.2, 1.75, 0.0], [2.0, 0.4, 1.8, 20.0]]
+    """
+    if len(kept) == 0:
+        return kept.reset_index(drop=True)
+    fr_all = np.unique(np.asarray(list(frames), np.int64) if frames is not None
+                       else kept["frame"].to_numpy(np.int64))
+    k = kept.sort_values(["track_id", "frame"], kind="stable")
+    tid = k["track_id"].to_numpy(np.int64)
+    f = k["frame"].to_numpy(np.int64)
+    same = tid[1:] == tid[:-1]
+    # processed frames strictly between consecutive detections of a tracklet
+    pa = np.searchsorted(fr_all, f[:-1], side="right")
+    pb = np.searchsorted(fr_all, f[1:], side="left")
+    n_miss = np.where(same, np.maximum(pb - pa, 0), 0)
+    if n_miss.sum() == 0:
+        return kept.sort_values("frame", kind="stable").reset_index(drop=True)
+    seg = np.repeat(np.arange(len(n_miss)), n_miss)                 # gap -> its left detection
+    off = np.arange(len(seg)) - np.repeat(np.cumsum(n_miss) - n_miss, n_miss)
+    mf = fr_all[pa[seg] + off]
+    w = (mf - f[seg]) / (f[seg + 1] - f[seg]).astype(np.float64)
+    rows = {}
+    for col in kept.columns:
+        if col in ("frame",):
+            rows[col] = mf
+        elif col == "track_id":
+            rows[col] = tid[seg]
+        elif col in ("support", "n_refs"):
+            rows[col] = np.zeros(len(seg), kept[col].dtype)
+        elif col in ("x", "y", "height", "u", "v", "score"):
+            v = k[col].to_numpy(np.float64)
+            rows[col] = (1 - w) * v[seg] + w * v[seg + 1]
+        else:
+            rows[col] = np.full(len(seg), np.nan) if kept[col].dtype.kind == "f" else \
+                k[col].to_numpy()[seg]
+    filled = pd.DataFrame(rows, columns=kept.columns).astype(kept.dtypes.to_dict())
+    filled = filled.sort_values(["frame", "track_id"], kind="stable")
+    out = pd.concat([kept, filled], ignore_index=True)
+    return out.sort_values("frame", kind="stable").reset_index(drop=True)
+
+
+def select_tracklets(det: pd.DataFrame, track_id: np.ndarray, theta_l: int = 1, min_refs: int = 2,
+                     fill: bool = False, frames=None) -> pd.DataFrame:
+    """The detections of the tracklets kept (``theta_l``, ``min_refs``), with ``track_id``, and
+    the interpolated gaps if ``fill`` (:func:`fill_gaps`); sorted by frame."""
+    d = det.copy()
+    d["track_id"] = np.asarray(track_id, np.int64)
+    ids = d["track_id"].to_numpy()
+    kept = d[filter_tracklets(ids, theta_l) & filter_refs(d, ids, min_refs)]
+    kept = kept.sort_values("frame", kind="stable").reset_index(drop=True)
+    return fill_gaps(kept, frames) if fill else kept
+
+
 def tracklets_table(detections: pd.DataFrame) -> pd.DataFrame:
     """``track_id, frame, x, y, height`` sorted by track then frame (detections with ``track_id``)."""
     t = detections[TRACKLET_COLUMNS].sort_values(["track_id", "frame"], kind="stable")
@@ -168,7 +297,7 @@ def tracklets_table(detections: pd.DataFrame) -> pd.DataFrame:
 
 
 def track(detections: pd.DataFrame, params=None, frames=None, theta_d=None, theta_h=None,
-          theta_l=None, min_refs=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+          theta_l=None, min_refs=None, max_gap=None, fill=None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Link, filter and tabulate tracklets.
 
     Parameters
@@ -176,14 +305,20 @@ def track(detections: pd.DataFrame, params=None, frames=None, theta_d=None, thet
     detections : pandas.DataFrame
         Per-frame detections (columns ``frame, x, y, height``, others kept).
     params : object or dict, optional
-        Anything with ``theta_d``, ``theta_h``, ``theta_l`` (and ``min_refs``; e.g. the
-        scene's ``TrackingParams``); the keyword arguments override it.
+        Anything with ``theta_d``, ``theta_h``, ``theta_l`` (and ``min_refs``, ``max_gap``,
+        ``fill_gaps``; e.g. the scene's ``TrackingParams``); the keyword arguments override it.
     frames : sequence of int, optional
         The processed frames (see :func:`link_tracklets`).
     min_refs : int, optional
         Multi-reference detections (an ``n_refs`` column, :mod:`.fuse`): a tracklet is kept
         only if at least one of its detections was seen by ``min_refs`` references
         (default 2; 1 keeps all).  Ignored without an ``n_refs`` column.
+    max_gap : int, optional
+        Processed frames a tracklet may miss and still be extended (default 1, as
+        ``TrackingParams``; 0 is the paper).
+    fill : bool, optional
+        Add the interpolated detections of the gaps (:func:`fill_gaps`; default True, which
+        changes nothing when ``max_gap = 0``).
 
     Returns
     -------
@@ -195,9 +330,10 @@ def track(detections: pd.DataFrame, params=None, frames=None, theta_d=None, thet
     td = _param(params, "theta_d", 0.20) if theta_d is None else theta_d
     th = _param(params, "theta_h", 0.15) if theta_h is None else theta_h
     tl = _param(params, "theta_l", 1) if theta_l is None else theta_l
-    det = detections.sort_values("frame", kind="stable").reset_index(drop=True)
-    det["track_id"] = link_tracklets(det, td, th, frames)
+    mg = int(_param(params, "max_gap", 1) if max_gap is None else max_gap)
+    fl = bool(_param(params, "fill_gaps", True) if fill is None else fill)
     mr = int(_param(params, "min_refs", 2) if min_refs is None else min_refs)
-    ids = det["track_id"].to_numpy()
-    kept = det[filter_tracklets(ids, tl) & filter_refs(det, ids, mr)].reset_index(drop=True)
+    det = detections.sort_values("frame", kind="stable").reset_index(drop=True)
+    ids = link_tracklets(det, td, th, frames, max_gap=mg)
+    kept = select_tracklets(det, ids, tl, mr, fill=fl and mg > 0, frames=frames)
     return kept, tracklets_table(kept)

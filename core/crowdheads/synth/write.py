@@ -47,6 +47,11 @@ __all__ = ["render_scene", "scene_toml", "sample_config_text", "overlap_area", "
 
 GENERATOR = "crowdheads synth"
 
+def _toml_value(v) -> str:
+    """A TOML literal of a parameter value (``true`` / ``false`` for booleans)."""
+    return str(v).lower() if isinstance(v, bool) else repr(v)
+
+
 def _parameter_tables() -> str:
     """``[heightmap]`` and ``[tracking]`` with the library's defaults (one source of truth)."""
     from ..config import HeightmapParams, TrackingParams
@@ -55,9 +60,9 @@ def _parameter_tables() -> str:
     lines = ["[heightmap]                     # crowdheads defaults"]
     lines += [f"{f.name} = {getattr(hm, f.name)!r}" for f in dataclasses.fields(hm)
               if getattr(hm, f.name) is not None]
-    lines += ["", "[tracking]                      # paper defaults"]
+    lines += ["", "[tracking]                      # paper defaults (theta_*), crowdheads' gap bridging"]
     # min_refs only matters with `detect --references all` (an extension): not written
-    lines += [f"{f.name} = {getattr(tr, f.name)!r}" for f in dataclasses.fields(tr)
+    lines += [f"{f.name} = {_toml_value(getattr(tr, f.name))}" for f in dataclasses.fields(tr)
               if f.name != "min_refs"]
     return "\n".join(lines) + "\n"
 
