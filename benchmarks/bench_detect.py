@@ -28,7 +28,8 @@ import numpy as np
 import pandas as pd
 
 from crowdheads.camera import intrinsics, look_at
-from crowdheads.detect import detect_heads, link_tracklets
+from crowdheads.detect import DetectParams, detect_heads, fuse_references, link_tracklets
+from crowdheads.detect.tracklets import fill_gaps
 from crowdheads.evaluate import evaluate
 from crowdheads.rig import rig_from_cameras
 
@@ -96,13 +97,29 @@ def stages(rows, n_people=150):
         t, m = timed(lambda: detect_heads(hm, rig.ref))
         k = len(detect_heads(hm, rig.ref))
         rows.append(("detect_heads", f"{w}x{h}, {n} labelled px, {k} heads", t, m))
+        # every camera as the reference: the free-space check (3 height maps) + the fusion
+        refs = [rig.reference] + rig.neighbours
+        maps = [render(rig.cameras[c].camera, people) for c in refs]
+        tables = [detect_heads(hmc, rig.with_reference(c).ref) for hmc, c in zip(maps, refs)]
+        cams = [rig.cameras[c].camera for c in refs]
+        for rule in ("off", "any"):
+            p = DetectParams(references="all", free_space=rule)
+            t, m = timed(lambda: fuse_references(tables, maps, cams, rig.ref, p))
+            rows.append((f"fuse_references {rule}", f"{w}x{h}, 3 x ~{k} heads", t, m))
     rng = np.random.default_rng(1)
     F = 500
     det = pd.concat([pd.DataFrame({"frame": f, "x": people[:, 0] + 0.02 * f + 0.02 * rng.standard_normal(n_people),
                                    "y": people[:, 1] + 0.02 * rng.standard_normal(n_people),
                                    "height": people[:, 2]}) for f in range(F)], ignore_index=True)
-    t, m = timed(lambda: link_tracklets(det), repeat=3)
-    rows.append(("link_tracklets", f"{F} frames x {n_people}", t, m))
+    t, m = timed(lambda: link_tracklets(det, max_gap=0), repeat=3)
+    rows.append(("link_tracklets", f"{F} frames x {n_people}, max_gap 0", t, m))
+    holed = det[(det.index.to_numpy() % 7) != 3]   # one detection in seven missed
+    t, m = timed(lambda: link_tracklets(holed, max_gap=1, frames=range(F)), repeat=3)
+    rows.append(("link_tracklets", f"{F} frames x {n_people}, 1/7 missed, max_gap 1", t, m))
+    ids = link_tracklets(holed, max_gap=1, frames=range(F))
+    kept = holed.assign(track_id=ids, support=10)
+    t, m = timed(lambda: fill_gaps(kept, range(F)), repeat=3)
+    rows.append(("fill_gaps", f"{len(kept)} detections -> {len(fill_gaps(kept, range(F)))}", t, m))
     gt = det.assign(x=det.x + 0.05)
     t, m = timed(lambda: evaluate(det, gt, radius=0.5), repeat=3)
     rows.append(("evaluate", f"{F} frames x {n_people}", t, m))

@@ -84,6 +84,18 @@ def test_multi_frame_run_gives_tracks(make_napari_viewer, scene_file, qtbot):
     w.theta_l.value = 2
     ids2 = np.unique(viewer.layers["tracklets"].data[:, 0]) if "tracklets" in viewer.layers else []
     assert len(ids2) <= n0 and not w.busy
+    # the gap bridging relinks too: the tracked table is the core's track() with the widgets'
+    # max_gap / fill_gaps (interpolated rows have support 0)
+    from crowdheads.detect import track
+
+    for mg, fill in ((0, True), (2, True), (2, False)):
+        w.max_gap.value, w.fill_gaps.value = mg, fill
+        assert w.tracking().max_gap == mg and w.tracking().fill_gaps is fill and not w.busy
+        exp, _ = track(w.session.all_detections(), w.tracking(), frames=list(range(N_FRAMES)))
+        got = w.session.tracked
+        assert len(got) == len(exp) and (got["support"] == 0).sum() == (exp["support"] == 0).sum()
+        if mg == 0 or not fill:
+            assert (got["support"] > 0).all()
     # the height map layer follows the frame slider
     viewer.dims.set_point(0, 2)
     np.testing.assert_array_equal(viewer.layers["height map"].data, w.session.heightmaps[2])
@@ -91,8 +103,9 @@ def test_multi_frame_run_gives_tracks(make_napari_viewer, scene_file, qtbot):
 
 def test_every_camera_as_the_reference(make_napari_viewer, scene_file, qtbot):
     """references = all: one mapper per camera, fused detections with n_refs (equal to the
-    core's fusion of the per-reference detections), min refs relinks without recomputing."""
-    from crowdheads.detect import fuse_detections
+    core's free-space check and fusion of the per-reference detections), min refs relinks
+    without recomputing."""
+    from crowdheads.detect import DetectParams, fuse_references
 
     viewer, w = _open(make_napari_viewer, scene_file)
     w.theta_l.value = 0
@@ -114,10 +127,12 @@ def test_every_camera_as_the_reference(make_napari_viewer, scene_file, qtbot):
     assert det["n_refs"].between(1, 3).all() and (det["n_refs"] >= 2).any()
     # frame 1 by hand: each reference's height map -> detections -> the core's fusion
     f, p = 1, w.params()
-    tables = [_core.detect(_core.solve_heightmap(s.mapper(p, c), f, None, p), s.reference_rig(c), f,
-                           _core.ground_evidence(s.mapper(p, c), f, None), h_max=p.h_max, h_min=p.h_min)
-              for c in _core.reference_order(rig)]
-    exp = fuse_detections(tables, rig.ref, 0.3)
+    order = _core.reference_order(rig)
+    maps = [_core.solve_heightmap(s.mapper(p, c), f, None, p) for c in order]
+    tables = [_core.detect(h, s.reference_rig(c), f, _core.ground_evidence(s.mapper(p, c), f, None),
+                           h_max=p.h_max, h_min=p.h_min) for h, c in zip(maps, order)]
+    exp = fuse_references(tables, maps, [rig.cameras[c].camera for c in order], rig.ref,
+                          DetectParams(references="all"))
     got = s.detections[f]
     assert len(got) == len(exp)
     np.testing.assert_allclose(got[["x", "y", "height"]].to_numpy(), exp[["x", "y", "height"]].to_numpy())
