@@ -2,41 +2,40 @@
 
 The issue's target, on rendered scenes of at least 60 frames with the default parameters,
 is precision >= 85 % and recall >= 85 % (dense preset, and sparse at the best ``lam``).
-Measured with the default parameters, 960x540 (commands in the issue note; session 6
-defaults ``lam = 0.45, fine_weight = 0.5, occlusion_margin = 0.1``, before them ``lam = 0.6``,
-one descriptor and the mean over the neighbours):
+Measured with the default parameters, 960x540, calibration from the videos (commands in the
+issue note and the README; session 7 defaults: session 6's height map, ``lam = 0.45,
+fine_weight = 0.5, occlusion_margin = 0.1``, and the tracklet gap bridging ``max_gap = 1``):
 
-* held-out sparse seed 3, 60 frames, theta_l = 1: precision 0.906, recall 0.946 (target met;
-  0.918 / 0.937 without the occlusion margin, 0.924 / 0.936 with the session-5 defaults,
-  0.755 / 0.888 before the body band of session 3, ``HeightmapParams.h_body``);
-* held-out dense seed 3, 60 frames, theta_l = 1: precision 0.836, recall 0.737 (NOT at the
-  target; 0.832 / 0.730 without the occlusion margin, 0.858 / 0.656 with the session-5
-  defaults, 0.709 / 0.640 before the body band).  The dense recall is lost before the
-  tracklets (0.715 per frame): heads seen by all three views are found in 78 % of the frames,
-  heads hidden in one view in 30 %; most missed heads are labelled, at a wrong height;
-* dense seed 1, frames 0:6 (this test, true cameras), theta_l = 1: precision 0.830, recall
-  0.695 (0.837 / 0.692 without the occlusion margin, session-5 defaults 0.849 / 0.589,
-  0.744 / 0.559 before the body band).
+* held-out sparse seed 3, 60 frames, theta_l = 1: see the README (session 6, before the gap
+  bridging: precision 0.906, recall 0.946, target met);
+* held-out dense seed 3, 60 frames, theta_l = 1: precision 0.807, recall 0.783 (NOT at the
+  target; 0.837 / 0.740 with ``max_gap = 0``, the paper's linking; session-5 defaults 0.858 /
+  0.656).  Of the annotated heads 86 % are seen by all three views, 12 % by two, 2 % by one;
+  a single reference cannot find the heads it does not see;
+* dense seed 1, frames 0:6 (this test, true cameras), theta_l = 1: precision 0.810, recall
+  0.715 (session 6, ``max_gap = 0``: 0.830 / 0.695).
 * every camera as the reference (``crowdheads detect --references all``, an extension,
-  :mod:`crowdheads.detect.fuse`; 3x the time): held-out dense seed 3, 60 frames, precision
-  0.766, recall 0.827 (session-5 defaults 0.820 / 0.745); dense seed 1 frames 0:6 (the last
-  test here) 0.777 / 0.806 (0.774 / 0.791 without the occlusion margin, session-5 defaults
-  0.836 / 0.671).
+  :mod:`crowdheads.detect.fuse` with the free-space check of
+  :mod:`crowdheads.detect.freespace`; 3x the time): held-out dense seed 3, 60 frames,
+  precision 0.818, recall 0.834 (free-space check off, ``max_gap = 0``: 0.773 / 0.837); dense
+  seed 1 frames 0:6 (the last tests here) 0.826 / 0.804 (check off 0.736 / 0.828).
 
-So this test asserts what is measured minus a margin (precision >= 0.78, recall >= 0.63 on
+So this test asserts what is measured minus a margin (precision >= 0.78, recall >= 0.66 on
 frames 0:6), to catch regressions, NOT the issue's 85 % / 85 %.  It also checks the paper's
 trends on the sweep: a higher theta_l gives a higher precision (and a lower recall), and a
 higher lam a higher precision (lam 0.2 -> 0.8; at lam 1.2 BP smooths most heads away and
 the few detections left are less precise: 0.61 at theta_l = 0, session 3).  Measured here
-(session 6 defaults), precision / recall at theta_l = 0, 1, 2: lam 0.2 .602/.813 .791/.695
+(session 6 defaults, max_gap 0), precision / recall at theta_l = 0, 1, 2: lam 0.2 .602/.813 .791/.695
 .911/.580; lam 0.45 .680/.777 .830/.695 .924/.611; lam 0.8 .844/.508 .926/.454 .950/.399.
 
 The detector defaults were tuned on dense seed 0, except the body check's two thresholds,
 which were read off seed 1's first 3 frames (and checked on seed 0), ground_margin 0.2,
 chosen on seeds 0, 1 and 2, h_body 0.7, chosen on seed 0, lam 0.45 with fine_weight 0.5,
 chosen on seeds 0 and 1 (``benchmarks/bench_params.py``, session 5), and occlusion_margin 0.1,
-chosen on seeds 0 and 1 (session 6); seed 3 (the 60-frame
-numbers above) was used for nothing else.  The pipeline reads
+chosen on seeds 0 and 1 (session 6), max_gap 1 and the free-space check (``any``, 3 px,
+0.1 m), chosen on seeds 0 and 1 (session 7, 20 frames each, calibration from the videos);
+seed 3 (the 60-frame numbers above) was used for nothing else, except that session 7 first
+looked at the gap bridging on its one-reference detections.  The pipeline reads
 only the frames and the true cameras (``gt/cameras.json``, the documented "known cameras"
 calibration); only the evaluation reads ``gt/heads.csv``.
 """
@@ -76,9 +75,9 @@ def test_default_parameters_quality(sweep):
     scene, t = sweep
     row = t.loc[(scene.heightmap.lam, scene.tracking.theta_l)]
     print(t[["precision", "recall", "f1"]].round(3).to_string())
-    # issue target 0.85 / 0.85 on 60 frames; measured 0.830 / 0.695 on these 6 frames
+    # issue target 0.85 / 0.85 on 60 frames; measured 0.810 / 0.715 on these 6 frames
     assert row["precision"] >= 0.78
-    assert row["recall"] >= 0.63
+    assert row["recall"] >= 0.66
 
 
 def test_higher_theta_l_gives_higher_precision(sweep):
