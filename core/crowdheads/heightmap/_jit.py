@@ -4,8 +4,9 @@
 SLP vectoriser switched on.  Numba turns it off by default because of miscompilations in
 some patterns (numba PR #8852); the kernels here are short, float32, straight-line inner
 loops over 8 histogram bins or over the labels, which SLP turns into 256-bit vector
-operations (measured 1.7x on the DAISY distance), and each kernel is checked against a
-pure-numpy reference in the tests.  Set ``CROWDHEADS_NUMBA_SLP=0`` to compile without it.
+operations (measured 1.7x on the DAISY distance in session 3), and each kernel is checked
+against a pure-numpy reference in the tests.  Set ``CROWDHEADS_NUMBA_SLP=1`` to compile with it
+(off by default, see below).
 The flag is read by numba's code generator when a function is optimised, so it only
 matters while a kernel is being compiled; cached kernels are reused as compiled.
 
@@ -19,8 +20,16 @@ output (``benchmarks/bench_heightmap.py``; ``cost_volume`` and the ground eviden
 The flags are global numba settings, so :func:`run_vectorized` switches them only while the
 kernel is compiled (or loaded from numba's cache) for the types of its arguments, under a
 lock, and runs the kernel afterwards: a kernel another thread compiles during that short
-window (the first call of a process only) gets the same flags.  ``CROWDHEADS_NUMBA_SLP=0``
-keeps SLP off; ``loop=False`` is honoured either way.
+window (the first call of a process only) gets the same flags.  ``loop=False`` is honoured
+either way.
+
+**SLP is off by default since session 7** (``CROWDHEADS_NUMBA_SLP=1`` turns it on): with
+numba 0.68.1 / llvmlite 0.50 a process that compiled the kernels with SLP computed one
+height-map pixel differently (1.875 vs 1.85 m, a near tie of two labels) from every process
+that loaded the same kernels from numba's cache, so a serial run on a cold cache and its Dask
+workers disagreed (``tests/test_cli_detect.py``); with SLP off the two are identical.  On this
+machine SLP no longer paid: ``python benchmarks/bench_heightmap.py --sizes 960x540`` on a cold
+cache, cost volume 1.76 s with SLP / 1.79 s without, BP 1.53 / 0.81 s (noisy machine).
 """
 
 from __future__ import annotations
@@ -36,7 +45,7 @@ _lock = threading.RLock()
 
 @contextmanager
 def slp_vectorized(loop: bool = True):
-    """Context in which numba compiles with SLP vectorisation (unless disabled by env).
+    """Context in which numba compiles with SLP vectorisation if ``CROWDHEADS_NUMBA_SLP=1``.
 
     Parameters
     ----------
@@ -44,7 +53,7 @@ def slp_vectorized(loop: bool = True):
         Keep LLVM's loop vectoriser on (numba's default); ``False`` turns it off (see the
         module docstring).
     """
-    slp = os.environ.get("CROWDHEADS_NUMBA_SLP", "1") != "0"
+    slp = os.environ.get("CROWDHEADS_NUMBA_SLP", "0") == "1"
     with _lock:
         old = numba.config.SLP_VECTORIZE
         old_loop = numba.config.LOOP_VECTORIZE
