@@ -24,12 +24,16 @@ window (the first call of a process only) gets the same flags.  ``loop=False`` i
 either way.
 
 **SLP is off by default since session 7** (``CROWDHEADS_NUMBA_SLP=1`` turns it on): with
-numba 0.68.1 / llvmlite 0.50 a process that compiled the kernels with SLP computed one
-height-map pixel differently (1.875 vs 1.85 m, a near tie of two labels) from every process
-that loaded the same kernels from numba's cache, so a serial run on a cold cache and its Dask
-workers disagreed (``tests/test_cli_detect.py``); with SLP off the two are identical.  On this
-machine SLP no longer paid: ``python benchmarks/bench_heightmap.py --sizes 960x540`` on a cold
-cache, cost volume 1.76 s with SLP / 1.79 s without, BP 1.53 / 0.81 s (noisy machine).
+numba 0.68.1 / llvmlite 0.50 a process that compiled the cost kernel (:mod:`.cost`) with SLP
+computed one height-map pixel differently (1.875 vs 1.85 m, a near tie of two labels) from every
+process that loaded the same kernel from numba's cache, so a serial run on a cold cache and its
+Dask workers disagreed (``tests/test_cli_detect.py``); SLP on every kernel but the cost kernel
+is deterministic, SLP on the cost kernel alone is not, and reloading the overload from the cache
+after compiling does not help.  The price, measured interleaved on a cold cache each
+(``python benchmarks/bench_heightmap.py --sizes 960x540 --guard 0 --body 0``, twice each): cost
+volume 1.06 s with SLP, 1.75-1.78 s without; BP 0.74 / 0.76-0.77 s; whole 960x540 frame 2.15 /
+2.91-2.95 s.  Identical results across processes come first; finding which part of numba's
+compilation differs (and restoring SLP for the cost kernel) is left to do.
 """
 
 from __future__ import annotations
