@@ -287,7 +287,7 @@ class FrameProcessor:
             for ref in self.references[1:]:
                 maps.append(self.heights(index, images, params, ref=ref))
                 tables.append(self.detections(index, maps[-1], images, ref=ref))
-            det = fuse_references(tables, maps, [self._rig(r).ref.camera for r in self.references],
+            det = fuse_references(tables, maps, [self.rig.cameras[r].camera for r in self.references],
                                   self.rig.ref, self.spec.detect)
         return det, h
 

@@ -115,7 +115,7 @@ class DetectionWidget(ViewerRef, Container):
         self.min_refs = SpinBox(value=2, min=1, max=16, label="min refs")
         self.min_refs.tooltip = ("references = all: keep a tracklet only if one of its heads "
                                  "was seen by this many references")
-        self.max_gap = SpinBox(value=0, min=0, max=100, label="max gap")
+        self.max_gap = SpinBox(value=1, min=0, max=100, label="max gap")
         self.max_gap.tooltip = ("processed frames a tracklet may miss and still be extended "
                                 "(0 = the paper: a tracklet not extended ends)")
         self.fill_gaps = CheckBox(value=True, text="fill the gaps (interpolated heads)")

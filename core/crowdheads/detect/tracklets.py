@@ -127,10 +127,10 @@ def link_tracklets(detections: pd.DataFrame, theta_d: float = 0.20, theta_h: flo
         assigned = np.full(m, -1, dtype=np.int64)  # index into the open tracklets
         if len(t_id):
             age = pos - t_at  # 1: extended in the previous processed frame (the paper's active set)
-            two = t_len >= 2
-            step = np.where(two, 1.0, 0.0)[:, None] * (t_last - t_prev) / t_dt[:, None]
-            # the paper's prediction p_k + (p_k - p_{k-1}), written as such for age 1
-            pred = np.where((two & (age == 1) & (t_dt == 1))[:, None], 2 * t_last - t_prev,
+            # a tracklet of length 1 has t_prev == t_last, so its prediction is t_last; the
+            # paper's p_k + (p_k - p_{k-1}) is written as such for age 1 (bit for bit as before)
+            step = (t_last - t_prev) / t_dt[:, None]
+            pred = np.where(((age == 1) & (t_dt == 1))[:, None], 2 * t_last - t_prev,
                             t_last + step * age[:, None])
             d = np.linalg.norm(pred[:, None, :] - c[None, :, :], axis=2)  # (T, m)
             mean_h = t_hsum / t_len
@@ -260,7 +260,7 @@ def fill_gaps(kept: pd.DataFrame, frames=None) -> pd.DataFrame:
     w = (mf - f[seg]) / (f[seg + 1] - f[seg]).astype(np.float64)
     rows = {}
     for col in kept.columns:
-        if col in ("frame",):
+        if col == "frame":
             rows[col] = mf
         elif col == "track_id":
             rows[col] = tid[seg]
