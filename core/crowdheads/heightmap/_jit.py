@@ -5,8 +5,8 @@ SLP vectoriser switched on.  Numba turns it off by default because of miscompila
 some patterns (numba PR #8852); the kernels here are short, float32, straight-line inner
 loops over 8 histogram bins or over the labels, which SLP turns into 256-bit vector
 operations (measured 1.7x on the DAISY distance in session 3), and each kernel is checked
-against a pure-numpy reference in the tests.  Set ``CROWDHEADS_NUMBA_SLP=1`` to compile with it
-(off by default, see below).
+against a pure-numpy reference in the tests.  Set ``CROWDHEADS_NUMBA_SLP=0`` to compile without it
+(on by default, see *Determinism* below).
 The flag is read by numba's code generator when a function is optimised, so it only
 matters while a kernel is being compiled; cached kernels are reused as compiled.
 
@@ -23,17 +23,20 @@ lock, and runs the kernel afterwards: a kernel another thread compiles during th
 window (the first call of a process only) gets the same flags.  ``loop=False`` is honoured
 either way.
 
-**SLP is off by default since session 7** (``CROWDHEADS_NUMBA_SLP=1`` turns it on): with
-numba 0.68.1 / llvmlite 0.50 a process that compiled the cost kernel (:mod:`.cost`) with SLP
-computed one height-map pixel differently (1.875 vs 1.85 m, a near tie of two labels) from every
-process that loaded the same kernel from numba's cache, so a serial run on a cold cache and its
-Dask workers disagreed (``tests/test_cli_detect.py``); SLP on every kernel but the cost kernel
-is deterministic, SLP on the cost kernel alone is not, and reloading the overload from the cache
-after compiling does not help.  The price, measured interleaved on a cold cache each
-(``python benchmarks/bench_heightmap.py --sizes 960x540 --guard 0 --body 0``, twice each): cost
-volume 1.06 s with SLP, 1.75-1.78 s without; BP 0.74 / 0.76-0.77 s; whole 960x540 frame 2.15 /
-2.91-2.95 s.  Identical results across processes come first; finding which part of numba's
-compilation differs (and restoring SLP for the cost kernel) is left to do.
+**Determinism.**  Session 7 found that with numba 0.68.1 / llvmlite 0.50 a process that
+compiled the cost kernel (:mod:`.cost`) with SLP computed one height-map pixel differently
+(1.875 vs 1.85 m, a near tie of two labels) from every process that loaded the same kernel from
+numba's cache, so a serial run on a cold cache and its Dask workers disagreed
+(``tests/test_cli_detect.py``), and switched SLP off.  Session 8 traced it to the ``reassoc``
+fastmath flag: with it, the freshly compiled and the cached code sum the DAISY distances in
+different orders (measured: the fresh code equals the strict-order one).  The cost kernel now
+uses fastmath without ``reassoc`` and a fixed summation tree over the 8 bins that SLP
+vectorises as written (:data:`.cost._STRICT_FAST`), and SLP is on again by default
+(``CROWDHEADS_NUMBA_SLP=0`` turns it off): fresh and cached kernels give identical labels, and
+the serial / 2-worker Dask test passes on a cold cache.  Cost volume of the dense scene at
+960x540, best of 5 in one process (``/tmp``-style micro-benchmark; the issue note has the
+table): no SLP 1.82-1.97 s, SLP without ``reassoc`` 1.37 s, SLP with ``reassoc`` (not
+deterministic) 1.02-1.27 s.
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ _lock = threading.RLock()
 
 @contextmanager
 def slp_vectorized(loop: bool = True):
-    """Context in which numba compiles with SLP vectorisation if ``CROWDHEADS_NUMBA_SLP=1``.
+    """Context in which numba compiles with SLP vectorisation unless ``CROWDHEADS_NUMBA_SLP=0``.
 
     Parameters
     ----------
@@ -57,7 +60,7 @@ def slp_vectorized(loop: bool = True):
         Keep LLVM's loop vectoriser on (numba's default); ``False`` turns it off (see the
         module docstring).
     """
-    slp = os.environ.get("CROWDHEADS_NUMBA_SLP", "0") == "1"
+    slp = os.environ.get("CROWDHEADS_NUMBA_SLP", "1") != "0"
     with _lock:
         old = numba.config.SLP_VECTORIZE
         old_loop = numba.config.LOOP_VECTORIZE

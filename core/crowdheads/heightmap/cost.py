@@ -55,6 +55,10 @@ from .daisy import DaisyMaps
 __all__ = ["INVALID_COST", "label_heights", "label_homographies", "visibility_factors",
            "cost_volume", "cost_volume_reference"]
 
+#: fastmath flags without reassociation: every vectorisation of the kernel
+#: computes the same sums in the same order, so results do not depend on how it was compiled
+_STRICT_FAST = {"nnan", "ninf", "nsz", "arcp", "afn", "contract"}
+
 #: data cost of a height label that no neighbour can see (never chosen by BP)
 INVALID_COST = 100.0
 
@@ -90,7 +94,7 @@ def visibility_factors(geometry, heights) -> tuple[np.ndarray, np.ndarray]:
     return l, f
 
 
-@njit(cache=True, inline="always", fastmath=True)
+@njit(cache=True, inline="always", fastmath=_STRICT_FAST)
 def _pixel_cost(rbuf, nb, base, row_off):
     """Eq. (3) for one pair: mean over histograms of ``||ref_s - nb_s||`` (8 bins each).
 
@@ -101,15 +105,21 @@ def _pixel_cost(rbuf, nb, base, row_off):
     tot = np.float32(0.0)
     for s in range(S):
         r = np.uint64(base + row_off[s])
-        ss = np.float32(0.0)
-        for o in range(8):
-            d = rbuf[s, o] - nb[r, o]
-            ss += d * d
+        # a fixed summation tree (no reassociation is allowed): SLP vectorises it as is
+        d0 = rbuf[s, 0] - nb[r, 0]
+        d1 = rbuf[s, 1] - nb[r, 1]
+        d2 = rbuf[s, 2] - nb[r, 2]
+        d3 = rbuf[s, 3] - nb[r, 3]
+        d4 = rbuf[s, 4] - nb[r, 4]
+        d5 = rbuf[s, 5] - nb[r, 5]
+        d6 = rbuf[s, 6] - nb[r, 6]
+        d7 = rbuf[s, 7] - nb[r, 7]
+        ss = ((d0 * d0 + d4 * d4) + (d2 * d2 + d6 * d6)) + ((d1 * d1 + d5 * d5) + (d3 * d3 + d7 * d7))
         tot += math.sqrt(ss)
     return tot / S
 
 
-@njit(cache=True, parallel=True, fastmath=True, nogil=True)
+@njit(cache=True, parallel=True, fastmath=_STRICT_FAST, nogil=True)
 def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, neigh_wp,
                  row_off_nb, Hs, l_ref, f_ref, l_nb, f_nb, k_du, bilinear, invalid,
                  w_fine, fref, fref_pad, frow_off_ref, fneigh, fneigh_pad, fneigh_wp, frow_off_nb,
