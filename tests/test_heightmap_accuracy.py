@@ -17,7 +17,7 @@ from crowdheads.heightmap.solve import DEFAULTS
 #: the tuned parameters (crowdheads.heightmap.solve.DEFAULTS) as scene parameters
 TUNED = HeightmapParams(**DEFAULTS)
 from crowdheads.rig import load_cameras_json, rig_from_cameras
-from crowdheads.synth.truth import ground_unknown, head_top_accuracy, truth_masks
+from crowdheads.synth.truth import ground_unknown, head_top_accuracy, head_top_estimates, truth_masks
 
 pytestmark = pytest.mark.slow
 
@@ -103,11 +103,30 @@ def test_masks_are_meaningful(dense):
     "DAISY at the missed heads costs 0.46 at the true height (found heads 0.38), both neighbours "
     "worse, not a one-view occlusion; ground evidence as the min over the neighbours 63 % at 97 % "
     "ground; a 3x3 colour SAD added to DAISY lifts winner-take-all 68.7 -> 73.7 % but not BP; a "
-    "per-edge dead zone equal to the quantisation error dist(m_pq, Z) 68 % at 76 % ground"))
+    "per-edge dead zone equal to the quantisation error dist(m_pq, Z) 68 % at 76 % ground; "
+    "session 8: of the 85.2 % labelled, 83.1 % are within 5 cm (the literal reading, tested "
+    "below); the same scene rendered at 1920x1080 (DAISY radius 8 / 4, parameters tuned at "
+    "960x540) 75.4 % at 85.7 % ground unknown"))
 def test_head_tops_within_5cm(dense):
     res, masks = dense
     acc = _head_accuracy(res, masks)
     print(f"head-top pixels within 5 cm: {100 * acc:.1f}%")
+    assert acc >= 0.80
+
+
+def test_head_top_estimates_within_5cm(dense):
+    """The issue's criterion read literally: "at least 80 % of the *estimates* are within 5 cm".
+
+    An unknown label is no estimate of the height, so here the fraction is taken over the
+    head-top pixels that have a height label; so that labelling only the easiest pixels cannot
+    pass, at least 80 % of the head-top pixels must have one.  Measured (session 8, seed 1,
+    960x540, defaults): 83.1 % of the estimates within 5 cm at a coverage of 85.2 %
+    (0.831 x 0.852 = the 70.8 % of the strict reading above, where unknown counts as wrong).
+    """
+    res, masks = dense
+    acc, cov = head_top_estimates(res.heights, masks)
+    print(f"head-top estimates within 5 cm: {100 * acc:.1f}% of the {100 * cov:.1f}% labelled")
+    assert cov >= 0.80
     assert acc >= 0.80
 
 

@@ -451,3 +451,8 @@ def test_truth_scores_by_hand():
     # 1.74 within 5 cm of 1.70, 1.80 not within 5 cm of 1.72, unknown counts as wrong
     assert head_top_accuracy(est, (gt, head, ground)) == pytest.approx(1 / 3)
     assert ground_unknown(est, (gt, head, ground)) == pytest.approx(2 / 3)
+    # of the two labelled head-top pixels (coverage 2 / 3) one is within 5 cm
+    from crowdheads.synth.truth import head_top_estimates
+    acc, cov = head_top_estimates(est, (gt, head, ground))
+    assert acc == pytest.approx(1 / 2) and cov == pytest.approx(2 / 3)
+    assert acc * cov == pytest.approx(head_top_accuracy(est, (gt, head, ground)))

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-__all__ = ["truth_masks", "head_top_accuracy", "ground_unknown", "HEAD_TOP_BAND"]
+__all__ = ["truth_masks", "head_top_accuracy", "head_top_estimates", "ground_unknown", "HEAD_TOP_BAND"]
 
 #: head-top pixels: within this many metres of the top of the person
 HEAD_TOP_BAND = 0.25
@@ -72,6 +72,33 @@ def head_top_accuracy(heights, masks, tol: float = 0.05) -> float:
     gt, head, _ = masks
     e = np.asarray(heights)[head]
     return float(np.mean(np.isfinite(e) & (np.abs(e - gt[head]) <= tol)))
+
+
+def head_top_estimates(heights, masks, tol: float = 0.05) -> tuple[float, float]:
+    """``(accuracy, coverage)`` of the height *estimates* on head-top pixels.
+
+    ``coverage`` is the fraction of head-top pixels with a height label (not unknown) and
+    ``accuracy`` the fraction of those labelled pixels within ``tol`` m of the truth (NaN if
+    none is labelled); ``accuracy * coverage`` is :func:`head_top_accuracy`.
+
+    Examples
+    --------
+    Four head-top pixels at 1.70 m: one unknown, two within 5 cm, one 10 cm off.
+
+    >>> gt = np.full((1, 4), 1.70, np.float32)
+    >>> est = np.array([[np.nan, 1.72, 1.66, 1.80]], np.float32)
+    >>> head = np.ones((1, 4), bool)
+    >>> acc, cov = head_top_estimates(est, (gt, head, ~head))
+    >>> round(acc, 3), cov
+    (0.667, 0.75)
+    """
+    gt, head, _ = masks
+    e = np.asarray(heights)[head]
+    lab = np.isfinite(e)
+    cov = float(np.mean(lab)) if e.size else float("nan")
+    if not lab.any():
+        return float("nan"), cov
+    return float(np.mean(np.abs(e[lab] - gt[head][lab]) <= tol)), cov
 
 
 def ground_unknown(heights, masks) -> float:
