@@ -10,7 +10,7 @@ A dense synthetic frame is rendered once.  For each setting of ``CROWDHEADS_NUMB
 first compiles the kernels (cold), the second loads them from the cache (warm).  Each computes
 the cost volume of the frame ``--repeat`` times (``HeightMapper.cost_volume``, the true cameras,
 the library's default data term) and reports the best and the median wall time of the repeats
-after the first, plus an MD5 of the cost volume: the cold and the warm process of a setting must
+after the first, plus an MD5 of the cost volume and the ground evidence (:mod:`crowdheads.heightmap.ground`): the cold and the warm process of a setting must
 print the same hash (a kernel that computes differently once compiled and once loaded from the
 cache is what made numba's SLP unusable in session 7; see ``crowdheads.heightmap._jit``).
 Timings are wall-clock on a shared machine; run it when the machine is quiet.
@@ -51,9 +51,12 @@ def _child(scene: str, repeat: int, guard: float, body: float) -> dict:
         tm = {}
         D = hm.cost_volume(0, imgs, timings=tm)
         times.append(tm["cost"])
+    G = hm.ground_cost(0)
+    h = hashlib.md5(np.ascontiguousarray(D).tobytes())
+    h.update(np.ascontiguousarray(G).tobytes())
     return {"first": times[0], "best": min(times[1:] or times),
             "median": float(np.median(times[1:] or times)), "total": time.perf_counter() - t0,
-            "md5": hashlib.md5(np.ascontiguousarray(D).tobytes()).hexdigest()[:12],
+            "md5": h.hexdigest()[:12],
             "labels": int(D.shape[2])}
 
 
@@ -87,8 +90,8 @@ def main(argv=None) -> int:
             rows.append((slp, kind, r))
     print(f"cost volume of one dense frame, {w}x{h}, {rows[0][2]['labels'] - 1} heights + unknown, "
           f"{a.repeat} repeats per process")
-    print("SLP | cache | first call s | best s | median s | cost volume md5")
-    print("--- | ----- | ------------ | ------ | -------- | ---------------")
+    print("SLP | cache | first call s | best s | median s | cost volume + ground evidence md5")
+    print("--- | ----- | ------------ | ------ | -------- | ----------------------------------")
     for slp, kind, r in rows:
         print(f"{slp} | {kind} | {r['first']:.2f} | {r['best']:.2f} | {r['median']:.2f} | {r['md5']}")
     same = all(rows[i][2]["md5"] == rows[i + 1][2]["md5"] for i in (0, 2))

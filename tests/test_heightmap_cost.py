@@ -7,7 +7,7 @@ import pytest
 from crowdheads import camera as cm
 from crowdheads.heightmap.cost import (INVALID_COST, cost_volume, cost_volume_reference, label_heights,
                                        label_homographies, visibility_factors)
-from crowdheads.heightmap.daisy import DaisyParams, daisy_maps, expand
+from crowdheads.heightmap.daisy import DaisyParams, daisy_maps, expand, prefix_histograms
 from crowdheads.rig import rig_from_cameras
 
 WALL_Y = 10.0   # the textured wall of the test scene is the plane y = WALL_Y, metres
@@ -189,6 +189,42 @@ class TestFineDescriptors:
             cost_volume(maps["center"], *args, fine=(fm["center"], []), fine_weight=0.5)
         with pytest.raises(ValueError, match="needs the fine descriptors"):
             cost_volume(maps["center"], *args, fine_weight=0.5)
+
+    @pytest.mark.parametrize("sampling", ["nearest", "bilinear"])
+    def test_prefix_equals_the_separate_fine_set_away_from_borders(self, wall, sampling):
+        """``fine_prefix = 9``: the fine term read from the main descriptors' first 9 histograms
+        (what the radius-2 one-ring layout is) equals the separate fine set wherever both
+        paddings agree, i.e. everywhere the layers are equal; and Eq. (3) on the 9 histograms
+        of the main set exactly."""
+        import dataclasses
+
+        cams, rig, imgs, _, hs, Hs = wall
+        fp = DaisyParams(radius=2, rings=1)
+        maps = {c: daisy_maps(imgs[c], DaisyParams(radius=4, rings=2)) for c in imgs}
+        assert prefix_histograms(maps["center"].params, fp) == 9
+        assert prefix_histograms(DaisyParams(radius=5, rings=2), fp) == 0   # sigmas 1.25 vs 1
+        fm = {c: daisy_maps(imgs[c], fp) for c in imgs}
+        args = ([maps["left"]], Hs[:1], rig.ref, [rig.cameras["left"]], hs, 0.3, sampling)
+        sep = cost_volume(maps["center"], *args, fine=(fm["center"], [fm["left"]]), fine_weight=0.4)
+        pre = cost_volume(maps["center"], *args, fine_weight=0.4, fine_prefix=9)
+        cut = {c: dataclasses.replace(m, layers=m.layers[:2], offsets=m.offsets[:9]) for c, m in maps.items()}
+        D = cost_volume(maps["center"], *args)
+        F9 = cost_volume(cut["center"], [cut["left"]], *args[1:])
+        seen = D[..., :-1] < INVALID_COST
+        assert seen.any()
+        np.testing.assert_allclose(pre[..., :-1][seen], 0.6 * D[..., :-1][seen] + 0.4 * F9[..., :-1][seen],
+                                   rtol=1e-5, atol=1e-6)
+        # the two fine sets have equal layers away from the image borders (different paddings)
+        H, W = maps["center"].shape
+        pm, pf = maps["center"].pad, fm["center"].pad
+        same = np.all(maps["center"].layers[:2, pm:pm + H, pm:pm + W]
+                      == fm["center"].layers[:, pf:pf + H, pf:pf + W], axis=(0, 3))
+        assert same[pm + 4:-pm - 4, pm + 4:-pm - 4].all() and not same.all()
+        # so the volumes agree except where a read falls near a border of one of the images
+        close = np.isclose(pre, sep, rtol=1e-5, atol=1e-6)[..., :-1][seen]
+        assert 0.8 < close.mean() < 1.0
+        with pytest.raises(ValueError, match="fine_prefix"):
+            cost_volume(maps["center"], *args, fine_weight=0.4, fine_prefix=18)
 
 
 class TestOcclusionMargin:

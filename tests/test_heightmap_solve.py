@@ -124,21 +124,53 @@ def test_trws_solver_option(small_scene):
     assert tr.heights.shape == bp.heights.shape and tr.heights.dtype == np.float32
 
 
+def _prefix_cost(hm, imgs, n, sampling):
+    """Eq. (3) on the first ``n`` histograms of the mapper's own descriptors (one descriptor)."""
+    import dataclasses
+
+    from crowdheads.heightmap.cost import cost_volume
+
+    descs = hm.descriptors(0, imgs)
+
+    def cut(m):
+        return dataclasses.replace(m, layers=m.layers[:2], offsets=m.offsets[:n])
+
+    rig = hm.rig
+    return cost_volume(cut(descs[rig.reference]), [cut(descs[j]) for j in hm.neighbours],
+                       hm._homographies, rig.ref, [rig.cameras[j] for j in hm.neighbours],
+                       hm.heights, 0.7, sampling)
+
+
+@pytest.mark.parametrize("radius", [None, 5])
 @pytest.mark.parametrize("sampling", ["nearest", "bilinear"])
-def test_two_scale_data_term(small_scene, sampling):
+def test_two_scale_data_term(small_scene, sampling, radius):
     """fine_weight = w: the cost volume (one fused pass) is (1 - w) D + w D_fine on the labels a
-    neighbour sees (D_fine: the same Eq. 3 with the finer DAISY), the rest as without it."""
+    neighbour sees (D_fine: the same Eq. 3 with the finer DAISY), the rest as without it.
+
+    With the default layout the fine one is the main one's first 9 histograms, read there
+    (``fine_prefix``: D_fine is Eq. 3 on those); with radius 5 it is not (fine sigmas 1 vs
+    1.25) and is computed as its own descriptor set."""
     from crowdheads.heightmap.cost import INVALID_COST
+    from crowdheads.heightmap.daisy import DaisyParams, prefix_histograms
 
     rig, imgs, _ = small_scene
+    daisy = DaisyParams(radius=radius) if radius else None
     # the mean over the neighbours (occlusion margin off): the mix is then linear per neighbour
-    hm = HeightMapper(rig, HeightmapParams(fine_weight=0.25, occlusion_margin=None), sampling=sampling)
+    hm = HeightMapper(rig, HeightmapParams(fine_weight=0.25, occlusion_margin=None), sampling=sampling,
+                      daisy=daisy)
     mixed = hm.cost_volume(0, imgs)
+    main_p = hm._daisy_params(imgs[rig.reference].shape[1])
     fine_p = hm._fine_daisy_params(imgs[rig.reference].shape[1])
-    assert fine_p.rings == 1 and fine_p.radius == max(1, round(hm._daisy_params(320).radius / 2))
+    assert fine_p.rings == 1 and fine_p.radius == max(1, round(main_p.radius / 2))
+    n_pre = prefix_histograms(main_p, fine_p)
+    assert n_pre == (0 if radius else 9)
     single = HeightmapParams(fine_weight=0.0, occlusion_margin=None)   # one descriptor
-    D = HeightMapper(rig, single, sampling=sampling).cost_volume(0, imgs)
-    F = HeightMapper(rig, single, daisy=fine_p, sampling=sampling).cost_volume(0, imgs)
+    D = HeightMapper(rig, single, sampling=sampling, daisy=daisy).cost_volume(0, imgs)
+    if n_pre:
+        F = _prefix_cost(HeightMapper(rig, single, daisy=daisy, keep_descriptors=True), imgs, n_pre,
+                         sampling)
+    else:
+        F = HeightMapper(rig, single, daisy=fine_p, sampling=sampling).cost_volume(0, imgs)
     seen = D[..., :-1] < INVALID_COST
     assert seen.mean() > 0.3 and (~seen).any()
     np.testing.assert_allclose(mixed[..., :-1][seen], 0.75 * D[..., :-1][seen] + 0.25 * F[..., :-1][seen],

@@ -31,7 +31,8 @@ numba's cache, so a serial run on a cold cache and its Dask workers disagreed
 fastmath flag: with it, the freshly compiled and the cached code sum the DAISY distances in
 different orders (measured: the fresh code equals the strict-order one).  The cost kernel now
 uses fastmath without ``reassoc`` and a fixed summation tree over the 8 bins that SLP
-vectorises as written (:data:`.cost._STRICT_FAST`), and SLP is on again by default
+vectorises as written (:data:`STRICT_FASTMATH`; the ground evidence kernel of
+:mod:`.ground` too), and SLP is on again by default
 (``CROWDHEADS_NUMBA_SLP=0`` turns it off): fresh and cached kernels give identical labels, and
 the serial / 2-worker Dask test passes on a cold cache.  Cost volume of the dense scene at
 960x540, best of 5 in one process (``/tmp``-style micro-benchmark; the issue note has the
@@ -48,6 +49,11 @@ from contextlib import contextmanager
 import numba
 
 _lock = threading.RLock()
+
+#: fastmath flags without ``reassoc`` (see *Determinism* above), for the kernels that sum DAISY
+#: distances (:mod:`.cost`, :mod:`.ground`): every vectorisation computes the same sums in the
+#: same order, so a kernel gives the same result compiled fresh and loaded from the cache
+STRICT_FASTMATH = {"nnan", "ninf", "nsz", "arcp", "afn", "contract"}
 
 
 @contextmanager

@@ -49,15 +49,14 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ._jit import run_vectorized
+from ._jit import STRICT_FASTMATH, run_vectorized
 from .daisy import DaisyMaps
 
 __all__ = ["INVALID_COST", "label_heights", "label_homographies", "visibility_factors",
            "cost_volume", "cost_volume_reference"]
 
-#: fastmath flags without reassociation: every vectorisation of the kernel
-#: computes the same sums in the same order, so results do not depend on how it was compiled
-_STRICT_FAST = {"nnan", "ninf", "nsz", "arcp", "afn", "contract"}
+#: fastmath flags of the kernels (no ``reassoc``: :mod:`._jit`)
+_STRICT_FAST = STRICT_FASTMATH
 
 #: data cost of a height label that no neighbour can see (never chosen by BP)
 INVALID_COST = 100.0
@@ -119,15 +118,41 @@ def _pixel_cost(rbuf, nb, base, row_off):
     return tot / S
 
 
+@njit(cache=True, inline="always", fastmath=_STRICT_FAST)
+def _pixel_cost_prefix(rbuf, nb, base, row_off, n_pre):
+    """:func:`_pixel_cost` over all ``S`` histograms and over the first ``n_pre`` of them, in
+    one pass: ``(mean over S, mean over n_pre)``.  The sums are the same sequential sums as
+    two calls would make, so both values are bit-identical to them."""
+    S = row_off.shape[0]
+    tot = np.float32(0.0)
+    pre = np.float32(0.0)
+    for s in range(S):
+        r = np.uint64(base + row_off[s])
+        d0 = rbuf[s, 0] - nb[r, 0]
+        d1 = rbuf[s, 1] - nb[r, 1]
+        d2 = rbuf[s, 2] - nb[r, 2]
+        d3 = rbuf[s, 3] - nb[r, 3]
+        d4 = rbuf[s, 4] - nb[r, 4]
+        d5 = rbuf[s, 5] - nb[r, 5]
+        d6 = rbuf[s, 6] - nb[r, 6]
+        d7 = rbuf[s, 7] - nb[r, 7]
+        ss = ((d0 * d0 + d4 * d4) + (d2 * d2 + d6 * d6)) + ((d1 * d1 + d5 * d5) + (d3 * d3 + d7 * d7))
+        tot += math.sqrt(ss)
+        if s == n_pre - 1:
+            pre = tot
+    return tot / S, pre / n_pre
+
+
 @njit(cache=True, parallel=True, fastmath=_STRICT_FAST, nogil=True)
 def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, neigh_wp,
                  row_off_nb, Hs, l_ref, f_ref, l_nb, f_nb, k_du, bilinear, invalid,
                  w_fine, fref, fref_pad, frow_off_ref, fneigh, fneigh_pad, fneigh_wp, frow_off_nb,
-                 occ):
+                 occ, n_pre):
     """(H, W, L + 1) cost volume; see :func:`cost_volume` (parallel over rows).
 
     With ``w_fine > 0`` every pixel cost is ``(1 - w) c + w c_fine``, ``c_fine`` Eq. (3) on the
-    second (fine) descriptor set ``f*`` read at the same neighbour pixel (two-scale data term).
+    second (fine) descriptor set ``f*`` read at the same neighbour pixel (two-scale data term),
+    or, with ``n_pre > 0``, on the first ``n_pre`` histograms of the main set (``f*`` unused).
     With ``occ >= 0`` a label costs ``min(mean, min + occ)`` over the neighbours that see it
     (occlusion margin); ``occ < 0``: the mean.
     """
@@ -138,7 +163,8 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
     L = Hs.shape[1]
     S = row_off_ref.shape[0]
     Sf = frow_off_ref.shape[0]
-    fine = w_fine > 0
+    fine = w_fine > 0 and n_pre <= 0
+    prefix = w_fine > 0 and n_pre > 0
     w0 = np.float32(1.0) - w_fine
     Wpf = Ww + 2 * fref_pad
     D = np.empty((Hh, Ww, L + 1), dtype=np.float32)
@@ -211,7 +237,11 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
                             for m in range(4):
                                 if mx[m] == xx and my[m] == yy:
                                     v = mc[m]
-                            if v < 0.0:
+                            if v < 0.0 and prefix:
+                                ca, cp = _pixel_cost_prefix(rbuf, nb, (yy + pad) * wp + xx + pad,
+                                                            row_off_nb[j], n_pre)
+                                v = w0 * ca + w_fine * cp
+                            elif v < 0.0:
                                 v = _pixel_cost(rbuf, nb, (yy + pad) * wp + xx + pad, row_off_nb[j])
                                 if fine:
                                     v = w0 * v + w_fine * _pixel_cost(
@@ -228,6 +258,13 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
                         yi = int(qy + 0.5)
                         if mx[0] == xi and my[0] == yi:
                             c = mc[0]
+                        elif prefix:
+                            ca, cp = _pixel_cost_prefix(rbuf, nb, (yi + pad) * wp + xi + pad,
+                                                        row_off_nb[j], n_pre)
+                            c = w0 * ca + w_fine * cp
+                            mx[0] = xi
+                            my[0] = yi
+                            mc[0] = c
                         else:
                             c = _pixel_cost(rbuf, nb, (yi + pad) * wp + xi + pad, row_off_nb[j])
                             if fine:
@@ -280,7 +317,8 @@ def _rows(maps: DaisyMaps) -> tuple[np.ndarray, np.ndarray, int]:
 def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_geometry,
                 neighbour_geometries: list, heights: np.ndarray, K_du: float,
                 sampling: str = "nearest", fine: tuple | None = None,
-                fine_weight: float = 0.0, occlusion_margin: float | None = None) -> np.ndarray:
+                fine_weight: float = 0.0, occlusion_margin: float | None = None,
+                fine_prefix: int = 0) -> np.ndarray:
     """Data cost ``D_p(l)`` of Eq. (3) for every reference pixel and label, plus the unknown.
 
     Parameters
@@ -305,7 +343,15 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
         the same neighbour pixel in one pass (the two-scale data term,
         :class:`crowdheads.config.HeightmapParams` ``fine_weight``).
     fine_weight : float
-        ``w`` in ``[0, 1]``; 0 ignores ``fine``, ``> 0`` needs it.
+        ``w`` in ``[0, 1]``; 0 ignores ``fine``, ``> 0`` needs it (or ``fine_prefix``).
+    fine_prefix : int
+        ``n > 0``: the fine descriptor is the first ``n`` histograms of ``ref`` / ``neighbours``
+        (``fine`` is then not needed and ignored).  This is the case of the default layouts:
+        the fine layout (half the radius, one ring) of a 2-ring layout with an even radius has
+        the centre and first ring of the main one, same positions and smoothing
+        (:func:`crowdheads.heightmap.daisy.prefix_histograms`), so its distances are computed
+        once (the same sums in the same order: the costs equal those of a separate fine set
+        except within a few pixels of the image borders, where the two paddings differ).
     occlusion_margin : float or None
         ``tau >= 0``: a label costs ``min(mean_j D^j, min_j D^j + tau)`` over the neighbours
         ``j`` that see the point (an extension of the paper: a head hidden in one neighbour
@@ -347,7 +393,12 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
     occ = -1.0 if occlusion_margin is None else float(occlusion_margin)
     if occlusion_margin is not None and not occ >= 0.0:
         raise ValueError(f"occlusion_margin must be >= 0 or None, got {occlusion_margin}")
-    if w > 0:
+    n_pre = int(fine_prefix)
+    if n_pre < 0 or n_pre > len(ref.offsets):
+        raise ValueError(f"fine_prefix must be in [0, {len(ref.offsets)}], got {fine_prefix}")
+    if w > 0 and n_pre > 0:
+        fine = None
+    if w > 0 and n_pre == 0:
         if fine is None:
             raise ValueError("fine_weight > 0 needs the fine descriptors (fine=(ref, [neighbours]))")
         fref, fnbs = fine
@@ -363,7 +414,7 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
                           ref_off, neigh, neigh_pad, neigh_hw, neigh_wp, row_off_nb, Hs, l_ref, f_ref,
                           l_nb, f_nb, np.float32(K_du), sampling == "bilinear",
                           np.float32(INVALID_COST), np.float32(w), f_rows, fpad, f_off, fneigh,
-                          fneigh_pad, fneigh_wp, frow_off_nb, np.float32(occ), loop=False)
+                          fneigh_pad, fneigh_wp, frow_off_nb, np.float32(occ), n_pre, loop=False)
 
 
 def cost_volume_reference(ref_desc: np.ndarray, neigh_descs: list, homographies: np.ndarray,

@@ -43,7 +43,7 @@ import numpy as np
 from numba import njit, prange
 
 __all__ = ["DaisyParams", "DaisyMaps", "daisy_maps", "expand", "histogram_offsets", "to_grey",
-           "default_radius"]
+           "default_radius", "prefix_histograms"]
 
 
 @dataclass(frozen=True)
@@ -124,6 +124,32 @@ def histogram_offsets(params: DaisyParams) -> np.ndarray:
         for t in theta:
             out.append((i + 1, int(round(rr * math.sin(t))), int(round(rr * math.cos(t)))))
     return np.array(out, dtype=np.int32)
+
+
+def prefix_histograms(main: DaisyParams, fine: DaisyParams) -> int:
+    """``n`` if the histograms of ``fine`` are the first ``n`` of ``main`` (same levels, same
+    positions, same smoothing, same bins), else 0.
+
+    The two-scale data term's fine layout (half the radius, one ring) of the default layout
+    (radius 4, 2 rings) is its centre and inner ring, so the cost kernel reads it from the main
+    descriptors (:func:`crowdheads.heightmap.cost.cost_volume` ``fine_prefix``).
+
+    Examples
+    --------
+    >>> prefix_histograms(DaisyParams(radius=4, rings=2), DaisyParams(radius=2, rings=1))
+    9
+    >>> prefix_histograms(DaisyParams(radius=5, rings=2), DaisyParams(radius=2, rings=1))
+    0
+    """
+    if fine.orientations != main.orientations or fine.histograms != main.histograms \
+            or fine.rings > main.rings:
+        return 0
+    n = fine.n_histograms
+    if fine.sigmas != main.sigmas[:fine.rings + 1]:
+        return 0
+    if not np.array_equal(histogram_offsets(fine), histogram_offsets(main)[:n]):
+        return 0
+    return n
 
 
 def to_grey(image: np.ndarray) -> np.ndarray:

@@ -32,13 +32,13 @@ import cv2
 import numpy as np
 from numba import njit, prange
 
-from ._jit import run_vectorized
+from ._jit import STRICT_FASTMATH, run_vectorized
 from .daisy import DaisyMaps, DaisyParams, daisy_maps
 
 __all__ = ["descriptor_distance", "warp_to_reference", "ground_cost", "unknown_shift"]
 
 
-@njit(cache=True, parallel=True, fastmath=True, nogil=True)
+@njit(cache=True, parallel=True, fastmath=STRICT_FASTMATH, nogil=True)
 def _distance_kernel(A, B, offsets, pad, M, l_ref, l_nb, wj, hj, check, acc, cnt):
     """Add Eq. (3) at the same pixel into ``acc`` (and 1 into ``cnt``) where the ground is seen.
 
@@ -67,10 +67,16 @@ def _distance_kernel(A, B, offsets, pad, M, l_ref, l_nb, wj, hj, check, acc, cnt
                 lv = offsets[s, 0]
                 yy = pad + y + offsets[s, 1]
                 xx = pad + x + offsets[s, 2]
-                ss = np.float32(0.0)
-                for o in range(8):
-                    d = A[lv, yy, xx, o] - B[lv, yy, xx, o]
-                    ss += d * d
+                # the fixed summation tree of :func:`.cost._pixel_cost` (no reassociation)
+                d0 = A[lv, yy, xx, 0] - B[lv, yy, xx, 0]
+                d1 = A[lv, yy, xx, 1] - B[lv, yy, xx, 1]
+                d2 = A[lv, yy, xx, 2] - B[lv, yy, xx, 2]
+                d3 = A[lv, yy, xx, 3] - B[lv, yy, xx, 3]
+                d4 = A[lv, yy, xx, 4] - B[lv, yy, xx, 4]
+                d5 = A[lv, yy, xx, 5] - B[lv, yy, xx, 5]
+                d6 = A[lv, yy, xx, 6] - B[lv, yy, xx, 6]
+                d7 = A[lv, yy, xx, 7] - B[lv, yy, xx, 7]
+                ss = ((d0 * d0 + d4 * d4) + (d2 * d2 + d6 * d6)) + ((d1 * d1 + d5 * d5) + (d3 * d3 + d7 * d7))
                 tot += math.sqrt(ss)
             acc[y, x] += tot / S
             cnt[y, x] += 1

@@ -26,7 +26,7 @@ import numpy as np
 from ..config import HeightmapParams
 from .bp import bp_solve
 from .cost import cost_volume, label_heights, label_homographies
-from .daisy import DaisyParams, daisy_maps, default_radius
+from .daisy import DaisyParams, daisy_maps, default_radius, prefix_histograms
 from .ground import ground_cost, unknown_shift
 from .icm import icm_solve
 from .pairwise import PairwiseTerm, pairwise_term
@@ -214,12 +214,17 @@ class HeightMapper:
             descs = self.descriptors(frame_index, images)
             t1 = time.perf_counter()
             w = self.fine_weight
-            fine = self._fine_descriptors(images) if w > 0 else None
+            width = descs[self.rig.reference].shape[1]
+            # the default fine layout is the main one's centre and inner ring: read it there
+            n_pre = prefix_histograms(self._daisy_params(width), self._fine_daisy_params(width)) \
+                if w > 0 else 0
+            fine = self._fine_descriptors(images) if w > 0 and n_pre == 0 else None
             D = cost_volume(descs[self.rig.reference], [descs[j] for j in self.neighbours],
                             self._homographies, self.rig.ref,
                             [self.rig.cameras[j] for j in self.neighbours], self.heights,
                             float(_get(self.params, "K_du")), self.sampling, fine=fine,
-                            fine_weight=w, occlusion_margin=self.occlusion_margin)
+                            fine_weight=w, occlusion_margin=self.occlusion_margin,
+                            fine_prefix=n_pre)
             del fine
             t2 = time.perf_counter()
             if _get(self.params, "ground_margin") is not None and images is not None:
