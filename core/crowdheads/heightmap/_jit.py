@@ -35,9 +35,9 @@ vectorises as written (:data:`STRICT_FASTMATH`; the ground evidence kernel of
 :mod:`.ground` too), and SLP is on again by default
 (``CROWDHEADS_NUMBA_SLP=0`` turns it off): fresh and cached kernels give identical labels, and
 the serial / 2-worker Dask test passes on a cold cache.  Cost volume of the dense scene at
-960x540, best of 5 in one process (``/tmp``-style micro-benchmark; the issue note has the
-table): no SLP 1.82-1.97 s, SLP without ``reassoc`` 1.37 s, SLP with ``reassoc`` (not
-deterministic) 1.02-1.27 s.
+960x540 (``python benchmarks/bench_cost_kernel.py``, best of the repeats): before the fine
+descriptor was read from the main one, no SLP 1.78 s, SLP without ``reassoc`` 1.42 s (SLP with
+``reassoc``, not deterministic, measured 1.02-1.27 s in a separate run); after, 1.08 s and 0.90 s.
 """
 
 from __future__ import annotations
