@@ -94,6 +94,21 @@ def visibility_factors(geometry, heights) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True, inline="always", fastmath=_STRICT_FAST)
+def _hist_sq(rbuf, s, nb, r):
+    """``||rbuf[s] - nb[r]||^2`` over 8 bins, summed in a fixed tree (no reassociation is
+    allowed): SLP vectorises it as written."""
+    d0 = rbuf[s, 0] - nb[r, 0]
+    d1 = rbuf[s, 1] - nb[r, 1]
+    d2 = rbuf[s, 2] - nb[r, 2]
+    d3 = rbuf[s, 3] - nb[r, 3]
+    d4 = rbuf[s, 4] - nb[r, 4]
+    d5 = rbuf[s, 5] - nb[r, 5]
+    d6 = rbuf[s, 6] - nb[r, 6]
+    d7 = rbuf[s, 7] - nb[r, 7]
+    return ((d0 * d0 + d4 * d4) + (d2 * d2 + d6 * d6)) + ((d1 * d1 + d5 * d5) + (d3 * d3 + d7 * d7))
+
+
+@njit(cache=True, inline="always", fastmath=_STRICT_FAST)
 def _pixel_cost(rbuf, nb, base, row_off):
     """Eq. (3) for one pair: mean over histograms of ``||ref_s - nb_s||`` (8 bins each).
 
@@ -103,18 +118,7 @@ def _pixel_cost(rbuf, nb, base, row_off):
     S = row_off.shape[0]
     tot = np.float32(0.0)
     for s in range(S):
-        r = np.uint64(base + row_off[s])
-        # a fixed summation tree (no reassociation is allowed): SLP vectorises it as is
-        d0 = rbuf[s, 0] - nb[r, 0]
-        d1 = rbuf[s, 1] - nb[r, 1]
-        d2 = rbuf[s, 2] - nb[r, 2]
-        d3 = rbuf[s, 3] - nb[r, 3]
-        d4 = rbuf[s, 4] - nb[r, 4]
-        d5 = rbuf[s, 5] - nb[r, 5]
-        d6 = rbuf[s, 6] - nb[r, 6]
-        d7 = rbuf[s, 7] - nb[r, 7]
-        ss = ((d0 * d0 + d4 * d4) + (d2 * d2 + d6 * d6)) + ((d1 * d1 + d5 * d5) + (d3 * d3 + d7 * d7))
-        tot += math.sqrt(ss)
+        tot += math.sqrt(_hist_sq(rbuf, s, nb, np.uint64(base + row_off[s])))
     return tot / S
 
 
@@ -127,17 +131,7 @@ def _pixel_cost_prefix(rbuf, nb, base, row_off, n_pre):
     tot = np.float32(0.0)
     pre = np.float32(0.0)
     for s in range(S):
-        r = np.uint64(base + row_off[s])
-        d0 = rbuf[s, 0] - nb[r, 0]
-        d1 = rbuf[s, 1] - nb[r, 1]
-        d2 = rbuf[s, 2] - nb[r, 2]
-        d3 = rbuf[s, 3] - nb[r, 3]
-        d4 = rbuf[s, 4] - nb[r, 4]
-        d5 = rbuf[s, 5] - nb[r, 5]
-        d6 = rbuf[s, 6] - nb[r, 6]
-        d7 = rbuf[s, 7] - nb[r, 7]
-        ss = ((d0 * d0 + d4 * d4) + (d2 * d2 + d6 * d6)) + ((d1 * d1 + d5 * d5) + (d3 * d3 + d7 * d7))
-        tot += math.sqrt(ss)
+        tot += math.sqrt(_hist_sq(rbuf, s, nb, np.uint64(base + row_off[s])))
         if s == n_pre - 1:
             pre = tot
     return tot / S, pre / n_pre
