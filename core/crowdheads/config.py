@@ -269,10 +269,12 @@ class HeightmapParams:
         background around a small head.  Measured (``benchmarks/bench_params.py`` with it,
         seeds 0 and 1, 6 frames, theta_l = 1, detection F1): with ``w = 0.5`` and ``lam = 0.45``
         dense 0.777 / 0.758, sparse 0.989 / 0.953, against the best single-descriptor setting
-        (``lam = 0.5``) 0.759 / 0.707 and 0.978 / 0.953 (issue note, session 5).  Costs the fine
-        descriptors and a second distance (9 histograms instead of 17) per neighbour pixel, in
-        the same pass of the cost kernel: a 960x540 frame 1.5 -> 1.8 s (26 labels), 3.1 ->
-        3.8 s (62).  Held-out seed 3, 60 frames, one reference (session 6 default against the
+        (``lam = 0.5``) 0.759 / 0.707 and 0.978 / 0.953 (issue note, session 5).  With the
+        default layout the fine descriptor is the main one's centre and inner ring (same
+        positions and smoothing), so since session 8 it costs nothing more than a weighted mean
+        over the 17 distances (:func:`crowdheads.heightmap.daisy.prefix_histograms`); other
+        layouts compute it as a second descriptor set (session 6: a 960x540 frame 1.5 -> 1.8 s
+        with 26 labels, 3.1 -> 3.8 s with 62).  Held-out seed 3, 60 frames, one reference (session 6 default against the
         earlier ``lam = 0.6, fine_weight = 0``): dense precision / recall 0.858 / 0.656 ->
         0.832 / 0.730 (F1 0.743 -> 0.778).  ``fine_weight = 0`` restores the paper's single
         descriptor (and its cost).
