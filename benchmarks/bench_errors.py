@@ -107,7 +107,7 @@ def main(argv=None) -> int:
     hm_dir = out / "heightmaps"
     win = max(1, int(round(a.window * (rig.ref.camera.width or 960) / 960)))
     have = np.full(len(g), np.nan)
-    if hm_dir.is_dir():
+    if hm_dir.is_dir() and "z" in g.columns:   # the head's height is needed
         for f, idx in g.groupby("frame").groups.items():
             p = hm_dir / f"{int(f):06d}.npy"
             if not p.exists():
