@@ -55,9 +55,6 @@ from .daisy import DaisyMaps
 __all__ = ["INVALID_COST", "label_heights", "label_homographies", "visibility_factors",
            "cost_volume", "cost_volume_reference"]
 
-#: fastmath flags of the kernels (no ``reassoc``: :mod:`._jit`)
-_STRICT_FAST = STRICT_FASTMATH
-
 #: data cost of a height label that no neighbour can see (never chosen by BP)
 INVALID_COST = 100.0
 
@@ -93,22 +90,23 @@ def visibility_factors(geometry, heights) -> tuple[np.ndarray, np.ndarray]:
     return l, f
 
 
-@njit(cache=True, inline="always", fastmath=_STRICT_FAST)
-def _hist_sq(rbuf, s, nb, r):
-    """``||rbuf[s] - nb[r]||^2`` over 8 bins, summed in a fixed tree (no reassociation is
-    allowed): SLP vectorises it as written."""
-    d0 = rbuf[s, 0] - nb[r, 0]
-    d1 = rbuf[s, 1] - nb[r, 1]
-    d2 = rbuf[s, 2] - nb[r, 2]
-    d3 = rbuf[s, 3] - nb[r, 3]
-    d4 = rbuf[s, 4] - nb[r, 4]
-    d5 = rbuf[s, 5] - nb[r, 5]
-    d6 = rbuf[s, 6] - nb[r, 6]
-    d7 = rbuf[s, 7] - nb[r, 7]
+@njit(cache=True, inline="always", fastmath=STRICT_FASTMATH)
+def hist_sq(a, b):
+    """``||a - b||^2`` of two 8-bin histograms (1-D views), summed in a fixed tree (no
+    reassociation is allowed, :data:`._jit.STRICT_FASTMATH`): SLP vectorises it as written.
+    Shared with the ground evidence kernel (:mod:`.ground`)."""
+    d0 = a[0] - b[0]
+    d1 = a[1] - b[1]
+    d2 = a[2] - b[2]
+    d3 = a[3] - b[3]
+    d4 = a[4] - b[4]
+    d5 = a[5] - b[5]
+    d6 = a[6] - b[6]
+    d7 = a[7] - b[7]
     return ((d0 * d0 + d4 * d4) + (d2 * d2 + d6 * d6)) + ((d1 * d1 + d5 * d5) + (d3 * d3 + d7 * d7))
 
 
-@njit(cache=True, inline="always", fastmath=_STRICT_FAST)
+@njit(cache=True, inline="always", fastmath=STRICT_FASTMATH)
 def _pixel_cost(rbuf, nb, base, row_off):
     """Eq. (3) for one pair: mean over histograms of ``||ref_s - nb_s||`` (8 bins each).
 
@@ -118,11 +116,11 @@ def _pixel_cost(rbuf, nb, base, row_off):
     S = row_off.shape[0]
     tot = np.float32(0.0)
     for s in range(S):
-        tot += math.sqrt(_hist_sq(rbuf, s, nb, np.uint64(base + row_off[s])))
+        tot += math.sqrt(hist_sq(rbuf[s], nb[np.uint64(base + row_off[s])]))
     return tot / S
 
 
-@njit(cache=True, inline="always", fastmath=_STRICT_FAST)
+@njit(cache=True, inline="always", fastmath=STRICT_FASTMATH)
 def _pixel_cost_prefix(rbuf, nb, base, row_off, n_pre):
     """:func:`_pixel_cost` over all ``S`` histograms and over the first ``n_pre`` of them, in
     one pass: ``(mean over S, mean over n_pre)``.  The sums are the same sequential sums as
@@ -131,13 +129,30 @@ def _pixel_cost_prefix(rbuf, nb, base, row_off, n_pre):
     tot = np.float32(0.0)
     pre = np.float32(0.0)
     for s in range(S):
-        tot += math.sqrt(_hist_sq(rbuf, s, nb, np.uint64(base + row_off[s])))
+        tot += math.sqrt(hist_sq(rbuf[s], nb[np.uint64(base + row_off[s])]))
         if s == n_pre - 1:
             pre = tot
     return tot / S, pre / n_pre
 
 
-@njit(cache=True, parallel=True, fastmath=_STRICT_FAST, nogil=True)
+@njit(cache=True, inline="always", fastmath=STRICT_FASTMATH)
+def _neighbour_cost(rbuf, fbuf, nb, fnb, xx, yy, pad, wp, fpad, fwp, row_off, frow_off,
+                    w_fine, fine, n_pre):
+    """The data cost of the reference pixel (``rbuf``, ``fbuf``) against neighbour pixel
+    ``(xx, yy)``: Eq. (3), mixed ``(1 - w) c + w c_fine`` with the fine term read from the
+    separate set (``fine``) or from the first ``n_pre`` histograms (``n_pre > 0``)."""
+    base = (yy + pad) * wp + xx + pad
+    if w_fine > 0 and n_pre > 0:
+        ca, cp = _pixel_cost_prefix(rbuf, nb, base, row_off, n_pre)
+        return (np.float32(1.0) - w_fine) * ca + w_fine * cp
+    c = _pixel_cost(rbuf, nb, base, row_off)
+    if fine:
+        c = (np.float32(1.0) - w_fine) * c + w_fine * _pixel_cost(
+            fbuf, fnb, (yy + fpad) * fwp + xx + fpad, frow_off)
+    return c
+
+
+@njit(cache=True, parallel=True, fastmath=STRICT_FASTMATH, nogil=True)
 def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, neigh_wp,
                  row_off_nb, Hs, l_ref, f_ref, l_nb, f_nb, k_du, bilinear, invalid,
                  w_fine, fref, fref_pad, frow_off_ref, fneigh, fneigh_pad, fneigh_wp, frow_off_nb,
@@ -158,8 +173,6 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
     S = row_off_ref.shape[0]
     Sf = frow_off_ref.shape[0]
     fine = w_fine > 0 and n_pre <= 0
-    prefix = w_fine > 0 and n_pre > 0
-    w0 = np.float32(1.0) - w_fine
     Wpf = Ww + 2 * fref_pad
     D = np.empty((Hh, Ww, L + 1), dtype=np.float32)
     for y in prange(Hh):
@@ -231,15 +244,9 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
                             for m in range(4):
                                 if mx[m] == xx and my[m] == yy:
                                     v = mc[m]
-                            if v < 0.0 and prefix:
-                                ca, cp = _pixel_cost_prefix(rbuf, nb, (yy + pad) * wp + xx + pad,
-                                                            row_off_nb[j], n_pre)
-                                v = w0 * ca + w_fine * cp
-                            elif v < 0.0:
-                                v = _pixel_cost(rbuf, nb, (yy + pad) * wp + xx + pad, row_off_nb[j])
-                                if fine:
-                                    v = w0 * v + w_fine * _pixel_cost(
-                                        fbuf, fnb, (yy + fpad) * fwp + xx + fpad, frow_off_nb[j])
+                            if v < 0.0:
+                                v = _neighbour_cost(rbuf, fbuf, nb, fnb, xx, yy, pad, wp, fpad, fwp,
+                                                    row_off_nb[j], frow_off_nb[j], w_fine, fine, n_pre)
                             cc[i] = v
                         for i in range(4):
                             mx[i] = cx[i]
@@ -252,18 +259,9 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
                         yi = int(qy + 0.5)
                         if mx[0] == xi and my[0] == yi:
                             c = mc[0]
-                        elif prefix:
-                            ca, cp = _pixel_cost_prefix(rbuf, nb, (yi + pad) * wp + xi + pad,
-                                                        row_off_nb[j], n_pre)
-                            c = w0 * ca + w_fine * cp
-                            mx[0] = xi
-                            my[0] = yi
-                            mc[0] = c
                         else:
-                            c = _pixel_cost(rbuf, nb, (yi + pad) * wp + xi + pad, row_off_nb[j])
-                            if fine:
-                                c = w0 * c + w_fine * _pixel_cost(
-                                    fbuf, fnb, (yi + fpad) * fwp + xi + fpad, frow_off_nb[j])
+                            c = _neighbour_cost(rbuf, fbuf, nb, fnb, xi, yi, pad, wp, fpad, fwp,
+                                                row_off_nb[j], frow_off_nb[j], w_fine, fine, n_pre)
                             mx[0] = xi
                             my[0] = yi
                             mc[0] = c
@@ -390,8 +388,6 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
     n_pre = int(fine_prefix)
     if n_pre < 0 or n_pre > len(ref.offsets):
         raise ValueError(f"fine_prefix must be in [0, {len(ref.offsets)}], got {fine_prefix}")
-    if w > 0 and n_pre > 0:
-        fine = None
     if w > 0 and n_pre == 0:
         if fine is None:
             raise ValueError("fine_weight > 0 needs the fine descriptors (fine=(ref, [neighbours]))")

@@ -33,6 +33,7 @@ import numpy as np
 from numba import njit, prange
 
 from ._jit import STRICT_FASTMATH, run_vectorized
+from .cost import hist_sq
 from .daisy import DaisyMaps, DaisyParams, daisy_maps
 
 __all__ = ["descriptor_distance", "warp_to_reference", "ground_cost", "unknown_shift"]
@@ -67,16 +68,7 @@ def _distance_kernel(A, B, offsets, pad, M, l_ref, l_nb, wj, hj, check, acc, cnt
                 lv = offsets[s, 0]
                 yy = pad + y + offsets[s, 1]
                 xx = pad + x + offsets[s, 2]
-                # the fixed summation tree of :func:`.cost._pixel_cost` (no reassociation)
-                d0 = A[lv, yy, xx, 0] - B[lv, yy, xx, 0]
-                d1 = A[lv, yy, xx, 1] - B[lv, yy, xx, 1]
-                d2 = A[lv, yy, xx, 2] - B[lv, yy, xx, 2]
-                d3 = A[lv, yy, xx, 3] - B[lv, yy, xx, 3]
-                d4 = A[lv, yy, xx, 4] - B[lv, yy, xx, 4]
-                d5 = A[lv, yy, xx, 5] - B[lv, yy, xx, 5]
-                d6 = A[lv, yy, xx, 6] - B[lv, yy, xx, 6]
-                d7 = A[lv, yy, xx, 7] - B[lv, yy, xx, 7]
-                ss = ((d0 * d0 + d4 * d4) + (d2 * d2 + d6 * d6)) + ((d1 * d1 + d5 * d5) + (d3 * d3 + d7 * d7))
+                ss = hist_sq(A[lv, yy, xx], B[lv, yy, xx])
                 tot += math.sqrt(ss)
             acc[y, x] += tot / S
             cnt[y, x] += 1
