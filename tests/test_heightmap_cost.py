@@ -207,7 +207,7 @@ class TestFineDescriptors:
         args = ([maps["left"]], Hs[:1], rig.ref, [rig.cameras["left"]], hs, 0.3, sampling)
         sep = cost_volume(maps["center"], *args, fine=(fm["center"], [fm["left"]]), fine_weight=0.4)
         pre = cost_volume(maps["center"], *args, fine_weight=0.4, fine_prefix=9)
-        cut = {c: dataclasses.replace(m, layers=m.layers[:2], offsets=m.offsets[:9]) for c, m in maps.items()}
+        cut = {c: dataclasses.replace(m, layers=m.layers[:1], offsets=m.offsets[:9]) for c, m in maps.items()}
         D = cost_volume(maps["center"], *args)
         F9 = cost_volume(cut["center"], [cut["left"]], *args[1:])
         seen = D[..., :-1] < INVALID_COST
@@ -217,7 +217,7 @@ class TestFineDescriptors:
         # the two fine sets have equal layers away from the image borders (different paddings)
         H, W = maps["center"].shape
         pm, pf = maps["center"].pad, fm["center"].pad
-        same = np.all(maps["center"].layers[:2, pm:pm + H, pm:pm + W]
+        same = np.all(maps["center"].layers[:1, pm:pm + H, pm:pm + W]
                       == fm["center"].layers[:, pf:pf + H, pf:pf + W], axis=(0, 3))
         assert same[pm + 4:-pm - 4, pm + 4:-pm - 4].all() and not same.all()
         # so the volumes agree except where a read falls near a border of one of the images

@@ -29,11 +29,15 @@ class TestDaisyMaps:
     def test_layout_and_unit_histograms(self):
         p = DaisyParams(radius=6, rings=2)
         m = daisy_maps(_image(20, 30), p)
-        assert m.layers.shape == (3, 20 + 12, 30 + 12, 8) and m.layers.dtype == np.float32
+        # sigmas 1.5 (centre), 1.5 (ring 1), 3 (ring 2): two distinct levels
+        assert m.layers.shape == (2, 20 + 12, 30 + 12, 8) and m.layers.dtype == np.float32
         assert m.offsets.shape == (17, 3) and m.shape == (20, 30) and m.pad == 6
         np.testing.assert_allclose(np.linalg.norm(m.layers, axis=-1), 1.0, atol=1e-5)
-        # ring 1 of radius 3 at angle 0 is 3 px to the right, angle 90 deg 3 px down
-        assert tuple(m.offsets[1]) == (1, 0, 3) and tuple(m.offsets[3]) == (1, 3, 0)
+        # ring 1 of radius 3 at angle 0 is 3 px to the right, angle 90 deg 3 px down, both in
+        # the centre's level; ring 2 (radius 6) in level 1
+        assert tuple(m.offsets[1]) == (0, 0, 3) and tuple(m.offsets[3]) == (0, 3, 0)
+        assert tuple(m.offsets[0]) == (0, 0, 0) and tuple(m.offsets[9]) == (1, 0, 6)
+        assert (histogram_offsets(p)[:, 0] == [0] + [1] * 8 + [2] * 8).all()
 
     def test_gain_and_offset_invariance(self):
         img = _image()

@@ -133,7 +133,7 @@ def _prefix_cost(hm, imgs, n, sampling):
     descs = hm.descriptors(0, imgs)
 
     def cut(m):
-        return dataclasses.replace(m, layers=m.layers[:2], offsets=m.offsets[:n])
+        return dataclasses.replace(m, layers=m.layers[:1], offsets=m.offsets[:n])
 
     rig = hm.rig
     return cost_volume(cut(descs[rig.reference]), [cut(descs[j]) for j in hm.neighbours],

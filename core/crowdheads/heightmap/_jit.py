@@ -37,7 +37,9 @@ vectorises as written (:data:`STRICT_FASTMATH`; the ground evidence kernel of
 the serial / 2-worker Dask test passes on a cold cache.  Cost volume of the dense scene at
 960x540 (``python benchmarks/bench_cost_kernel.py``, best of the repeats): before the fine
 descriptor was read from the main one, no SLP 1.78 s, SLP without ``reassoc`` 1.42 s (SLP with
-``reassoc``, not deterministic, measured 1.02-1.27 s in a separate run); after, 1.08 s and 0.90 s.
+``reassoc``, not deterministic, measured 1.02-1.27 s in a separate run); after, 1.08 s and 0.90 s;
+session 9 (square roots eight at a time, one level for the centre and ring 1): 1.02 s and
+0.76-0.78 s, same MD5.
 """
 
 from __future__ import annotations

@@ -107,29 +107,64 @@ def hist_sq(a, b):
 
 
 @njit(cache=True, inline="always", fastmath=STRICT_FASTMATH)
-def _pixel_cost(rbuf, nb, base, row_off):
+def _hist_dists(rbuf, nb, base, row_off, sq):
+    """``sq[s] = ||ref_s - nb_s||`` for the ``S`` histograms: the squared distances first,
+    then the square roots eight at a time in straight-line code (SLP turns them into one
+    vector square root)."""
+    S = row_off.shape[0]
+    for s in range(S):
+        sq[s] = hist_sq(rbuf[s], nb[np.uint64(base + row_off[s])])
+    s = 0
+    while s + 8 <= S:
+        a0 = math.sqrt(sq[s])
+        a1 = math.sqrt(sq[s + 1])
+        a2 = math.sqrt(sq[s + 2])
+        a3 = math.sqrt(sq[s + 3])
+        a4 = math.sqrt(sq[s + 4])
+        a5 = math.sqrt(sq[s + 5])
+        a6 = math.sqrt(sq[s + 6])
+        a7 = math.sqrt(sq[s + 7])
+        sq[s] = a0
+        sq[s + 1] = a1
+        sq[s + 2] = a2
+        sq[s + 3] = a3
+        sq[s + 4] = a4
+        sq[s + 5] = a5
+        sq[s + 6] = a6
+        sq[s + 7] = a7
+        s += 8
+    while s < S:
+        sq[s] = math.sqrt(sq[s])
+        s += 1
+
+
+@njit(cache=True, inline="always", fastmath=STRICT_FASTMATH)
+def _pixel_cost(rbuf, nb, base, row_off, sq):
     """Eq. (3) for one pair: mean over histograms of ``||ref_s - nb_s||`` (8 bins each).
 
     ``rbuf`` (S, 8) reference histograms; ``nb`` (rows, 8) neighbour layers flattened to
-    rows ``(level, y, x)``; ``base`` the row of the neighbour pixel at level 0.
+    rows ``(level, y, x)``; ``base`` the row of the neighbour pixel at level 0; ``sq`` (S,)
+    scratch.
     """
     S = row_off.shape[0]
+    _hist_dists(rbuf, nb, base, row_off, sq)
     tot = np.float32(0.0)
     for s in range(S):
-        tot += math.sqrt(hist_sq(rbuf[s], nb[np.uint64(base + row_off[s])]))
+        tot += sq[s]
     return tot / S
 
 
 @njit(cache=True, inline="always", fastmath=STRICT_FASTMATH)
-def _pixel_cost_prefix(rbuf, nb, base, row_off, n_pre):
+def _pixel_cost_prefix(rbuf, nb, base, row_off, n_pre, sq):
     """:func:`_pixel_cost` over all ``S`` histograms and over the first ``n_pre`` of them, in
     one pass: ``(mean over S, mean over n_pre)``.  The sums are the same sequential sums as
     two calls would make, so both values are bit-identical to them."""
     S = row_off.shape[0]
+    _hist_dists(rbuf, nb, base, row_off, sq)
     tot = np.float32(0.0)
     pre = np.float32(0.0)
     for s in range(S):
-        tot += math.sqrt(hist_sq(rbuf[s], nb[np.uint64(base + row_off[s])]))
+        tot += sq[s]
         if s == n_pre - 1:
             pre = tot
     return tot / S, pre / n_pre
@@ -137,18 +172,18 @@ def _pixel_cost_prefix(rbuf, nb, base, row_off, n_pre):
 
 @njit(cache=True, inline="always", fastmath=STRICT_FASTMATH)
 def _neighbour_cost(rbuf, fbuf, nb, fnb, xx, yy, pad, wp, fpad, fwp, row_off, frow_off,
-                    w_fine, fine, n_pre):
+                    w_fine, fine, n_pre, sq):
     """The data cost of the reference pixel (``rbuf``, ``fbuf``) against neighbour pixel
     ``(xx, yy)``: Eq. (3), mixed ``(1 - w) c + w c_fine`` with the fine term read from the
     separate set (``fine``) or from the first ``n_pre`` histograms (``n_pre > 0``)."""
     base = (yy + pad) * wp + xx + pad
     if w_fine > 0 and n_pre > 0:
-        ca, cp = _pixel_cost_prefix(rbuf, nb, base, row_off, n_pre)
+        ca, cp = _pixel_cost_prefix(rbuf, nb, base, row_off, n_pre, sq)
         return (np.float32(1.0) - w_fine) * ca + w_fine * cp
-    c = _pixel_cost(rbuf, nb, base, row_off)
+    c = _pixel_cost(rbuf, nb, base, row_off, sq)
     if fine:
         c = (np.float32(1.0) - w_fine) * c + w_fine * _pixel_cost(
-            fbuf, fnb, (yy + fpad) * fwp + xx + fpad, frow_off)
+            fbuf, fnb, (yy + fpad) * fwp + xx + fpad, frow_off, sq)
     return c
 
 
@@ -178,6 +213,7 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
     for y in prange(Hh):
         rbuf = np.empty((S, 8), dtype=np.float32)
         fbuf = np.empty((Sf, 8), dtype=np.float32)
+        sq = np.empty(max(S, Sf), dtype=np.float32)
         acc = np.empty(L, dtype=np.float32)
         cnt = np.empty(L, dtype=np.int32)
         mn = np.empty(L, dtype=np.float32)
@@ -246,7 +282,7 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
                                     v = mc[m]
                             if v < 0.0:
                                 v = _neighbour_cost(rbuf, fbuf, nb, fnb, xx, yy, pad, wp, fpad, fwp,
-                                                    row_off_nb[j], frow_off_nb[j], w_fine, fine, n_pre)
+                                                    row_off_nb[j], frow_off_nb[j], w_fine, fine, n_pre, sq)
                             cc[i] = v
                         for i in range(4):
                             mx[i] = cx[i]
@@ -261,7 +297,7 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
                             c = mc[0]
                         else:
                             c = _neighbour_cost(rbuf, fbuf, nb, fnb, xi, yi, pad, wp, fpad, fwp,
-                                                row_off_nb[j], frow_off_nb[j], w_fine, fine, n_pre)
+                                                row_off_nb[j], frow_off_nb[j], w_fine, fine, n_pre, sq)
                             mx[0] = xi
                             my[0] = yi
                             mc[0] = c

@@ -5,13 +5,19 @@ weighting, Gaussian smoothing, ring layout and per-histogram normalisation
 ``normalization='daisy'``), but it is stored in a compact, exact form instead of the
 ``(H, W, S * O)`` array:
 
-* ``layers`` ``(R + 1, H + 2 r, W + 2 r, O)`` float32: for each smoothing level (level 0 the
-  centre histogram, level ``i`` ring ``i``) and each pixel of the image padded by the radius
-  ``r``, the orientation histogram smoothed at that level, *normalised to unit L2 norm*;
+* ``layers`` ``(n_levels, H + 2 r, W + 2 r, O)`` float32: for each distinct smoothing
+  sigma (skimage smooths the centre histogram with the first ring's sigma, so the default
+  layout has ``n_levels = R`` levels for ``R`` rings: level 0 the centre and ring 1, level
+  ``i`` ring ``i + 1``) and each pixel of the image padded by the radius ``r``, the
+  orientation histogram smoothed at that sigma, *normalised to unit L2 norm*;
 * ``offsets`` ``(S, 3)`` int32: for each of the ``S = R * Hn + 1`` histograms of a
   descriptor, its level and its integer offset ``(dy, dx)`` from the descriptor centre
   (skimage rounds the ring positions to whole pixels, so a histogram of the descriptor at
   pixel ``p`` *is* ``layers[level, p + offset]``).
+
+Storing the centre and the first ring in one level (session 9; before, level 0 was a copy of
+level 1) saves a third of the memory and of the cache footprint of the cost kernel, which
+reads the same numbers from one place.
 
 Hence the ``k``-th histogram of the descriptor at ``(y, x)`` is
 ``layers[offsets[k, 0], y + r + offsets[k, 1], x + r + offsets[k, 2]]``; :func:`expand`
@@ -94,8 +100,9 @@ class DaisyMaps:
 
     Attributes
     ----------
-    layers : (R + 1, H + 2 pad, W + 2 pad, O) float32
-        Unit-norm smoothed orientation histograms per level and padded pixel.
+    layers : (n_levels, H + 2 pad, W + 2 pad, O) float32
+        Unit-norm smoothed orientation histograms per distinct smoothing sigma and padded
+        pixel.
     offsets : (S, 3) int32
         ``(level, dy, dx)`` of each histogram.
     pad : int
@@ -117,7 +124,8 @@ class DaisyMaps:
 
 
 def histogram_offsets(params: DaisyParams) -> np.ndarray:
-    """``(S, 3)`` int32 ``(level, dy, dx)`` of the histograms, in skimage's descriptor order."""
+    """``(S, 3)`` int32 ``(ring, dy, dx)`` of the histograms, in skimage's descriptor order
+    (ring 0 the centre); :func:`daisy_maps` replaces the ring by the level that holds it."""
     out = [(0, 0, 0)]
     theta = [2 * math.pi * j / params.histograms for j in range(params.histograms)]
     for i, rr in enumerate(params.ring_radii):
@@ -234,18 +242,27 @@ def daisy_maps(image: np.ndarray, params: DaisyParams | None = None) -> DaisyMap
     r = int(p.radius)
     padded = np.ascontiguousarray(np.pad(grey, r, mode="symmetric"))
     hist = _orientation_maps(padded, int(p.orientations))
-    sig = p.sigmas
+    sig, level = _levels(p)
     layers = np.empty((len(sig),) + hist.shape, dtype=np.float32)
-    done: dict = {}
     for i, s in enumerate(sig):
-        if s in done:
-            layers[i] = layers[done[s]]
-            continue
         k = _gauss_ksize(s)
         sm = cv2.GaussianBlur(hist, (k, k), s, sigmaY=s, borderType=cv2.BORDER_REFLECT)
         _normalize_into(sm.reshape(hist.shape), layers[i])
-        done[s] = i
-    return DaisyMaps(layers, histogram_offsets(p), r, (H, W), p)
+    off = histogram_offsets(p)
+    off[:, 0] = level[off[:, 0]]
+    return DaisyMaps(layers, off, r, (H, W), p)
+
+
+def _levels(p: DaisyParams) -> tuple[list, np.ndarray]:
+    """The distinct smoothing sigmas of a layout (in order of first use) and, for each ring
+    index of :func:`histogram_offsets` (0 the centre), the level that holds it."""
+    sig: list = []
+    level = []
+    for s in p.sigmas:
+        if s not in sig:
+            sig.append(s)
+        level.append(sig.index(s))
+    return sig, np.array(level, dtype=np.int32)
 
 
 def expand(maps: DaisyMaps) -> np.ndarray:
