@@ -23,8 +23,8 @@ Hence the ``k``-th histogram of the descriptor at ``(y, x)`` is
 ``layers[offsets[k, 0], y + r + offsets[k, 1], x + r + offsets[k, 2]]``; :func:`expand`
 assembles the full ``(H, W, S * O)`` array, which equals
 ``skimage.feature.daisy(np.pad(grey, r, mode="symmetric"), step=1, normalization="daisy")``
-(tested).  The compact form is 6x smaller than the full one for the default 25 histograms
-(32 instead of 200 floats per pixel), which is what keeps 1920x1080 under 3 GB.
+(tested).  The compact form is 8.5x smaller than the full one for the default 17 histograms
+(16 instead of 136 floats per pixel), which is what keeps 1920x1080 under 3 GB.
 
 Borders: the grey image is padded by ``r`` pixels with half-sample symmetric reflection
 (``np.pad(mode="symmetric")``), so every pixel of the image has a descriptor.

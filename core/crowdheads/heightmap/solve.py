@@ -114,7 +114,7 @@ class HeightMapper:
     cache_frames : int
         Number of frames whose cost volumes are kept (least recently used dropped).
     keep_descriptors : bool
-        Keep the descriptors of the last frame too (about 6x the cost volume in memory).
+        Keep the descriptors of the last frame too (three views: 100 MB at 960x540).
     """
 
     def __init__(self, rig, params=None, daisy: DaisyParams | None = None,
