@@ -290,3 +290,14 @@ class TestDetectorOptions:
         assert parameters_from_args(argparse.Namespace(occlusion_margin=-1), scene)[0].occlusion_margin is None
         with pytest.raises(SystemExit):
             main(["detect", "scene.toml", "-o", "out", "--occlusion-margin", "x"])
+
+    def test_support_gamma_option(self):
+        import argparse
+
+        from crowdheads.cli.detect import parameters_from_args
+        from crowdheads.config import HeightmapParams, TrackingParams
+
+        scene = argparse.Namespace(heightmap=HeightmapParams(), tracking=TrackingParams())
+        assert parameters_from_args(argparse.Namespace(), scene)[0].support_gamma == 3.0
+        assert parameters_from_args(argparse.Namespace(support_gamma=5.0), scene)[0].support_gamma == 5.0
+        assert parameters_from_args(argparse.Namespace(support_gamma=0.0), scene)[0].support_gamma is None

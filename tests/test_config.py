@@ -547,6 +547,15 @@ class TestHeightmapParams:
         with pytest.raises(ParameterError, match=r"heightmap\.occlusion_margin"):
             HeightmapParams(occlusion_margin="some")
 
+    def test_support_gamma_zero_or_negative_is_off(self):
+        assert HeightmapParams().support_gamma == 3.0   # extension of the paper: on by default
+        assert HeightmapParams(support_gamma=5).support_gamma == 5.0
+        assert HeightmapParams(support_gamma=0).support_gamma is None
+        assert HeightmapParams(support_gamma=-1).support_gamma is None
+        assert HeightmapParams(support_gamma=None).support_gamma is None
+        with pytest.raises(ParameterError, match=r"heightmap\.support_gamma"):
+            HeightmapParams(support_gamma="wide")
+
     def test_K_vu_none_means_K(self):
         assert HeightmapParams(K=3.0, K_vu=None).K_vu_effective == 3.0
         assert HeightmapParams(K=3.0, K_vu=1.0).K_vu_effective == 1.0

@@ -70,8 +70,9 @@ def test_masks_are_meaningful(dense):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured 70.8 % of head-top pixels within 5 cm at 96.0 % of the visible ground unknown "
-    "(seed 1, 960x540, session-6 defaults: lam 0.45, fine_weight 0.5, occlusion_margin 0.1, K 5, "
+    "measured 72.5 % of head-top pixels within 5 cm at 96.0 % of the visible ground unknown "
+    "(seed 1, 960x540, session-9 defaults; 70.8 % at 96.0 % without the adaptive support weights "
+    "of session 9, support_gamma 3; session-6 defaults: lam 0.45, fine_weight 0.5, occlusion_margin 0.1, K 5, "
     "K_vu 0.5, K_du 0.70, ground_margin 0.2, h_guard 0.2, h_body 0.7, DAISY radius 4 / 2 rings + "
     "radius 2 / 1 ring); 69.8 % / 96.3 % without the occlusion margin, 59.6 % with the "
     "session-5 defaults (lam 0.6, one descriptor); session 6: a pairwise term free between the "
@@ -106,7 +107,12 @@ def test_masks_are_meaningful(dense):
     "per-edge dead zone equal to the quantisation error dist(m_pq, Z) 68 % at 76 % ground; "
     "session 8: of the 85.2 % labelled, 83.1 % are within 5 cm (the literal reading, tested "
     "below); the same scene rendered at 1920x1080 (DAISY radius 8 / 4, parameters tuned at "
-    "960x540) 75.4 % at 85.7 % ground unknown"))
+    "960x540) 75.4 % at 85.7 % ground unknown; session 9: every truncation K >= 2 K_vu gives the same "
+    "accuracy (K 2.5, 3.5, 5, 7: 70.8 % without the support weights; a jump between two heights costs more than two unknown edges, "
+    "so BP puts an unknown 'moat' between a head and any other surface); K 0.9 labels 95.6 % of "
+    "the head tops, 73.0 % (75.5 % with the support weights) within 5 cm, but 94.4 % ground and "
+    "detection precision falls (with the support weights and ground_margin 0.15, seed 0, 20 "
+    "frames: 0.806 -> 0.678 at recall 0.809 -> 0.859)"))
 def test_head_tops_within_5cm(dense):
     res, masks = dense
     acc = _head_accuracy(res, masks)
@@ -119,9 +125,10 @@ def test_head_top_estimates_within_5cm(dense):
 
     An unknown label is no estimate of the height, so here the fraction is taken over the
     head-top pixels that have a height label; so that labelling only the easiest pixels cannot
-    pass, at least 80 % of the head-top pixels must have one.  Measured (session 8, seed 1,
-    960x540, defaults): 83.1 % of the estimates within 5 cm at a coverage of 85.2 %
-    (0.831 x 0.852 = the 70.8 % of the strict reading above, where unknown counts as wrong).
+    pass, at least 80 % of the head-top pixels must have one.  Measured (session 9, seed 1,
+    960x540, defaults): 85.9 % of the estimates within 5 cm at a coverage of 84.4 %
+    (0.859 x 0.844 = the 72.5 % of the strict reading above, where unknown counts as wrong);
+    session 8, without the adaptive support weights: 83.1 % at 85.2 %.
     """
     res, masks = dense
     acc, cov = head_top_estimates(res.heights, masks)

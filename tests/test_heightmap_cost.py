@@ -8,6 +8,7 @@ from crowdheads import camera as cm
 from crowdheads.heightmap.cost import (INVALID_COST, cost_volume, cost_volume_reference, label_heights,
                                        label_homographies, visibility_factors)
 from crowdheads.heightmap.daisy import DaisyParams, daisy_maps, expand, prefix_histograms
+from crowdheads.heightmap.support import support_colour, support_weights
 from crowdheads.rig import rig_from_cameras
 
 WALL_Y = 10.0   # the textured wall of the test scene is the plane y = WALL_Y, metres
@@ -225,6 +226,66 @@ class TestFineDescriptors:
         assert 0.8 < close.mean() < 1.0
         with pytest.raises(ValueError, match="fine_prefix"):
             cost_volume(maps["center"], *args, fine_weight=0.4, fine_prefix=18)
+
+
+class TestSupportWeights:
+    """``support``: Eq. (3)'s mean over the histograms becomes a weighted sum per reference pixel
+    (adaptive support weights, :mod:`crowdheads.heightmap.support`), computed in the kernel."""
+
+    def test_equals_numpy_reference(self, wall):
+        cams, rig, imgs, maps, hs, Hs = wall
+        nbs = rig.neighbours
+        # the wall images are grey-textured: colour differences of 0-40 L
+        sc = support_colour(imgs["center"], maps["center"], 5.0)
+        wts = support_weights(imgs["center"], maps["center"], 5.0)
+        D = cost_volume(maps["center"], [maps[j] for j in nbs], Hs, rig.ref,
+                        [rig.cameras[j] for j in nbs], hs, 0.35, "nearest", support=sc)
+        vis = _visible_3d(cams, "center", nbs, hs)
+        R = cost_volume_reference(expand(maps["center"]), [expand(maps[j]) for j in nbs], Hs, vis, 0.35,
+                                  support=wts)
+        np.testing.assert_allclose(D, R, atol=2e-5)
+        plain = cost_volume_reference(expand(maps["center"]), [expand(maps[j]) for j in nbs], Hs, vis, 0.35)
+        seen = plain[..., :-1] < INVALID_COST
+        assert np.abs(R - plain)[..., :-1][seen].max() > 1e-2   # the weights do change the costs
+
+    def test_flat_colour_is_the_mean(self, wall):
+        from crowdheads.heightmap.support import SupportColour
+
+        cams, rig, imgs, maps, hs, Hs = wall
+        args = ([maps["left"]], Hs[:1], rig.ref, [rig.cameras["left"]], hs, 0.3)
+        H, W = maps["center"].shape
+        flat = SupportColour(np.zeros((H + 10, W + 10, 3), np.float32), 5, 3.0)
+        np.testing.assert_allclose(cost_volume(maps["center"], *args, support=flat),
+                                   cost_volume(maps["center"], *args), rtol=1e-5, atol=1e-6)
+        with pytest.raises(ValueError, match="support colour"):
+            cost_volume(maps["center"], *args, support=SupportColour(flat.colour[1:], 5, 3.0))
+
+    def test_prefix_fine_term_is_weighted_over_its_histograms(self, wall):
+        """With ``fine_prefix = n``: (1 - w) sum_s a_s d_s + w sum_{s < n} b_s d_s, ``b`` the
+        weights normalised over the first ``n`` histograms."""
+        import dataclasses
+
+        cams, rig, imgs, maps, hs, Hs = wall
+        p = DaisyParams(radius=4, rings=2)
+        m = {c: daisy_maps(imgs[c], p) for c in imgs}
+        args = ([m["left"]], Hs[:1], rig.ref, [rig.cameras["left"]], hs, 0.3)
+        sc = support_colour(imgs["center"], m["center"], 5.0)
+        got = cost_volume(m["center"], *args, fine_weight=0.4, fine_prefix=9, support=sc)
+        main = cost_volume(m["center"], *args, support=sc)
+        cut = {c: dataclasses.replace(v, layers=v.layers[:1], offsets=v.offsets[:9]) for c, v in m.items()}
+        fine = cost_volume(cut["center"], [cut["left"]], *args[1:],
+                           support=support_colour(imgs["center"], cut["center"], 5.0))
+        seen = main[..., :-1] < INVALID_COST
+        assert seen.any()
+        np.testing.assert_allclose(got[..., :-1][seen], 0.6 * main[..., :-1][seen] + 0.4 * fine[..., :-1][seen],
+                                   rtol=1e-5, atol=2e-6)
+        # support_weights gives the same mixed weights
+        wmix = support_weights(imgs["center"], m["center"], 5.0, n_pre=9, fine_weight=0.4)
+        wa = support_weights(imgs["center"], m["center"], 5.0)
+        wb = support_weights(imgs["center"], cut["center"], 5.0)
+        exp = 0.6 * wa
+        exp[..., :9] += 0.4 * wb
+        np.testing.assert_allclose(wmix, exp, rtol=1e-5, atol=1e-7)
 
 
 class TestOcclusionMargin:

@@ -155,16 +155,17 @@ def test_two_scale_data_term(small_scene, sampling, radius):
 
     rig, imgs, _ = small_scene
     daisy = DaisyParams(radius=radius) if radius else None
-    # the mean over the neighbours (occlusion margin off): the mix is then linear per neighbour
-    hm = HeightMapper(rig, HeightmapParams(fine_weight=0.25, occlusion_margin=None), sampling=sampling,
-                      daisy=daisy)
+    # the mean over the neighbours (occlusion margin off) and over the histograms (support
+    # weights off): the mix is then linear per neighbour
+    hm = HeightMapper(rig, HeightmapParams(fine_weight=0.25, occlusion_margin=None, support_gamma=None),
+                      sampling=sampling, daisy=daisy)
     mixed = hm.cost_volume(0, imgs)
     main_p = hm._daisy_params(imgs[rig.reference].shape[1])
     fine_p = hm._fine_daisy_params(imgs[rig.reference].shape[1])
     assert fine_p.rings == 1 and fine_p.radius == max(1, round(main_p.radius / 2))
     n_pre = prefix_histograms(main_p, fine_p)
     assert n_pre == (0 if radius else 9)
-    single = HeightmapParams(fine_weight=0.0, occlusion_margin=None)   # one descriptor
+    single = HeightmapParams(fine_weight=0.0, occlusion_margin=None, support_gamma=None)   # one descriptor
     D = HeightMapper(rig, single, sampling=sampling, daisy=daisy).cost_volume(0, imgs)
     if n_pre:
         F = _prefix_cost(HeightMapper(rig, single, daisy=daisy, keep_descriptors=True), imgs, n_pre,
@@ -181,6 +182,29 @@ def test_two_scale_data_term(small_scene, sampling, radius):
     assert hm.solve(0).params["fine_weight"] == 0.25
     with pytest.raises(ValueError, match="fine_weight"):
         HeightmapParams(fine_weight=-0.1)
+
+
+def test_support_weights_reach_the_cost_volume(small_scene):
+    """``support_gamma`` of the parameters: the mapper's cost volume is the cost module's
+    weighted one (tested there) with the reference image's colour, and the result reports it."""
+    from crowdheads.heightmap.cost import cost_volume
+    from crowdheads.heightmap.support import support_colour
+
+    rig, imgs, _ = small_scene
+    hm = HeightMapper(rig, HeightmapParams(support_gamma=4.0), keep_descriptors=True)
+    got = hm.cost_volume(0, imgs)
+    d = hm.descriptors(0)
+    ref = rig.reference
+    exp = cost_volume(d[ref], [d[j] for j in hm.neighbours], hm.homographies, rig.ref,
+                      [rig.cameras[j] for j in hm.neighbours], hm.heights, hm.params.K_du,
+                      fine_weight=0.5, occlusion_margin=0.1, fine_prefix=9,
+                      support=support_colour(imgs[ref], d[ref], 4.0))
+    np.testing.assert_array_equal(got, exp)
+    off = HeightMapper(rig, HeightmapParams(support_gamma=0)).cost_volume(0, imgs)
+    assert not np.allclose(off, got)
+    assert hm.solve(0).params["support_gamma"] == 4.0
+    assert HeightMapper(rig, HeightmapParams()).support_gamma == 3.0     # the default
+    assert HeightMapper(rig, HeightmapParams(support_gamma=None)).solve(0, imgs).params["support_gamma"] is None
 
 
 def test_occlusion_margin_reaches_the_cost_volume(small_scene):

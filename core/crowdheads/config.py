@@ -294,6 +294,15 @@ class HeightmapParams:
         a 960x540 frame 1.88-1.91 -> 1.97-2.15 s, mostly because BP's stopping rule fires
         after 17 iterations instead of 14 (the kernel adds a minimum per label); 1920x1080
         9.5 -> 9.9 s.
+    support_gamma : float or None
+        Adaptive support weights (an extension of the paper, default 3.0; None or a number
+        <= 0: off, the paper's plain mean over the histograms): each histogram of a reference
+        descriptor weighs ``exp(-||c(p + o_s) - c(p)|| / gamma)`` by its colour difference to
+        the descriptor's centre in the reference image (CIE Lab), normalised, so that the
+        histograms that fall on the background behind a head count less
+        (:mod:`crowdheads.heightmap.support`).  Measured in session 9 (issue note): labelled
+        head-top pixels within 5 cm on the dense seed-1 frame 83.1 -> 85.9 %; detection
+        (seeds 0 and 1, 20 frames, pooled) precision / recall 0.823 / 0.758 -> 0.794 / 0.792.
     """
 
     h_min: float = 1.40
@@ -310,6 +319,7 @@ class HeightmapParams:
     h_body: float | None = None
     fine_weight: float = 0.5
     occlusion_margin: float | None = 0.1
+    support_gamma: float | None = 3.0
 
     def __post_init__(self):
         f = "heightmap."
@@ -342,6 +352,9 @@ class HeightmapParams:
         if self.occlusion_margin is not None:
             m = _number(f + "occlusion_margin", self.occlusion_margin)
             _set(self, "occlusion_margin", None if m < 0 else m)  # negative: off (the mean)
+        if self.support_gamma is not None:
+            g = _number(f + "support_gamma", self.support_gamma)
+            _set(self, "support_gamma", None if g <= 0 else g)    # <= 0: off (the mean)
         if self.h_body is None:     # the default: 0.7 m, on the label grid and above the ground
             nb = int(math.floor(min(0.7, self.h_min) / self.dh + 1e-9))
             _set(self, "h_body", round(nb * self.dh, 10))

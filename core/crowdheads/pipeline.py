@@ -390,13 +390,15 @@ def _detect_key(p) -> dict:
 
 def _heightmap_key(p) -> dict:
     """Height-map parameters of the key: ``fine_weight`` only when the two-scale data term is
-    on, ``occlusion_margin`` only when set (a run without them keeps the key it had before
-    they existed)."""
+    on, ``occlusion_margin`` and ``support_gamma`` only when set (a run without them keeps the
+    key it had before they existed)."""
     d = _params_dict(p)
     if not d.get("fine_weight"):
         d.pop("fine_weight", None)
     if d.get("occlusion_margin") is None:
         d.pop("occlusion_margin", None)
+    if d.get("support_gamma") is None:
+        d.pop("support_gamma", None)
     return d
 
 

@@ -40,6 +40,9 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
     g.add_argument("--occlusion-margin", type=float, metavar="T",
                    help="a height costs min(mean, min + T) over the neighbours (a head hidden in "
                         "one neighbour; default 0.1); a negative T: the mean, the paper's")
+    g.add_argument("--support-gamma", dest="support_gamma", type=float, metavar="G",
+                   help="adaptive support weights: each DAISY histogram weighs exp(-colour "
+                        "difference to the centre / G) (default 3); 0: the plain mean, the paper's")
     g = p.add_argument_group("detector")
     g.add_argument("--peak-radius", type=float, metavar="M",
                    help="a head is the highest point within this ground distance (default 0.25 m)")
@@ -85,7 +88,8 @@ def parameters_from_args(args, scene):
     from ..detect import DetectParams
 
     hm = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "bp_iterations", "ground_margin",
-                                        "h_guard", "h_body", "fine_weight", "occlusion_margin")
+                                        "h_guard", "h_body", "fine_weight", "occlusion_margin",
+                                        "support_gamma")
           if getattr(args, k, None) is not None}
     heightmap = dataclasses.replace(scene.heightmap, **hm)
     det = {}

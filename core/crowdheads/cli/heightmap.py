@@ -59,6 +59,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--occlusion-margin", dest="occlusion_margin", type=float, metavar="T",
                    help="a height costs min(mean, min + T) over the neighbours (default 0.1; "
                         "negative: the mean, the paper's)")
+    p.add_argument("--support-gamma", dest="support_gamma", type=float, metavar="G",
+                   help="adaptive support weights: each DAISY histogram weighs exp(-colour "
+                        "difference to the centre / G) (default 3); 0: the plain mean, the paper's")
     p.set_defaults(func=run)
 
 
@@ -117,7 +120,8 @@ def run(args) -> int:
     if args.frame < 0 or (n is not None and args.frame >= n):
         raise UserError(f"--frame {args.frame}: expected 0 <= N < {n} (frames of {scene.path})")
     over = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "iterations", "ground_margin",
-                                          "h_guard", "h_body", "fine_weight", "occlusion_margin")
+                                          "h_guard", "h_body", "fine_weight", "occlusion_margin",
+                                        "support_gamma")
             if getattr(args, k) is not None}
     if "iterations" in over:
         over["bp_iterations"] = over.pop("iterations")

@@ -51,6 +51,7 @@ from numba import njit, prange
 
 from ._jit import STRICT_FASTMATH, run_vectorized
 from .daisy import DaisyMaps
+from .support import pixel_weights
 
 __all__ = ["INVALID_COST", "label_heights", "label_homographies", "visibility_factors",
            "cost_volume", "cost_volume_reference"]
@@ -171,12 +172,47 @@ def _pixel_cost_prefix(rbuf, nb, base, row_off, n_pre, sq):
 
 
 @njit(cache=True, inline="always", fastmath=STRICT_FASTMATH)
+def _pixel_cost_weighted(rbuf, nb, base, row_off, sq, wb):
+    """Eq. (3) with per-histogram weights (adaptive support, :mod:`.support`):
+    ``sum_s wb[s] ||ref_s - nb_s||``."""
+    S = row_off.shape[0]
+    _hist_dists(rbuf, nb, base, row_off, sq)
+    # eight products at a time, summed in a fixed tree (a sequential chain of 17 fused
+    # multiply-adds was latency-bound: +0.19 s per 960x540 frame against +0.03 s this way)
+    tot = np.float32(0.0)
+    s = 0
+    while s + 8 <= S:
+        p0 = wb[s] * sq[s]
+        p1 = wb[s + 1] * sq[s + 1]
+        p2 = wb[s + 2] * sq[s + 2]
+        p3 = wb[s + 3] * sq[s + 3]
+        p4 = wb[s + 4] * sq[s + 4]
+        p5 = wb[s + 5] * sq[s + 5]
+        p6 = wb[s + 6] * sq[s + 6]
+        p7 = wb[s + 7] * sq[s + 7]
+        tot += ((p0 + p4) + (p2 + p6)) + ((p1 + p5) + (p3 + p7))
+        s += 8
+    while s < S:
+        tot += wb[s] * sq[s]
+        s += 1
+    return tot
+
+
+@njit(cache=True, inline="always", fastmath=STRICT_FASTMATH)
 def _neighbour_cost(rbuf, fbuf, nb, fnb, xx, yy, pad, wp, fpad, fwp, row_off, frow_off,
-                    w_fine, fine, n_pre, sq):
+                    w_fine, fine, n_pre, sq, wb, weighted):
     """The data cost of the reference pixel (``rbuf``, ``fbuf``) against neighbour pixel
     ``(xx, yy)``: Eq. (3), mixed ``(1 - w) c + w c_fine`` with the fine term read from the
-    separate set (``fine``) or from the first ``n_pre`` histograms (``n_pre > 0``)."""
+    separate set (``fine``) or from the first ``n_pre`` histograms (``n_pre > 0``); with
+    ``weighted``, the weighted sum over the histograms with the pixel's weights ``wb``, in
+    which :func:`cost_volume` has already mixed a prefix fine term."""
     base = (yy + pad) * wp + xx + pad
+    if weighted:
+        c = _pixel_cost_weighted(rbuf, nb, base, row_off, sq, wb)
+        if fine:
+            c = (np.float32(1.0) - w_fine) * c + w_fine * _pixel_cost(
+                fbuf, fnb, (yy + fpad) * fwp + xx + fpad, frow_off, sq)
+        return c
     if w_fine > 0 and n_pre > 0:
         ca, cp = _pixel_cost_prefix(rbuf, nb, base, row_off, n_pre, sq)
         return (np.float32(1.0) - w_fine) * ca + w_fine * cp
@@ -191,12 +227,15 @@ def _neighbour_cost(rbuf, fbuf, nb, fnb, xx, yy, pad, wp, fpad, fwp, row_off, fr
 def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, neigh_wp,
                  row_off_nb, Hs, l_ref, f_ref, l_nb, f_nb, k_du, bilinear, invalid,
                  w_fine, fref, fref_pad, frow_off_ref, fneigh, fneigh_pad, fneigh_wp, frow_off_nb,
-                 occ, n_pre):
+                 occ, n_pre, colour, cpad, offsets, inv_gamma, weighted):
     """(H, W, L + 1) cost volume; see :func:`cost_volume` (parallel over rows).
 
     With ``w_fine > 0`` every pixel cost is ``(1 - w) c + w c_fine``, ``c_fine`` Eq. (3) on the
     second (fine) descriptor set ``f*`` read at the same neighbour pixel (two-scale data term),
     or, with ``n_pre > 0``, on the first ``n_pre`` histograms of the main set (``f*`` unused).
+    With ``weighted``, each pixel's histograms are weighted by the adaptive support weights of
+    :func:`.support.pixel_weights` (``colour`` padded by ``cpad``, the histogram ``offsets``
+    (S, 3), ``inv_gamma``), the prefix fine term mixed in, so one weighted sum is the cost.
     With ``occ >= 0`` a label costs ``min(mean, min + occ)`` over the neighbours that see it
     (occlusion margin); ``occ < 0``: the mean.
     """
@@ -208,12 +247,14 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
     S = row_off_ref.shape[0]
     Sf = frow_off_ref.shape[0]
     fine = w_fine > 0 and n_pre <= 0
+    mix = w_fine > 0 and n_pre > 0
     Wpf = Ww + 2 * fref_pad
     D = np.empty((Hh, Ww, L + 1), dtype=np.float32)
     for y in prange(Hh):
         rbuf = np.empty((S, 8), dtype=np.float32)
         fbuf = np.empty((Sf, 8), dtype=np.float32)
         sq = np.empty(max(S, Sf), dtype=np.float32)
+        wb = np.empty(S, dtype=np.float32)
         acc = np.empty(L, dtype=np.float32)
         cnt = np.empty(L, dtype=np.int32)
         mn = np.empty(L, dtype=np.float32)
@@ -235,6 +276,9 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
                     r = np.uint64(bf + frow_off_ref[s])
                     for o in range(8):
                         fbuf[s, o] = fref[r, o]
+            if weighted:
+                # (1 - w) sum_s a_s d_s + w sum_{s < n} b_s d_s = sum_s c_s d_s: one weighted sum
+                pixel_weights(colour, cpad, y, x, offsets, inv_gamma, n_pre if mix else 0, w_fine, wb)
             lp = l_ref[0] * x + l_ref[1] * y + l_ref[2]
             for k in range(L):
                 acc[k] = 0.0
@@ -282,7 +326,7 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
                                     v = mc[m]
                             if v < 0.0:
                                 v = _neighbour_cost(rbuf, fbuf, nb, fnb, xx, yy, pad, wp, fpad, fwp,
-                                                    row_off_nb[j], frow_off_nb[j], w_fine, fine, n_pre, sq)
+                                                    row_off_nb[j], frow_off_nb[j], w_fine, fine, n_pre, sq, wb, weighted)
                             cc[i] = v
                         for i in range(4):
                             mx[i] = cx[i]
@@ -297,7 +341,7 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
                             c = mc[0]
                         else:
                             c = _neighbour_cost(rbuf, fbuf, nb, fnb, xi, yi, pad, wp, fpad, fwp,
-                                                row_off_nb[j], frow_off_nb[j], w_fine, fine, n_pre, sq)
+                                                row_off_nb[j], frow_off_nb[j], w_fine, fine, n_pre, sq, wb, weighted)
                             mx[0] = xi
                             my[0] = yi
                             mc[0] = c
@@ -346,7 +390,7 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
                 neighbour_geometries: list, heights: np.ndarray, K_du: float,
                 sampling: str = "nearest", fine: tuple | None = None,
                 fine_weight: float = 0.0, occlusion_margin: float | None = None,
-                fine_prefix: int = 0) -> np.ndarray:
+                fine_prefix: int = 0, support=None) -> np.ndarray:
     """Data cost ``D_p(l)`` of Eq. (3) for every reference pixel and label, plus the unknown.
 
     Parameters
@@ -385,6 +429,12 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
         ``j`` that see the point (an extension of the paper: a head hidden in one neighbour
         costs at most ``tau`` more than in the other; :class:`crowdheads.config.HeightmapParams`
         ``occlusion_margin``); None: the mean of Eq. (3) (the paper).
+    support : crowdheads.heightmap.support.SupportColour, optional
+        Adaptive support weights of the reference histograms (:mod:`.support`): Eq. (3)'s
+        mean over the histograms becomes the weighted sum with the weights of
+        :func:`crowdheads.heightmap.support.support_weights` (the prefix fine term weighted
+        the same way over its histograms; a separate fine set stays unweighted).  None: the
+        plain mean (the paper).
 
     Returns
     -------
@@ -424,6 +474,15 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
     n_pre = int(fine_prefix)
     if n_pre < 0 or n_pre > len(ref.offsets):
         raise ValueError(f"fine_prefix must be in [0, {len(ref.offsets)}], got {fine_prefix}")
+    if support is not None:
+        colour, cpad, inv_g = support.colour, int(support.pad), np.float32(1.0 / support.gamma)
+        H, W = ref.shape
+        if colour.shape[:2] != (H + 2 * cpad, W + 2 * cpad) or cpad < np.abs(ref.offsets[:, 1:]).max():
+            raise ValueError(f"support colour is {colour.shape[:2]} padded by {cpad}, expected the "
+                             f"reference image {(H, W)} padded by the descriptor radius "
+                             "(crowdheads.heightmap.support.support_colour)")
+    else:   # typed placeholder (never read)
+        colour, cpad, inv_g = np.zeros((1, 1, 1), np.float32), 0, np.float32(1.0)
     if w > 0 and n_pre == 0:
         if fine is None:
             raise ValueError("fine_weight > 0 needs the fine descriptors (fine=(ref, [neighbours]))")
@@ -440,12 +499,16 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
                           ref_off, neigh, neigh_pad, neigh_hw, neigh_wp, row_off_nb, Hs, l_ref, f_ref,
                           l_nb, f_nb, np.float32(K_du), sampling == "bilinear",
                           np.float32(INVALID_COST), np.float32(w), f_rows, fpad, f_off, fneigh,
-                          fneigh_pad, fneigh_wp, frow_off_nb, np.float32(occ), n_pre, loop=False)
+                          fneigh_pad, fneigh_wp, frow_off_nb, np.float32(occ), n_pre,
+                          np.ascontiguousarray(colour, np.float32), cpad,
+                          np.ascontiguousarray(ref.offsets, np.int64), inv_g, support is not None,
+                          loop=False)
 
 
 def cost_volume_reference(ref_desc: np.ndarray, neigh_descs: list, homographies: np.ndarray,
                           visible: np.ndarray, K_du: float,
-                          occlusion_margin: float | None = None) -> np.ndarray:
+                          occlusion_margin: float | None = None,
+                          support: np.ndarray | None = None) -> np.ndarray:
     """Slow pure-numpy Eq. (3) with nearest sampling on full descriptors, for tests.
 
     Parameters
@@ -458,6 +521,8 @@ def cost_volume_reference(ref_desc: np.ndarray, neigh_descs: list, homographies:
     K_du : float
     occlusion_margin : float or None
         As in :func:`cost_volume`.
+    support : (H, W, S) array, optional
+        Weights of the histograms (the weighted sum instead of the mean).
 
     Returns
     -------
@@ -482,7 +547,8 @@ def cost_volume_reference(ref_desc: np.ndarray, neigh_descs: list, homographies:
             yi = np.floor(qy[ok] + 0.5).astype(int)
             a = ref_desc.reshape(-1, S, O)[ok]
             b = neigh_descs[j][yi, xi].reshape(-1, S, O)
-            c = np.linalg.norm(a - b, axis=2).mean(axis=1)
+            d = np.linalg.norm(a - b, axis=2)
+            c = d.mean(axis=1) if support is None else (d * support.reshape(-1, S)[ok]).sum(axis=1)
             acc[ok, k] += c
             cnt[ok, k] += 1
             mn[ok, k] = np.minimum(mn[ok, k], c)

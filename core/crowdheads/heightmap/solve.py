@@ -30,6 +30,7 @@ from .daisy import DaisyParams, daisy_maps, default_radius, prefix_histograms
 from .ground import ground_cost, unknown_shift
 from .icm import icm_solve
 from .pairwise import PairwiseTerm, pairwise_term
+from .support import support_colour
 from .trws import trws_solve
 
 __all__ = ["HeightMapResult", "HeightMapper", "compute_heightmap", "labels_to_heights",
@@ -89,7 +90,7 @@ def _get(params, name):
     v = getattr(params, name, None)
     if name in ("K_vu", "ground_margin"):
         return v      # None = K (the paper's K_vu = K) / no ground evidence when params are given
-    if name == "occlusion_margin":   # None = the mean (the paper's); absent = the default
+    if name in ("occlusion_margin", "support_gamma"):   # None = off (the paper's); absent = the default
         return v if hasattr(params, name) else DEFAULTS[name]
     return DEFAULTS[name] if v is None else v
 
@@ -103,8 +104,8 @@ class HeightMapper:
         Calibrated rig; only ``v, l, alpha`` of each camera and ``H0`` per neighbour are used.
     params : crowdheads.config.HeightmapParams or any object with its fields, optional
         ``h_min, h_max, dh, lam, K, K_du, K_vu (None = K), head_length, bp_iterations,
-        ground_margin, h_guard, h_body, fine_weight`` (labels run from ``h_min - h_body`` to
-        ``h_max + h_guard``);
+        ground_margin, h_guard, h_body, fine_weight, occlusion_margin, support_gamma``
+        (labels run from ``h_min - h_body`` to ``h_max + h_guard``);
         without it, :data:`DEFAULTS` (the values tuned on the synthetic scenes).
     daisy : DaisyParams, optional
         Descriptor layout; default 2 rings of 8 histograms of 8 orientations, radius 4 px
@@ -128,6 +129,8 @@ class HeightMapper:
         self.fine_weight = float(_get(params, "fine_weight") or 0.0)
         occ = _get(params, "occlusion_margin")
         self.occlusion_margin = None if occ is None or occ < 0 else float(occ)
+        g = _get(params, "support_gamma")
+        self.support_gamma = None if g is None or g <= 0 else float(g)
         # the body band from h_min - h_body, labels h_min .. h_max, then the guard band up to
         # h_max + h_guard: counted and checked by config.HeightmapParams (h_body None = its
         # default for this dh and h_min)
@@ -219,13 +222,14 @@ class HeightMapper:
             n_pre = prefix_histograms(self._daisy_params(width), self._fine_daisy_params(width)) \
                 if w > 0 else 0
             fine = self._fine_descriptors(images) if w > 0 and n_pre == 0 else None
+            support = self._support(images, descs[self.rig.reference])
             D = cost_volume(descs[self.rig.reference], [descs[j] for j in self.neighbours],
                             self._homographies, self.rig.ref,
                             [self.rig.cameras[j] for j in self.neighbours], self.heights,
                             float(_get(self.params, "K_du")), self.sampling, fine=fine,
                             fine_weight=w, occlusion_margin=self.occlusion_margin,
-                            fine_prefix=n_pre)
-            del fine
+                            fine_prefix=n_pre, support=support)
+            del fine, support
             t2 = time.perf_counter()
             if _get(self.params, "ground_margin") is not None and images is not None:
                 self._grounds[frame_index] = self._ground_cost(images, descs[self.rig.reference])
@@ -241,6 +245,16 @@ class HeightMapper:
                 self._messages.pop(old, None)
                 self._grounds.pop(old, None)
             return D
+
+    def _support(self, images: dict | None, ref_maps):
+        """The reference colour for the adaptive support weights (:mod:`.support`), or None
+        when ``support_gamma`` is off."""
+        if self.support_gamma is None:
+            return None
+        if images is None:
+            raise KeyError("the adaptive support weights need the frame's images")
+        self._check_images(images)
+        return support_colour(images[self.rig.reference], ref_maps, self.support_gamma)
 
     def _fine_descriptors(self, images: dict | None) -> tuple:
         """``(reference, [neighbours])`` DAISY maps of the fine layout (two-scale data term,
@@ -366,6 +380,7 @@ class HeightMapper:
                                     head_length=self.head_length, sampling=self.sampling,
                                     fine_weight=self.fine_weight,
                                     occlusion_margin=self.occlusion_margin,
+                                    support_gamma=self.support_gamma,
                                     solver=solver))
 
     __call__ = solve
