@@ -4,7 +4,7 @@ Usage::
 
     NUMBA_CACHE_DIR=/tmp/numba_cache python benchmarks/bench_heightmap.py [--sizes 960x540,1920x1080]
         [--iterations 30] [--preset dense] [--guard 0] [--body 0] [--fine-weight W]
-        [--occlusion-margin T]
+        [--occlusion-margin T] [--support-gamma G]
         [--workdir /tmp/crowdheads_bench_heightmap]
 
 For each size a synthetic scene (one frame, ``crowdheads.synth``) is rendered once into the
@@ -39,9 +39,9 @@ import time
 from pathlib import Path
 
 
-#: data-term options of the benchmark (``--fine-weight``, ``--occlusion-margin``); None = the
-#: library default
-DATA_TERM = ("fine_weight", "occlusion_margin")
+#: data-term options of the benchmark (``--fine-weight``, ``--occlusion-margin``,
+#: ``--support-gamma``); None = the library default
+DATA_TERM = ("fine_weight", "occlusion_margin", "support_gamma")
 
 
 def _child(scene: str, iterations: int, guard: float, body: float, data_term=None) -> dict:
@@ -101,7 +101,8 @@ def _child(scene: str, iterations: int, guard: float, body: float, data_term=Non
         del msg     # (4, H, W, L + 1) float32: do not hold two runs' messages at once
     same = float(np.mean(bp["full"]["labels"] == bp["active"]["labels"]))
     return {"size": f"{W}x{H}", "labels": L1, "fine_weight": params.fine_weight,
-            "occlusion_margin": params.occlusion_margin, "descriptors_s": tm["descriptors"], "cost_s": tm["cost"],
+            "occlusion_margin": params.occlusion_margin, "support_gamma": params.support_gamma,
+            "descriptors_s": tm["descriptors"], "cost_s": tm["cost"],
             "ground_s": tm.get("ground", 0.0), "frame_bp_s": tm["bp"], "frame_bp_it": frame_it,
             "frame_s": t1 - t0, "frame_cpu_s": c1 - c0, "first_frame_s": first_s,
             "bp_full_ms_it": bp["full"]["ms_it"], "bp_full_ms_mpx": bp["full"]["ms_mpx"],
@@ -132,6 +133,9 @@ def main(argv=None) -> int:
     ap.add_argument("--occlusion-margin", type=float, default=None,
                     help="occlusion margin (default: the library default, 0.1; negative = the "
                          "paper's mean over the neighbours)")
+    ap.add_argument("--support-gamma", type=float, default=None,
+                    help="adaptive support weights (default: the library default, 3; 0 = the "
+                         "paper's plain mean over the histograms)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
@@ -157,14 +161,16 @@ def main(argv=None) -> int:
             print(out.stderr, file=sys.stderr)
             return 1
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    hdr = ("size", "labels", "fine w", "occ", "desc 3 views s", "cost vol s", "ground s", "BP s (stop rule, it)",
+    hdr = ("size", "labels", "fine w", "occ", "gamma", "desc 3 views s", "cost vol s", "ground s", "BP s (stop rule, it)",
            "frame s (first frame s)", "BP full ms/it", "full ms/(Mpx*lab*it)", "BP active-set ms/it",
            "active ms/(Mpx*lab*it)", "peak RSS MB")
     print(" | ".join(hdr))
     print(" | ".join("-" * len(x) for x in hdr))
     for r in rows:
         print(" | ".join([r["size"], str(r["labels"]), f"{r['fine_weight']:g}",
-                          "off" if r["occlusion_margin"] is None else f"{r['occlusion_margin']:g}", f"{r['descriptors_s']:.2f}", f"{r['cost_s']:.2f}",
+                          "off" if r["occlusion_margin"] is None else f"{r['occlusion_margin']:g}",
+                          "off" if r["support_gamma"] is None else f"{r['support_gamma']:g}",
+                          f"{r['descriptors_s']:.2f}", f"{r['cost_s']:.2f}",
                           f"{r['ground_s']:.2f}", f"{r['frame_bp_s']:.2f} ({r['frame_bp_it']})",
                           f"{r['frame_s']:.2f} ({r['first_frame_s']:.2f})", f"{r['bp_full_ms_it']:.1f}", f"{r['bp_full_ms_mpx']:.2f}",
                           f"{r['bp_active_ms_it']:.1f}", f"{r['bp_active_ms_mpx']:.2f}",

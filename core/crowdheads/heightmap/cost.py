@@ -174,26 +174,26 @@ def _pixel_cost_prefix(rbuf, nb, base, row_off, n_pre, sq):
 @njit(cache=True, inline="always", fastmath=STRICT_FASTMATH)
 def _pixel_cost_weighted(rbuf, nb, base, row_off, sq, wb):
     """Eq. (3) with per-histogram weights (adaptive support, :mod:`.support`):
-    ``sum_s wb[s] ||ref_s - nb_s||``."""
+    ``sum_s wb[s] ||ref_s - nb_s||``; square roots and products eight at a time, summed in a
+    fixed tree (a sequential chain of 17 fused multiply-adds is latency-bound)."""
     S = row_off.shape[0]
-    _hist_dists(rbuf, nb, base, row_off, sq)
-    # eight products at a time, summed in a fixed tree (a sequential chain of 17 fused
-    # multiply-adds was latency-bound: +0.19 s per 960x540 frame against +0.03 s this way)
+    for s in range(S):
+        sq[s] = hist_sq(rbuf[s], nb[np.uint64(base + row_off[s])])
     tot = np.float32(0.0)
     s = 0
     while s + 8 <= S:
-        p0 = wb[s] * sq[s]
-        p1 = wb[s + 1] * sq[s + 1]
-        p2 = wb[s + 2] * sq[s + 2]
-        p3 = wb[s + 3] * sq[s + 3]
-        p4 = wb[s + 4] * sq[s + 4]
-        p5 = wb[s + 5] * sq[s + 5]
-        p6 = wb[s + 6] * sq[s + 6]
-        p7 = wb[s + 7] * sq[s + 7]
+        p0 = math.sqrt(sq[s]) * wb[s]
+        p1 = math.sqrt(sq[s + 1]) * wb[s + 1]
+        p2 = math.sqrt(sq[s + 2]) * wb[s + 2]
+        p3 = math.sqrt(sq[s + 3]) * wb[s + 3]
+        p4 = math.sqrt(sq[s + 4]) * wb[s + 4]
+        p5 = math.sqrt(sq[s + 5]) * wb[s + 5]
+        p6 = math.sqrt(sq[s + 6]) * wb[s + 6]
+        p7 = math.sqrt(sq[s + 7]) * wb[s + 7]
         tot += ((p0 + p4) + (p2 + p6)) + ((p1 + p5) + (p3 + p7))
         s += 8
     while s < S:
-        tot += wb[s] * sq[s]
+        tot += math.sqrt(sq[s]) * wb[s]
         s += 1
     return tot
 
