@@ -40,6 +40,11 @@ Which neighbours see the point (documented rule)
     segments leave both neighbour images) ends up *unknown*.
 
 The unknown label ``L`` costs ``K_du`` (last column of the volume).
+
+Adaptive support weights (an extension of the paper, ``support``)
+    The mean ``1/S sum_s`` of Eq. (3) becomes ``sum_s w_s(p)`` with weights from the colour of
+    the reference image around ``p`` (:mod:`.support`), computed once per reference pixel in
+    the kernel.
 """
 
 from __future__ import annotations
@@ -204,8 +209,8 @@ def _neighbour_cost(rbuf, fbuf, nb, fnb, xx, yy, pad, wp, fpad, fwp, row_off, fr
     """The data cost of the reference pixel (``rbuf``, ``fbuf``) against neighbour pixel
     ``(xx, yy)``: Eq. (3), mixed ``(1 - w) c + w c_fine`` with the fine term read from the
     separate set (``fine``) or from the first ``n_pre`` histograms (``n_pre > 0``); with
-    ``weighted``, the weighted sum over the histograms with the pixel's weights ``wb``, in
-    which :func:`cost_volume` has already mixed a prefix fine term."""
+    ``weighted``, the weighted sum over the histograms with the pixel's weights ``wb``, into
+    which :func:`.support.pixel_weights` has already mixed a prefix fine term."""
     base = (yy + pad) * wp + xx + pad
     if weighted:
         c = _pixel_cost_weighted(rbuf, nb, base, row_off, sq, wb)
@@ -326,7 +331,8 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
                                     v = mc[m]
                             if v < 0.0:
                                 v = _neighbour_cost(rbuf, fbuf, nb, fnb, xx, yy, pad, wp, fpad, fwp,
-                                                    row_off_nb[j], frow_off_nb[j], w_fine, fine, n_pre, sq, wb, weighted)
+                                                    row_off_nb[j], frow_off_nb[j], w_fine, fine, n_pre, sq,
+                                                    wb, weighted)
                             cc[i] = v
                         for i in range(4):
                             mx[i] = cx[i]
@@ -341,7 +347,8 @@ def _cost_kernel(ref, ref_hw, ref_pad, row_off_ref, neigh, neigh_pad, neigh_hw, 
                             c = mc[0]
                         else:
                             c = _neighbour_cost(rbuf, fbuf, nb, fnb, xi, yi, pad, wp, fpad, fwp,
-                                                row_off_nb[j], frow_off_nb[j], w_fine, fine, n_pre, sq, wb, weighted)
+                                                row_off_nb[j], frow_off_nb[j], w_fine, fine, n_pre, sq,
+                                                wb, weighted)
                             mx[0] = xi
                             my[0] = yi
                             mc[0] = c

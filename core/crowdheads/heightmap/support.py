@@ -16,7 +16,7 @@ weight ``exp(0)``), and Eq. (3) becomes the weighted sum ``sum_s w_s(p) ||D_i^[s
 D_j^[s](H p)||`` (:func:`crowdheads.heightmap.cost.cost_volume` ``support``).  The weights
 depend on the reference pixel only; the cost kernel computes them once per pixel from the
 padded colour image (:class:`SupportColour`, :func:`pixel_weights`) rather than reading an
-(H, W, S) array (measured 0.06-0.11 s more per 960x540 frame for writing and reading it), and
+(H, W, S) array (computing and writing that array took 0.05-0.11 s per 960x540 frame), and
 :func:`support_weights` returns them as an array (the same function, for tests and for
 inspection).  The two-scale data term's fine part (the first ``n_pre`` histograms) gets the
 same weights normalised over those histograms.  ``gamma -> inf`` gives the paper's uniform
