@@ -121,7 +121,7 @@ def run(args) -> int:
         raise UserError(f"--frame {args.frame}: expected 0 <= N < {n} (frames of {scene.path})")
     over = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "iterations", "ground_margin",
                                           "h_guard", "h_body", "fine_weight", "occlusion_margin",
-                                        "support_gamma")
+                                          "support_gamma")
             if getattr(args, k) is not None}
     if "iterations" in over:
         over["bp_iterations"] = over.pop("iterations")

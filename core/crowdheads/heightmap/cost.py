@@ -179,26 +179,25 @@ def _pixel_cost_prefix(rbuf, nb, base, row_off, n_pre, sq):
 @njit(cache=True, inline="always", fastmath=STRICT_FASTMATH)
 def _pixel_cost_weighted(rbuf, nb, base, row_off, sq, wb):
     """Eq. (3) with per-histogram weights (adaptive support, :mod:`.support`):
-    ``sum_s wb[s] ||ref_s - nb_s||``; square roots and products eight at a time, summed in a
-    fixed tree (a sequential chain of 17 fused multiply-adds is latency-bound)."""
+    ``sum_s wb[s] ||ref_s - nb_s||``, the products eight at a time summed in a fixed tree (a
+    sequential chain of 17 fused multiply-adds is latency-bound)."""
     S = row_off.shape[0]
-    for s in range(S):
-        sq[s] = hist_sq(rbuf[s], nb[np.uint64(base + row_off[s])])
+    _hist_dists(rbuf, nb, base, row_off, sq)
     tot = np.float32(0.0)
     s = 0
     while s + 8 <= S:
-        p0 = math.sqrt(sq[s]) * wb[s]
-        p1 = math.sqrt(sq[s + 1]) * wb[s + 1]
-        p2 = math.sqrt(sq[s + 2]) * wb[s + 2]
-        p3 = math.sqrt(sq[s + 3]) * wb[s + 3]
-        p4 = math.sqrt(sq[s + 4]) * wb[s + 4]
-        p5 = math.sqrt(sq[s + 5]) * wb[s + 5]
-        p6 = math.sqrt(sq[s + 6]) * wb[s + 6]
-        p7 = math.sqrt(sq[s + 7]) * wb[s + 7]
+        p0 = sq[s] * wb[s]
+        p1 = sq[s + 1] * wb[s + 1]
+        p2 = sq[s + 2] * wb[s + 2]
+        p3 = sq[s + 3] * wb[s + 3]
+        p4 = sq[s + 4] * wb[s + 4]
+        p5 = sq[s + 5] * wb[s + 5]
+        p6 = sq[s + 6] * wb[s + 6]
+        p7 = sq[s + 7] * wb[s + 7]
         tot += ((p0 + p4) + (p2 + p6)) + ((p1 + p5) + (p3 + p7))
         s += 8
     while s < S:
-        tot += math.sqrt(sq[s]) * wb[s]
+        tot += sq[s] * wb[s]
         s += 1
     return tot
 

@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit, prange
 
 from ._jit import STRICT_FASTMATH
-from .daisy import DaisyMaps
+from .daisy import DaisyMaps, to_grey
 
 __all__ = ["SupportColour", "reference_colour", "support_colour", "pixel_weights", "support_weights"]
 
@@ -58,8 +58,7 @@ def reference_colour(image: np.ndarray) -> np.ndarray:
         f = a.astype(np.float32) * np.float32(1.0 / 255.0) if a.dtype == np.uint8 else a.astype(np.float32)
         c = cv2.cvtColor(np.ascontiguousarray(f), cv2.COLOR_RGB2LAB)
     elif a.ndim == 2:
-        g = a.astype(np.float32) * np.float32(1.0 / 255.0) if a.dtype == np.uint8 else a.astype(np.float32)
-        c = (100.0 * g)[..., None].astype(np.float32)
+        c = (np.float32(100.0) * to_grey(a))[..., None]
     else:
         raise ValueError(f"expected an (H, W, 3) RGB or (H, W) grey image, got shape {a.shape}")
     c = cv2.GaussianBlur(c, (0, 0), 1.0, borderType=cv2.BORDER_REFLECT)
