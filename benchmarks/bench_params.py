@@ -69,7 +69,7 @@ def run_scene(d: Path, frames: int, settings, theta_ls, fine_weight=None,
         for f in idx:
             r = hm.solve(f, lam=lam, K_vu=kvu, ground_margin=gm, K_du=kdu, K=K)
             det.append(detect_heads(r.heights, rig.ref, DetectParams(), frame=f,
-                                    ground_evidence=hm.ground_cost(f), h_max=scene.heightmap.h_max,
+                                    ground_evidence=hm.ground_cost(f, reduce="both"), h_max=scene.heightmap.h_max,
                                     h_min=scene.heightmap.h_min))
         det = pd.concat(det, ignore_index=True)
         dt = time.perf_counter() - t0

@@ -199,14 +199,15 @@ def label_costs(costs, u: int, v: int):
 # ------------------------------------------------------------------ detection / evaluation
 
 def ground_evidence(mapper, frame: int, images):
-    """Ground evidence ``G_p`` (H, W) of a frame for the detector's body check.
+    """``(G_mean, G_min)`` ground evidence (H, W) of a frame for the detector's body check
+    (:func:`crowdheads.detect.body.body_evidence` picks from the pair).
 
     ``images() -> {camera id: image}`` is called only if the mapper has not cached it.
     """
     try:
-        return mapper.ground_cost(int(frame))
+        return mapper.ground_cost(int(frame), reduce="both")
     except KeyError:
-        return mapper.ground_cost(int(frame), images())
+        return mapper.ground_cost(int(frame), images(), reduce="both")
 
 
 def detect(heights, rig, frame: int, ground_evidence=None, h_max=None, h_min=None):

@@ -1,5 +1,6 @@
 """The `crowdheads detect`, `evaluate` and `sweep` commands."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -226,6 +227,31 @@ class TestDetectorOptions:
         assert det.min_head_px == 0.0 and det.radius == 0.3
         _, det, _ = parameters_from_args(argparse.Namespace(), scene)
         assert det == DetectParams()
+
+    def test_body_check_options(self):
+        import argparse
+
+        from crowdheads.cli import main
+        from crowdheads.cli.detect import parameters_from_args
+        from crowdheads.config import HeightmapParams, TrackingParams
+        from crowdheads.errors import UserError
+        from crowdheads.pipeline import _detect_key
+
+        scene = argparse.Namespace(heightmap=HeightmapParams(), tracking=TrackingParams())
+        _, det, _ = parameters_from_args(argparse.Namespace(ground_G=0.2, body_evidence="mean",
+                                                            max_ground_seen=0.5), scene)
+        assert (det.ground_G, det.body_evidence, det.max_ground_seen) == (0.2, "mean", 0.5)
+        _, det, _ = parameters_from_args(argparse.Namespace(), scene)
+        assert det.body_evidence == "split" and det.legs_top == 0.4
+        with pytest.raises(UserError, match="body_evidence"):
+            parameters_from_args(argparse.Namespace(body_evidence="max"), scene)
+        with pytest.raises(SystemExit):
+            main(["detect", "scene.toml", "-o", "out", "--body-evidence", "max"])
+        # a run with the earlier mean evidence keeps the resume key it had; the others are in it
+        old = _detect_key(dataclasses.replace(det, body_evidence="mean"))
+        assert "body_evidence" not in old and "legs_top" not in old
+        assert "legs_top" not in _detect_key(dataclasses.replace(det, body_evidence="min"))
+        assert _detect_key(det)["body_evidence"] == "split" and _detect_key(det)["legs_top"] == 0.4
 
     def test_references_options(self):
         import argparse

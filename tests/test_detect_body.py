@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from crowdheads.detect.body import body_samples, ground_seen_fraction
+from crowdheads.detect.body import body_evidence, body_samples, ground_seen_fraction
 from crowdheads.detect.ground import head_pixels
 from crowdheads.detect.maxima import DetectParams, detect_heads
 
@@ -104,62 +104,86 @@ class TestDetectHeadsBodyCheck:
             DetectParams(max_ground_seen=-0.1)
         with pytest.raises(ValueError, match="body_top"):
             DetectParams(body_top=0.0)
+        with pytest.raises(ValueError, match="body_evidence"):
+            DetectParams(body_evidence="max")
 
 
-class TestTallClusters:
-    """Clusters made of guard-band points (above h_max) are dropped (max_tall_fraction)."""
+class TestFrameProcessorEvidence:
+    """The pipeline hands the detector the ``(mean, min)`` pair from the mapper's cache."""
 
-    rig = make_rig()
+    def test_pair(self, monkeypatch):
+        import dataclasses
 
-    def test_drops_a_cluster_above_h_max(self):
-        people = [(-1.5, 3.0, 1.75), (1.5, 5.0, 1.65)]
-        hm = render_heads(self.rig.ref.camera, people)
-        p = DetectParams(min_head_px=0.0)
-        assert len(detect_heads(hm, self.rig.ref, p, h_max=2.0)) == 2
-        # lift the second person into the guard band (2.0 .. 2.2 m): a "facade"
-        lifted = render_heads(self.rig.ref.camera, [people[0], (1.5, 5.0, 2.15)])
-        det = detect_heads(lifted, self.rig.ref, p, h_max=2.0)
-        assert len(det) == 1 and abs(det.x[0] - people[0][0]) < 0.2
-        # without h_max, or with the check off, it stays
-        assert len(detect_heads(lifted, self.rig.ref, p)) == 2
-        off = DetectParams(min_head_px=0.0, max_tall_fraction=1.0)
-        assert len(detect_heads(lifted, self.rig.ref, off, h_max=2.0)) == 2
+        from crowdheads.pipeline import FrameProcessor, FrameSpec
 
-    def test_a_few_points_above_are_tolerated(self):
-        hm = render_heads(self.rig.ref.camera, [(0.0, 4.0, 1.95)], shoulders=True)
-        p = DetectParams(min_head_px=0.0)
-        # 2 % of the pixels of the head nudged above h_max = 1.95 (a ramp overshoot)
-        lab = np.argwhere(np.isfinite(hm))
-        k = max(1, len(lab) // 50)
-        bumped = hm.copy()
-        bumped[lab[:k, 0], lab[:k, 1]] = 1.975
-        assert len(detect_heads(bumped, self.rig.ref, p, h_max=1.95)) == 1
+        calls = []
 
-    def test_bad_fraction(self):
-        with pytest.raises(ValueError, match="max_tall_fraction"):
-            DetectParams(max_tall_fraction=-1)
+        class Est:
+            def ground_evidence(self, key, images=None, reduce="mean"):
+                calls.append(reduce)
+                return (np.full((2, 2), 0.3, np.float32), np.full((2, 2), 0.1, np.float32))
+
+        spec = FrameSpec("scene.toml", "calibration.json", None)
+        proc = FrameProcessor(spec, scene=object(), rig=type("R", (), {"reference": "c"})())
+        monkeypatch.setattr(proc, "_estimator", lambda ref: Est())
+        G = proc.ground_evidence(0)
+        assert calls == ["both"] and float(G[1][0, 0]) == pytest.approx(0.1)
+        proc.spec = dataclasses.replace(spec, detect=DetectParams(max_ground_seen=1.0))
+        assert proc.ground_evidence(0) is None
 
 
-class TestBodyBand:
-    """Pixels labelled in the body band (below h_min) are bodies: never projected as heads."""
+class TestBodyEvidence:
+    """``body_evidence``: the min above ``legs_top``, the mean below it (split), or one of them."""
 
     rig = make_rig()
 
-    def test_body_band_pixels_are_ignored(self):
+    def test_split_reads_the_mean_below_legs_top(self):
+        geom = self.rig.ref
+        H, W = geom.camera.height, geom.camera.width
+        xy = np.array([[0.0, 4.0]])
+        zs = body_samples(1.2)
+        G_min = np.ones((H, W), np.float32)
+        G_mean = np.ones((H, W), np.float32)
+        px = [np.floor(head_pixels(geom, xy, np.array([z])) + 0.5).astype(int)[0] for z in zs]
+        low = [p for p, z in zip(px, zs) if z < 0.4]
+        for p in low:                    # the ground seen by one neighbour between the legs
+            G_min[p[1], p[0]] = 0.1
+        f_min = ground_seen_fraction(geom, xy, G_min)[0]
+        assert f_min == pytest.approx(len({tuple(p) for p in low} & {tuple(q) for q in px}) /
+                                      len(zs), abs=1 / len(zs))
+        assert f_min > 0.1
+        # split: below 0.4 m both neighbours must see it (the mean, still 1 here): nothing seen
+        G, G_low, legs = body_evidence((G_mean, G_min), "split", 0.4)
+        assert G is G_min and G_low is G_mean and legs == 0.4
+        assert ground_seen_fraction(geom, xy, G, low_evidence=G_low, legs_top=legs)[0] == 0.0
+        # the same ground seen higher up (the torso of a phantom) counts with split
+        G_min2 = np.ones((H, W), np.float32)
+        for p, z in zip(px, zs):
+            if 0.6 < z < 1.0:
+                G_min2[p[1], p[0]] = 0.1
+        f = ground_seen_fraction(geom, xy, G_min2, low_evidence=G_mean, legs_top=0.4)[0]
+        assert f == pytest.approx(ground_seen_fraction(geom, xy, G_min2)[0]) and f > 0.1
+
+    def test_detector_chooses_from_the_pair(self):
         people = [(-1.5, 3.0, 1.75), (1.5, 5.0, 1.65)]
-        p = DetectParams(min_head_px=0.0)
         hm = render_heads(self.rig.ref.camera, people)
-        # a "body" at 1.1 m where nobody's head is: without h_min it is a third head
-        body = render_heads(self.rig.ref.camera, [(0.0, 8.0, 1.10)])
-        both = np.where(np.isfinite(hm), hm, body)
-        assert len(detect_heads(both, self.rig.ref, p)) == 3
-        det = detect_heads(both, self.rig.ref, p, h_min=1.4)
-        assert len(det) == 2
-        assert sorted(np.round(det.x, 1).tolist()) == [-1.5, 1.5]
-        # the same with already projected points
-        from crowdheads.detect.ground import project_heightmap
-        pts = project_heightmap(both, self.rig.ref)
-        assert len(detect_heads(both, self.rig.ref, p, points=pts, h_min=1.4)) == 2
-        # a short person's head (top 1.55 m, the lower part of the sphere below h_min) is kept
-        low = render_heads(self.rig.ref.camera, [(0.0, 8.0, 1.55)])
-        assert len(detect_heads(np.where(np.isfinite(hm), hm, low), self.rig.ref, p, h_min=1.4)) == 3
+        H, W = hm.shape
+        seen, hidden = np.zeros((H, W), np.float32), np.ones((H, W), np.float32)
+        p = DetectParams(min_head_px=0.0)
+        # the min says ground everywhere, the mean says hidden: min drops both, mean keeps both
+        assert len(detect_heads(hm, self.rig.ref, p, ground_evidence=(hidden, seen))) == 0
+        pm = DetectParams(min_head_px=0.0, body_evidence="mean")
+        assert len(detect_heads(hm, self.rig.ref, pm, ground_evidence=(hidden, seen))) == 2
+        # a single map is used for every sample whatever the mode
+        assert len(detect_heads(hm, self.rig.ref, pm, ground_evidence=seen)) == 0
+
+    def test_bad(self):
+        with pytest.raises(ValueError, match="mode"):
+            body_evidence(np.zeros((2, 2)), "max")
+        with pytest.raises(ValueError, match="pair"):
+            body_evidence((np.zeros((2, 2)),) * 3)
+        with pytest.raises(ValueError, match="legs_top"):
+            DetectParams(legs_top=-1.0)
+        with pytest.raises(ValueError, match="low_evidence"):
+            ground_seen_fraction(self.rig.ref, np.zeros((1, 2)), np.zeros((4, 4)),
+                                 low_evidence=np.zeros((3, 3)))

@@ -167,3 +167,66 @@ class TestCommandLine:
                                        "--ground-margin", "-1"])
         assert h.ground_margin == -1.0
         assert HeightmapParams(ground_margin=h.ground_margin).ground_margin is None
+
+
+@pytest.fixture(scope="module")
+def ground_triple():
+    """Reference and two neighbours over a textured ground; an object that only the second
+    neighbour sees covers part of the ground there (it sees that ground hidden)."""
+    K = cm.intrinsics(300, 300, W / 2, H / 2)
+    ref = cm.look_at(K, eye=(0.0, -2.0, 6.0), target=(0.0, 8.0, 0.0), width=W, height=H, id="ref")
+    nb = cm.look_at(K, eye=(4.0, -1.0, 6.0), target=(0.0, 8.0, 0.0), width=W, height=H, id="nb")
+    nb2 = cm.look_at(K, eye=(-4.0, -1.0, 6.0), target=(0.0, 8.0, 0.0), width=W, height=H, id="nb2")
+    rig = rig_from_cameras({"ref": ref, "nb": nb, "nb2": nb2}, "ref")
+    tex = _texture(0)
+    imgs = {c: _render(cam, tex) for c, cam in (("ref", ref), ("nb", nb), ("nb2", nb2))}
+    imgs["nb2"][60:120, 120:220] = _texture(3, 400)[:60, :100]
+    return rig, imgs
+
+
+class TestGroundCostReduce:
+    def _one(self, rig, imgs, j):
+        return ground_cost(imgs["ref"], [imgs[j]], [rig.H(j, 0.0)], rig.ref, [rig.cameras[j]],
+                           DaisyParams(radius=4))
+
+    def test_min_and_mean_of_the_neighbours(self, ground_triple):
+        rig, imgs = ground_triple
+        args = (imgs["ref"], [imgs["nb"], imgs["nb2"]], [rig.H("nb", 0.0), rig.H("nb2", 0.0)],
+                rig.ref, [rig.cameras["nb"], rig.cameras["nb2"]], DaisyParams(radius=4))
+        mean, low = ground_cost(*args, reduce="both")
+        g1, g2 = self._one(rig, imgs, "nb"), self._one(rig, imgs, "nb2")
+        both = np.isfinite(g1) & np.isfinite(g2)
+        assert both.mean() > 0.3
+        # the same sums: the mean equals reduce="mean" bit for bit, the min is the smaller one
+        np.testing.assert_array_equal(mean, ground_cost(*args))
+        np.testing.assert_array_equal(low, ground_cost(*args, reduce="min"))
+        np.testing.assert_allclose(mean[both], (g1[both] + g2[both]) / 2, rtol=1e-5, atol=1e-6)
+        np.testing.assert_array_equal(low[both], np.minimum(g1, g2)[both])
+        only1 = np.isfinite(g1) & ~np.isfinite(g2)
+        np.testing.assert_array_equal(low[only1], g1[only1])
+        np.testing.assert_array_equal(np.isfinite(low), np.isfinite(mean))
+        # where nb2 sees the object instead of the ground, the mean says "not ground" and the
+        # min (the reference and nb see the ground) still says ground
+        hidden = both & (g2 > 0.4)
+        assert hidden.sum() > 200
+        assert np.median(mean[hidden]) > 0.25 and np.median(low[hidden]) < 0.1
+
+    def test_bad_reduce(self, ground_triple):
+        rig, imgs = ground_triple
+        with pytest.raises(ValueError, match="reduce"):
+            ground_cost(imgs["ref"], [imgs["nb"]], [rig.H("nb", 0.0)], rig.ref, [rig.cameras["nb"]],
+                        DaisyParams(radius=4), reduce="max")
+
+    def test_mapper_caches_both(self, ground_triple):
+        rig, imgs = ground_triple
+        hm = HeightMapper(rig, HeightmapParams(bp_iterations=2, ground_margin=0.2))
+        hm.solve(0, imgs)
+        mean, low = hm.ground_cost(0), hm.ground_cost(0, reduce="min")   # cached: no images
+        assert np.all(low[np.isfinite(low)] <= mean[np.isfinite(low)])
+        assert (low < mean - 0.1).sum() > 200
+        both = hm.ground_cost(0, reduce="both")
+        assert both[0] is mean and both[1] is low
+        with pytest.raises(ValueError, match="reduce"):
+            hm.ground_cost(0, reduce="max")
+        with pytest.raises(KeyError):
+            hm.ground_cost(5, reduce="min")

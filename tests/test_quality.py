@@ -55,6 +55,10 @@ FUSED_MIN_PRECISION = 0.78
 FREE_SPACE_PRECISION_GAIN = 0.05
 FREE_SPACE_RECALL_LOSS = 0.05
 THETA_LS = (0, 1, 2)
+#: the body check, mean everywhere at 30 % (sessions 1-9) -> split at 0.4 m, 10 % (session 10),
+#: one reference, these 6 frames: measured precision 0.809 -> 0.869, recall 0.748 -> 0.739
+BODY_PRECISION_GAIN = 0.03
+BODY_RECALL_LOSS = 0.03
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +123,7 @@ def every_reference(sweep):
             r = None if ref == rig.reference else ref
             maps.append(proc.heights(i, images, ref=r))
             tables.append(proc.detections(i, maps[-1], images, ref=r))
-        frames.append((tables, maps))
+        frames.append((tables, maps, proc.ground_evidence(i, images)))
     cams = [rig.cameras[c].camera for c in proc.references]
     ann = prepare_annotations(load_annotations(d / "gt" / "heads.csv"), rig, scene.heightmap.h_mid)
     region, _ = evaluation_region(scene.path, rig, scene.heightmap.h_max)
@@ -134,7 +138,7 @@ def _fused_scores(every_reference, **detect):
 
     scene, rig, frames, cams, ann, region = every_reference
     params = DetectParams(references="all", **detect)
-    det = pd.concat([fuse_references(t, m, cams, rig.ref, params) for t, m in frames], ignore_index=True)
+    det = pd.concat([fuse_references(t, m, cams, rig.ref, params) for t, m, _ in frames], ignore_index=True)
     kept, _ = track(det, scene.tracking, frames=range(N_FRAMES))
     return evaluate(kept, ann, radius=0.5, region=region, frames=list(range(N_FRAMES))).overall
 
@@ -163,3 +167,33 @@ def test_free_space_check_raises_precision(every_reference):
           f"any: P {on['precision']:.3f} R {on['recall']:.3f}")
     assert on["precision"] >= off["precision"] + FREE_SPACE_PRECISION_GAIN
     assert on["recall"] >= off["recall"] - FREE_SPACE_RECALL_LOSS
+
+
+def _reference_scores(every_reference, **detect):
+    """The main reference's own height maps (no fusion), detected with ``detect``."""
+    import pandas as pd
+
+    from crowdheads.detect import DetectParams, detect_heads, track
+    from crowdheads.evaluate import evaluate
+
+    scene, rig, frames, cams, ann, region = every_reference
+    params = DetectParams(**detect)
+    hp = scene.heightmap
+    det = pd.concat([detect_heads(m[0], rig.ref, params, frame=i, ground_evidence=G, h_max=hp.h_max,
+                                  h_min=hp.h_min) for i, (_, m, G) in enumerate(frames)],
+                    ignore_index=True)
+    kept, _ = track(det, scene.tracking, frames=range(N_FRAMES))
+    return evaluate(kept, ann, radius=0.5, region=region, frames=list(range(N_FRAMES))).overall
+
+
+def test_split_body_check_raises_precision(every_reference):
+    """The body check reading the best neighbour's ground evidence above the legs
+    (``body_evidence = "split"``, 10 %) against the mean everywhere (sessions 1-9, 30 %), on the
+    same reference height maps: precision up by :data:`BODY_PRECISION_GAIN` or more, recall
+    down by at most :data:`BODY_RECALL_LOSS`."""
+    old = _reference_scores(every_reference, body_evidence="mean", max_ground_seen=0.3)
+    new = _reference_scores(every_reference)
+    print(f"body check mean 30 %: P {old['precision']:.3f} R {old['recall']:.3f}; "
+          f"split 10 %: P {new['precision']:.3f} R {new['recall']:.3f}")
+    assert new["precision"] >= old["precision"] + BODY_PRECISION_GAIN
+    assert new["recall"] >= old["recall"] - BODY_RECALL_LOSS

@@ -165,9 +165,11 @@ class HeightmapEstimator:
                                  ground_margin=getattr(p, "ground_margin", None))
         return np.asarray(res.heights, dtype=np.float32)
 
-    def ground_evidence(self, key, images: dict | None = None) -> np.ndarray:
-        """Ground evidence ``G_p`` (H, W) float32 of the frame (cached with its cost volume)."""
-        return self._mapper.ground_cost(key, images)
+    def ground_evidence(self, key, images: dict | None = None, reduce: str = "mean") -> np.ndarray:
+        """Ground evidence (H, W) float32 of the frame (cached with its cost volume): ``G_p``
+        (``reduce = "mean"``), the best neighbour's ``G_p^min`` (``"min"``) or both
+        (``"both"``, a pair)."""
+        return self._mapper.ground_cost(key, images, reduce=reduce)
 
 
 # --------------------------------------------------------------------------- one frame
@@ -253,8 +255,9 @@ class FrameProcessor:
         return self._estimator(ref).solve(index, images, params)
 
     def ground_evidence(self, index: int, images: dict | None = None, ref: str | None = None
-                        ) -> np.ndarray | None:
-        """``G_p`` of the frame for the detector's body check (None: no check).
+                        ) -> tuple | None:
+        """``(G_mean, G_min)`` ground evidence of the frame for the detector's body check
+        (:func:`crowdheads.detect.body.body_evidence`; None: no check).
 
         None when the check is off (``max_ground_seen >= 1``) or a custom ``estimator``
         makes the height maps.
@@ -265,10 +268,10 @@ class FrameProcessor:
 
         est = self._estimator(ref)
         try:
-            return est.ground_evidence(index)
+            return est.ground_evidence(index, reduce="both")
         except KeyError:       # not cached (ground evidence off in the height map)
             return est.ground_evidence(index, images if images is not None
-                                       else read_rig_frame(self.scene, index))
+                                       else read_rig_frame(self.scene, index), reduce="both")
 
     def detections(self, index: int, heights: np.ndarray, images: dict | None = None,
                    ref: str | None = None) -> pd.DataFrame:
@@ -379,9 +382,14 @@ def _sha256_json(obj) -> str:
 
 def _detect_key(p) -> dict:
     """Detector parameters of the key: ``references``, ``fuse_radius`` and the ``free_space*``
-    fields only when several references are used (a single-reference run keeps the key it had
-    before they existed)."""
+    fields only when several references are used, ``body_evidence`` only when it is not the
+    earlier ``"mean"`` (a run keeps the key it had before they existed)."""
     d = _params_dict(p)
+    if d.get("body_evidence") == "mean":   # the body check of sessions 1-9: the key it had
+        d.pop("body_evidence", None)
+        d.pop("legs_top", None)
+    elif d.get("body_evidence") == "min":
+        d.pop("legs_top", None)
     if d.get("references", "reference") == "reference":
         for k in ("references", "fuse_radius", "free_space", "free_space_window", "free_space_tol"):
             d.pop(k, None)

@@ -54,7 +54,15 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
     g.add_argument("--max-ground-seen", type=float, metavar="F",
                    help="body check: drop detections whose body segment (0-1.2 m above the head's "
                         "ground point) shows the ground on more than this fraction of its samples "
-                        "(default 0.3; 1 turns it off)")
+                        "(default 0.1; 1 turns it off)")
+    g.add_argument("--ground-G", dest="ground_G", type=float, metavar="G",
+                   help="body check: a ground evidence below G means the ground is seen there "
+                        "(DAISY distance; default 0.25)")
+    g.add_argument("--body-evidence", choices=("split", "min", "mean"),
+                   help="body check: the ground is seen where the reference and at least one "
+                        "neighbour see it ('min'), where the neighbours' mean says so ('mean'), "
+                        "or 'min' above 0.4 m and 'mean' below (between the legs; 'split', "
+                        "default)")
     g.add_argument("--references", choices=("reference", "all"),
                    help="'all': one height map per camera as the reference, detections merged on "
                         "the ground (3x the work; default 'reference', the paper's)")
@@ -101,6 +109,10 @@ def parameters_from_args(args, scene):
         det["min_head_px"] = args.min_head_px
     if getattr(args, "max_ground_seen", None) is not None:
         det["max_ground_seen"] = args.max_ground_seen
+    if getattr(args, "ground_G", None) is not None:
+        det["ground_G"] = args.ground_G
+    if getattr(args, "body_evidence", None) is not None:
+        det["body_evidence"] = args.body_evidence
     if getattr(args, "references", None) is not None:
         det["references"] = args.references
     if getattr(args, "fuse_radius", None) is not None:

@@ -52,7 +52,7 @@ from numba import njit
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from .body import ground_seen_fraction
+from .body import body_evidence, ground_seen_fraction
 from .ground import GroundPoints, head_pixels, project_heightmap
 
 __all__ = ["DetectParams", "DETECTION_COLUMNS", "rasterize_max", "local_maxima", "cluster_points",
@@ -93,11 +93,21 @@ class DetectParams:
     max_ground_seen : float
         Body check (:mod:`.body`, needs the frame's ground evidence): detections whose
         body segment shows the ground on more than this fraction of its samples are
-        dropped (1 or more keeps all).
+        dropped (1 or more keeps all).  Default 0.1 with ``body_evidence = "min"`` (session
+        10; 0.3 with the mean before).
     body_top : float
         Top of the body segment of the body check, metres.
     ground_G : float
         Ground evidence below this means the ground is seen (body check).
+    body_evidence : str
+        Ground evidence of the body check (:mod:`.body`) when the frame's evidence comes as
+        the ``(mean, min)`` pair over the neighbours: ``"split"`` (default), the minimum (the
+        reference and *at least one* neighbour see the ground) above ``legs_top`` and the
+        mean below it; ``"min"`` or ``"mean"`` (the unknown label's ``G_p``; sessions 1-9)
+        everywhere.
+    legs_top : float
+        Metres; below it ``"split"`` reads the mean (between a person's legs one side
+        camera may see the ground).
     max_tall_fraction : float
         Clusters in which more than this fraction of the points lie above ``h_max`` (the
         guard band of :class:`crowdheads.config.HeightmapParams`) are something taller than
@@ -129,9 +139,11 @@ class DetectParams:
     min_score: float = 0.0
     head_diameter: float = 0.20
     min_head_px: float = 5.0
-    max_ground_seen: float = 0.3
+    max_ground_seen: float = 0.1
     body_top: float = 1.2
     ground_G: float = 0.25
+    body_evidence: str = "split"
+    legs_top: float = 0.4
     max_tall_fraction: float = 0.1
     references: str = "reference"
     fuse_radius: float = 0.3
@@ -170,6 +182,11 @@ class DetectParams:
         if not self.max_tall_fraction >= 0:
             raise ValueError(f"max_tall_fraction must be >= 0 (a fraction; >= 1 keeps all), "
                              f"got {self.max_tall_fraction}")
+        if self.body_evidence not in ("split", "min", "mean"):
+            raise ValueError(f"body_evidence must be 'split', 'min' or 'mean', got "
+                             f"{self.body_evidence!r}")
+        if not self.legs_top >= 0:
+            raise ValueError(f"legs_top must be >= 0 m, got {self.legs_top}")
         if not self.body_top > 0:
             raise ValueError(f"body_top must be > 0 m, got {self.body_top}")
 
@@ -346,9 +363,11 @@ def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, 
         Frame index written in the ``frame`` column.
     points : GroundPoints, optional
         Already projected pixels (skips step 1).
-    ground_evidence : (H, W) float array, optional
-        ``G_p`` of the frame (:func:`crowdheads.heightmap.ground_cost`); with it the body
-        check of :mod:`.body` runs (``params.max_ground_seen``), without it it does not.
+    ground_evidence : (H, W) float array or pair of them, optional
+        Ground evidence of the frame (:func:`crowdheads.heightmap.ground_cost`): one map, or
+        the ``(mean, min)`` pair over the neighbours that ``params.body_evidence`` chooses
+        from; with it the body check of :mod:`.body` runs (``params.max_ground_seen``),
+        without it it does not.
     h_max : float, optional
         Top of the pedestrian height range (``HeightmapParams.h_max``); heights above it
         come from the guard band, and clusters with more than ``params.max_tall_fraction``
@@ -403,8 +422,9 @@ def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, 
     big = head_px >= params.min_head_px * width / 960.0
     keep = (df["support"].to_numpy() >= params.min_support) & (df["score"].to_numpy() >= params.min_score) & big
     if ground_evidence is not None and params.max_ground_seen < 1.0 and len(df):
-        f = ground_seen_fraction(geom, np.column_stack([cx, cy]), ground_evidence, params.body_top,
-                                 params.ground_G)
+        G, G_low, legs = body_evidence(ground_evidence, params.body_evidence, params.legs_top)
+        f = ground_seen_fraction(geom, np.column_stack([cx, cy]), G, params.body_top,
+                                 params.ground_G, low_evidence=G_low, legs_top=legs)
         keep &= ~(f > params.max_ground_seen)   # NaN (nothing to check) keeps
     df = df[keep]
     return df.sort_values(["x", "y"], kind="stable").reset_index(drop=True)

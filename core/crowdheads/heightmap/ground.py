@@ -18,6 +18,10 @@ The unknown label then costs less where the ground explains the pixel:
 
     D_p(u) = min(K_du, G_p + ground_margin)
 
+The minimum over the neighbours, ``G_p^min`` (``reduce = "min"``), is small where the
+reference and *at least one* neighbour see the ground: the evidence of the detector's body
+check (:mod:`crowdheads.detect.body`), computed in the same pass.
+
 Only images and calibration are used.  BP keeps a scalar ``K_du``: lowering ``D_p(u)`` by
 ``delta_p = max(0, K_du - G_p - margin)`` is the same labelling problem as adding
 ``delta_p`` to every height label of ``p`` (:func:`unknown_shift`), which is how
@@ -40,8 +44,9 @@ __all__ = ["descriptor_distance", "warp_to_reference", "ground_cost", "unknown_s
 
 
 @njit(cache=True, parallel=True, fastmath=STRICT_FASTMATH, nogil=True)
-def _distance_kernel(A, B, offsets, pad, M, l_ref, l_nb, wj, hj, check, acc, cnt):
-    """Add Eq. (3) at the same pixel into ``acc`` (and 1 into ``cnt``) where the ground is seen.
+def _distance_kernel(A, B, offsets, pad, M, l_ref, l_nb, wj, hj, check, acc, cnt, low):
+    """Add Eq. (3) at the same pixel into ``acc`` (and 1 into ``cnt``) where the ground is seen,
+    and keep the smallest such distance in ``low``.
 
     ``A``, ``B`` (R + 1, H + 2 pad, W + 2 pad, 8) layers; with ``check``, a pixel counts only
     if ``l_ref . p > 0``, ``q = M p`` lies inside the ``wj x hj`` neighbour image and
@@ -70,8 +75,11 @@ def _distance_kernel(A, B, offsets, pad, M, l_ref, l_nb, wj, hj, check, acc, cnt
                 xx = pad + x + offsets[s, 2]
                 ss = hist_sq(A[lv, yy, xx], B[lv, yy, xx])
                 tot += math.sqrt(ss)
-            acc[y, x] += tot / S
+            c = tot / S
+            acc[y, x] += c
             cnt[y, x] += 1
+            if c < low[y, x]:
+                low[y, x] = c
 
 
 def _check_layouts(a: DaisyMaps, b: DaisyMaps) -> None:
@@ -93,7 +101,8 @@ def descriptor_distance(a: DaisyMaps, b: DaisyMaps) -> np.ndarray:
     z3 = np.zeros(3, np.float64)
     run_vectorized(_distance_kernel, np.ascontiguousarray(a.layers, np.float32),
                    np.ascontiguousarray(b.layers, np.float32), np.ascontiguousarray(a.offsets, np.int64),
-                   int(a.pad), np.eye(3), z3, z3, 0, 0, False, acc, cnt, loop=False)
+                   int(a.pad), np.eye(3), z3, z3, 0, 0, False, acc, cnt,
+                   np.full((H, W), np.inf, np.float32), loop=False)
     return acc
 
 
@@ -130,7 +139,7 @@ def _warp(image: np.ndarray, M: np.ndarray, shape) -> np.ndarray:
 
 def ground_cost(ref_image: np.ndarray, neighbour_images: list, ground_homographies: list,
                 ref_geometry, neighbour_geometries: list, daisy: DaisyParams,
-                ref_maps: DaisyMaps | None = None) -> np.ndarray:
+                ref_maps: DaisyMaps | None = None, reduce: str = "mean"):
     """Ground evidence ``G_p``: Eq. (3) at ``h = 0`` read at the same pixel, (H, W) float32.
 
     Parameters
@@ -144,17 +153,25 @@ def ground_cost(ref_image: np.ndarray, neighbour_images: list, ground_homographi
         The descriptor layout of the cost volume.
     ref_maps : DaisyMaps, optional
         Descriptors of the reference image if already computed.
+    reduce : {"mean", "min", "both"}
+        Over the neighbours that see the ground point: the mean (``G_p``, the unknown cost's
+        evidence), the minimum (``G_p^min``: small where the reference and *at least one*
+        neighbour see the ground, the body check's evidence, :mod:`crowdheads.detect.body`),
+        or both as ``(mean, min)``.
 
     Returns
     -------
-    G : (H, W) float32
-        Mean over the neighbours that see the ground point; ``inf`` where none does.
+    G : (H, W) float32, or a pair of them for ``reduce = "both"``
+        ``inf`` where no neighbour sees the ground point.
     """
+    if reduce not in ("mean", "min", "both"):
+        raise ValueError(f"reduce must be 'mean', 'min' or 'both', got {reduce!r}")
     H, W = ref_image.shape[:2]
     a = ref_maps if ref_maps is not None else daisy_maps(ref_image, daisy)
     l = np.asarray(ref_geometry.l, np.float64)
     acc = np.zeros((H, W), np.float32)
     cnt = np.zeros((H, W), np.float32)
+    low = np.full((H, W), np.inf, np.float32)
     A = np.ascontiguousarray(a.layers, np.float32)
     off = np.ascontiguousarray(a.offsets, np.int64)
     for img, H0, g in zip(neighbour_images, ground_homographies, neighbour_geometries):
@@ -163,11 +180,11 @@ def ground_cost(ref_image: np.ndarray, neighbour_images: list, ground_homographi
         _check_layouts(a, b)
         run_vectorized(_distance_kernel, A, np.ascontiguousarray(b.layers, np.float32), off,
                        int(a.pad), M, l, np.asarray(g.l, np.float64), int(img.shape[1]),
-                       int(img.shape[0]), True, acc, cnt, loop=False)
+                       int(img.shape[0]), True, acc, cnt, low, loop=False)
     G = np.full((H, W), np.inf, np.float32)
     m = cnt > 0
     G[m] = acc[m] / cnt[m]
-    return G
+    return G if reduce == "mean" else low if reduce == "min" else (G, low)
 
 
 def unknown_shift(G: np.ndarray, K_du: float, ground_margin: float) -> np.ndarray:

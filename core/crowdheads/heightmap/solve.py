@@ -267,25 +267,34 @@ class HeightMapper:
         return (daisy_maps(images[self.rig.reference], p),
                 [daisy_maps(images[j], p) for j in self.neighbours])
 
-    def _ground_cost(self, images: dict, ref_maps=None) -> np.ndarray:
+    def _ground_cost(self, images: dict, ref_maps=None) -> tuple[np.ndarray, np.ndarray]:
+        """``(mean, min)`` ground evidence over the neighbours (:func:`.ground.ground_cost`)."""
         self._check_images(images)
         ref_img = images[self.rig.reference]
         return ground_cost(ref_img, [images[j] for j in self.neighbours],
                            [self.rig.H(j, 0.0) for j in self.neighbours], self.rig.ref,
                            [self.rig.cameras[j] for j in self.neighbours],
-                           self._daisy_params(ref_img.shape[1]), ref_maps)
+                           self._daisy_params(ref_img.shape[1]), ref_maps, reduce="both")
 
-    def ground_cost(self, frame_index, images: dict | None = None) -> np.ndarray:
-        """Ground evidence ``G_p`` of :mod:`.ground`, (H, W) float32 (cached with the cost volume)."""
+    def ground_cost(self, frame_index, images: dict | None = None, reduce: str = "mean"
+                    ) -> np.ndarray:
+        """Ground evidence of :mod:`.ground`, (H, W) float32 (cached with the cost volume).
+
+        ``reduce = "mean"``: ``G_p``, the mean over the neighbours (the unknown label's
+        evidence); ``"min"``: ``G_p^min``, the best neighbour; ``"both"``: the pair
+        ``(mean, min)`` (the body check's evidence, :func:`crowdheads.detect.body.body_evidence`).
+        """
+        if reduce not in ("mean", "min", "both"):
+            raise ValueError(f"reduce must be 'mean', 'min' or 'both', got {reduce!r}")
         with self._lock:
-            if frame_index in self._grounds:
-                return self._grounds[frame_index]
-            if images is None:
-                raise KeyError(f"ground cost of frame {frame_index} is not cached: pass its images")
-            G = self._ground_cost(images)
-            if frame_index in self._costs:
-                self._grounds[frame_index] = G
-            return G
+            pair = self._grounds.get(frame_index)
+            if pair is None:
+                if images is None:
+                    raise KeyError(f"ground cost of frame {frame_index} is not cached: pass its images")
+                pair = self._ground_cost(images)
+                if frame_index in self._costs:
+                    self._grounds[frame_index] = pair
+            return pair[0] if reduce == "mean" else pair[1] if reduce == "min" else pair
 
     def cached_frames(self) -> list:
         """Frame indices whose cost volume is cached."""
