@@ -76,8 +76,10 @@ def ground_seen_fraction(geom, xy: np.ndarray, ground_evidence: np.ndarray, body
     xy : (N, 2) array
         Ground points of the detections, metres.
     ground_evidence : (H, W) float array
-        :func:`crowdheads.heightmap.ground_cost` with ``reduce = "min"`` (the default
-        ``body_evidence``) or ``"mean"`` (``inf`` where no neighbour sees the ground).
+        :func:`crowdheads.heightmap.ground_cost` with ``reduce = "min"`` or ``"mean"``, read
+        at the samples from ``legs_top`` up (all of them when ``low_evidence`` is None);
+        ``inf`` where no neighbour sees the ground.  :func:`body_evidence` picks it from the
+        ``(mean, min)`` pair.
     body_top : float
         Top of the segment, metres above the ground.
     ground_G : float

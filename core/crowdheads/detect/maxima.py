@@ -93,8 +93,8 @@ class DetectParams:
     max_ground_seen : float
         Body check (:mod:`.body`, needs the frame's ground evidence): detections whose
         body segment shows the ground on more than this fraction of its samples are
-        dropped (1 or more keeps all).  Default 0.1 with ``body_evidence = "min"`` (session
-        10; 0.3 with the mean before).
+        dropped (1 or more keeps all).  Default 0.1 with ``body_evidence = "split"`` (session
+        10; 0.3 with the mean everywhere before).
     body_top : float
         Top of the body segment of the body check, metres.
     ground_G : float
