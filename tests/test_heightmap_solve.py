@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from crowdheads.config import HeightmapParams
-from crowdheads.heightmap import HeightMapper, HeightMapResult, compute_heightmap, labels_to_heights
+from crowdheads.heightmap import (DescriptorCache, HeightMapper, HeightMapResult, compute_heightmap,
+                                  labels_to_heights)
 from crowdheads.rig import load_cameras_json, rig_from_cameras
 
 
@@ -95,6 +96,37 @@ class TestHeightMapper:
         rig, imgs, _ = small_scene
         res = compute_heightmap(rig, imgs, HeightmapParams(bp_iterations=2))
         assert res.heights.shape == (180, 320) and res.iterations <= 2
+
+
+class TestDescriptorCache:
+    """Mappers of every reference sharing one DescriptorCache: each view described once per
+    frame, the same cost volumes as unshared mappers."""
+
+    def test_shared_descriptors_same_costs_computed_once(self, small_scene):
+        rig, imgs, _ = small_scene
+        params = HeightmapParams(bp_iterations=1)
+        shared = DescriptorCache()
+        refs = [rig.reference] + list(rig.neighbours)
+        for r in refs:
+            rr = rig.with_reference(r)
+            a = HeightMapper(rr, params, shared=shared).cost_volume(0, imgs)
+            b = HeightMapper(rr, params).cost_volume(0, imgs)
+            np.testing.assert_array_equal(a, b)
+        assert shared.computed == len(refs) == 3        # not 3 per reference
+        HeightMapper(rig, params, shared=shared).cost_volume(1, imgs)   # a new frame: recomputed
+        assert shared.computed == 6 and list(shared._maps) == [1]       # one frame kept
+
+    def test_different_layouts_are_different_entries(self, small_scene):
+        from crowdheads.heightmap.daisy import DaisyParams
+
+        _, imgs, _ = small_scene
+        c = DescriptorCache(frames=2)
+        a = c.get(0, "left", imgs["left"], DaisyParams(radius=2))
+        b = c.get(0, "left", imgs["left"], DaisyParams(radius=3))
+        assert a is not b and a.layers.shape != b.layers.shape and c.computed == 2
+        assert c.get(0, "left", imgs["left"], DaisyParams(radius=2)) is a
+        c.clear()
+        assert c.get(0, "left", imgs["left"], DaisyParams(radius=2)) is not a
 
 
 def test_icm_solver_option(small_scene):
@@ -220,3 +252,24 @@ def test_occlusion_margin_reaches_the_cost_volume(small_scene):
     off = HeightMapper(rig, HeightmapParams(occlusion_margin=-1)).solve(0, imgs)
     assert off.params["occlusion_margin"] is None
     assert HeightMapper(rig, HeightmapParams()).occlusion_margin == 0.1     # the default
+
+
+def test_frame_processor_describes_each_view_once_for_every_reference(small_scene):
+    """``references = "all"``: three estimators, one shared DescriptorCache, three DAISY maps
+    per frame (not nine); one reference: no shared cache."""
+    from crowdheads.config import load_scene
+    from crowdheads.detect import DetectParams
+    from crowdheads.pipeline import FrameProcessor, FrameSpec
+
+    rig, imgs, out = small_scene
+    scene = load_scene(out / "scene.toml", check_frames=False)
+    hp = HeightmapParams(bp_iterations=1)
+    proc = FrameProcessor(FrameSpec(str(out / "scene.toml"), "unused.json", hp,
+                                    DetectParams(references="all")), scene, rig)
+    det, h = proc.detect_frame(0, imgs)
+    assert proc.shared_descriptors is not None and proc.shared_descriptors.computed == 3
+    assert h.shape == (180, 320) and "n_refs" in det.columns
+    one = FrameProcessor(FrameSpec(str(out / "scene.toml"), "unused.json", hp,
+                                   DetectParams(references="reference")), scene, rig)
+    np.testing.assert_array_equal(one.detect_frame(0, imgs)[1], h)   # same main height map
+    assert one.shared_descriptors is None

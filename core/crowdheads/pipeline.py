@@ -152,11 +152,11 @@ class HeightmapEstimator:
     ``K_vu`` / ``bp_iterations`` re-runs only BP (what the sweep relies on).
     """
 
-    def __init__(self, rig, params, cache_size: int = 1):
+    def __init__(self, rig, params, cache_size: int = 1, shared=None):
         from .heightmap import HeightMapper
 
         self.rig, self.params = rig, params
-        self._mapper = HeightMapper(rig, params, cache_frames=cache_size)
+        self._mapper = HeightMapper(rig, params, cache_frames=cache_size, shared=shared)
 
     def solve(self, key, images: dict, params=None) -> np.ndarray:
         p = params or self.params
@@ -208,7 +208,8 @@ class FrameProcessor:
     With ``detect.references = "all"`` every camera in turn is the reference
     (:meth:`crowdheads.rig.Rig.with_reference`, one estimator and cache each) and the
     detections are fused (:func:`crowdheads.detect.fuse.fuse_detections`, an ``n_refs``
-    column); the height map kept is the main reference's.
+    column); the height map kept is the main reference's.  The estimators share one
+    :class:`crowdheads.heightmap.DescriptorCache`, so each view is described once per frame.
     """
 
     def __init__(self, spec: FrameSpec, scene=None, rig=None):
@@ -219,6 +220,7 @@ class FrameProcessor:
         self.rig = rig if rig is not None else load_calibration(spec.calibration_path, self.scene.reference)
         self._estimators: dict = {}
         self._rigs = {self.rig.reference: self.rig}
+        self.shared_descriptors = None    # DescriptorCache shared by the references' estimators
 
     @property
     def references(self) -> list[str]:
@@ -237,7 +239,12 @@ class FrameProcessor:
         rig = self._rig(ref)
         est = self._estimators.get(rig.reference)
         if est is None:
-            est = self._estimators[rig.reference] = HeightmapEstimator(rig, self.spec.heightmap)
+            if self.shared_descriptors is None and len(self.references) > 1:
+                from .heightmap import DescriptorCache
+
+                self.shared_descriptors = DescriptorCache(frames=1)
+            est = self._estimators[rig.reference] = HeightmapEstimator(
+                rig, self.spec.heightmap, shared=self.shared_descriptors)
         return est
 
     def heights(self, index: int, images: dict | None = None, params=None, ref: str | None = None

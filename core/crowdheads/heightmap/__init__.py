@@ -22,10 +22,10 @@ from .daisy import DaisyMaps, DaisyParams, daisy_maps, expand
 from .ground import ground_cost, unknown_shift
 from .icm import icm_solve, winner_take_all
 from .pairwise import PairwiseTerm, edge_terms, gradient_magnitude, pairwise_term, vertical_directions
-from .solve import HeightMapper, HeightMapResult, compute_heightmap, labels_to_heights
+from .solve import DescriptorCache, HeightMapper, HeightMapResult, compute_heightmap, labels_to_heights
 from .trws import trws_solve
 
-__all__ = ["HeightMapper", "HeightMapResult", "compute_heightmap", "labels_to_heights",
+__all__ = ["HeightMapper", "DescriptorCache", "HeightMapResult", "compute_heightmap", "labels_to_heights",
            "DaisyParams", "DaisyMaps", "daisy_maps", "expand", "cost_volume", "label_heights",
            "label_homographies", "INVALID_COST", "PairwiseTerm", "pairwise_term", "edge_terms",
            "gradient_magnitude", "vertical_directions", "bp_solve", "energy", "message",

@@ -33,8 +33,8 @@ from .pairwise import PairwiseTerm, pairwise_term
 from .support import support_colour
 from .trws import trws_solve
 
-__all__ = ["HeightMapResult", "HeightMapper", "compute_heightmap", "labels_to_heights",
-           "DEFAULTS"]
+__all__ = ["HeightMapResult", "HeightMapper", "DescriptorCache", "compute_heightmap",
+           "labels_to_heights", "DEFAULTS"]
 
 #: parameters tuned on the synthetic scenes (960x540, true cameras, DAISY radius 4 / 2 rings);
 #: used for every field ``params`` lacks.  See the issue note for the sweep.
@@ -95,6 +95,52 @@ def _get(params, name):
     return DEFAULTS[name] if v is None else v
 
 
+class DescriptorCache:
+    """DAISY descriptors of the views of the last ``frames`` frames, shared by several mappers.
+
+    With every camera in turn as the reference (``crowdheads detect --references all``) the
+    three mappers of a frame need the same three descriptor maps; given one cache, each view
+    is described once per frame instead of once per reference.  Keyed by
+    ``(frame index, camera id, DaisyParams)``; thread-safe.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from crowdheads.heightmap.daisy import DaisyParams
+    >>> c = DescriptorCache()
+    >>> img = np.zeros((20, 30), np.float32)
+    >>> a = c.get(0, "left", img, DaisyParams(radius=2))
+    >>> c.get(0, "left", img, DaisyParams(radius=2)) is a, c.computed
+    (True, 1)
+    """
+
+    def __init__(self, frames: int = 1):
+        self.frames = max(1, int(frames))
+        self.computed = 0          #: descriptor maps computed so far (not read from the cache)
+        self._maps: OrderedDict = OrderedDict()
+        self._lock = threading.RLock()
+
+    def get(self, frame_index, camera: str, image: np.ndarray, params: DaisyParams):
+        """DAISY maps of ``camera``'s ``image`` in frame ``frame_index`` (computed once)."""
+        with self._lock:
+            per = self._maps.get(frame_index)
+            if per is None:
+                per = self._maps[frame_index] = {}
+                while len(self._maps) > self.frames:
+                    self._maps.popitem(last=False)
+            else:
+                self._maps.move_to_end(frame_index)
+            key = (camera, params)
+            if key not in per:
+                per[key] = daisy_maps(image, params)
+                self.computed += 1
+            return per[key]
+
+    def clear(self) -> None:
+        with self._lock:
+            self._maps.clear()
+
+
 class HeightMapper:
     """Height maps of one rig, frame after frame, with caches.
 
@@ -116,11 +162,16 @@ class HeightMapper:
         Number of frames whose cost volumes are kept (least recently used dropped).
     keep_descriptors : bool
         Keep the descriptors of the last frame too (three views: 100 MB at 960x540).
+    shared : DescriptorCache, optional
+        Descriptors shared with the mappers of the other references of the same rig (the
+        same frame indices must mean the same images for all of them).
     """
 
     def __init__(self, rig, params=None, daisy: DaisyParams | None = None,
-                 sampling: str = "nearest", cache_frames: int = 4, keep_descriptors: bool = False):
+                 sampling: str = "nearest", cache_frames: int = 4, keep_descriptors: bool = False,
+                 shared: DescriptorCache | None = None):
         self.rig = rig
+        self.shared = shared
         self.params = params
         self.h_min = float(_get(params, "h_min"))
         self.h_max = float(_get(params, "h_max"))
@@ -199,7 +250,11 @@ class HeightMapper:
             self._check_images(images)
             ref_img = images[self.rig.reference]
             p = self._daisy_params(ref_img.shape[1])
-            out = {c: daisy_maps(images[c], p) for c in [self.rig.reference] + self.neighbours}
+            cams = [self.rig.reference] + self.neighbours
+            if self.shared is not None:
+                out = {c: self.shared.get(frame_index, c, images[c], p) for c in cams}
+            else:
+                out = {c: daisy_maps(images[c], p) for c in cams}
             if self.keep_descriptors:
                 self._descs[frame_index] = out
                 while len(self._descs) > 1:
