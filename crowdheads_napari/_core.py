@@ -145,11 +145,20 @@ def render_sample(preset: str, out, frames: int, size: tuple[int, int], seed: in
 
 # ------------------------------------------------------------------ height map
 
-def make_mapper(rig, params):
-    """:class:`crowdheads.heightmap.HeightMapper` (per-frame caches of descriptors and costs)."""
+def make_mapper(rig, params, shared=None):
+    """:class:`crowdheads.heightmap.HeightMapper` (per-frame caches of descriptors and costs;
+    ``shared``: a :func:`descriptor_cache` shared with the mappers of the other references)."""
     from crowdheads.heightmap import HeightMapper
 
-    return HeightMapper(rig, params)
+    return HeightMapper(rig, params, shared=shared)
+
+
+def descriptor_cache():
+    """A :class:`crowdheads.heightmap.DescriptorCache` (one frame) for the mappers of every
+    reference: each view is described once per frame."""
+    from crowdheads.heightmap import DescriptorCache
+
+    return DescriptorCache(frames=1)
 
 
 def solve_heightmap(mapper, frame: int, images, params, callback=None) -> np.ndarray:

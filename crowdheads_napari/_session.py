@@ -76,6 +76,7 @@ class Session:
         self._rig_checked = False
         self._sources = None
         self._mappers: dict = {}       # reference camera -> HeightMapper
+        self._descriptors = None       # their shared DescriptorCache
         self._mapper_key = None
         self._rigs_for, self._rigs = None, {}
         self._lock = threading.RLock()
@@ -208,9 +209,11 @@ class Session:
             if self._mapper_key != key:
                 self._mappers = {}
                 self._mapper_key = key
+                self._descriptors = _core.descriptor_cache()   # shared by this key's mappers
             m = self._mappers.get(ref)
             if m is None:
-                m = self._mappers[ref] = _core.make_mapper(self.reference_rig(ref), params)
+                m = self._mappers[ref] = _core.make_mapper(self.reference_rig(ref), params,
+                                                           shared=self._descriptors)
             return m
 
     def drop_mappers(self, keep_main: bool = True) -> None:

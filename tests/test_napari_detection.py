@@ -116,10 +116,13 @@ def test_every_camera_as_the_reference(make_napari_viewer, scene_file, qtbot):
     w.references.value = "all"      # auto update: the results of the old setting are dropped
     _wait(qtbot, w)
     assert len(w.session.detections) == 1
+    described = w.session._descriptors.computed
     w.run_all_button.changed.emit(True)
     _wait(qtbot, w)
     s = w.session
     rig = s.require_rig()
+    # the two new mappers share the views' descriptors: 3 per frame, not 3 per reference
+    assert 0 < s._descriptors.computed - described <= 3 * N_FRAMES
     assert sorted(s._mappers) == sorted(rig.cameras)
     assert all(s.mapper(w.params(), c).rig.reference == c for c in rig.cameras)
     det = s.all_detections()
