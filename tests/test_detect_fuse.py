@@ -87,9 +87,12 @@ class TestMinRefs:
         assert len(kept) == 3 and np.allclose(kept.y, 0.0)
         kept1, _ = track(det, theta_l=1, min_refs=1)
         assert len(kept1) == 6
-        # theta_l = 0 and min_refs = 1 keep everything; theta_l = 0 alone still applies min_refs
+        # theta_l = 0 keeps every detection: the min_refs rule is off with the length rule
+        # (session 11; before, theta_l = 0 alone still applied it)
         assert len(track(det, theta_l=0, min_refs=1)[0]) == 6
-        assert len(track(det, theta_l=0)[0]) == 3
+        assert len(track(det, theta_l=0)[0]) == 6
+        assert len(track(det, theta_l=0, min_refs=3)[0]) == 6
+        assert len(track(det, theta_l=1, min_refs=3)[0]) == 0
         # without n_refs (one reference) nothing is dropped by the rule
         kept2, _ = track(det.drop(columns="n_refs"), theta_l=1)
         assert len(kept2) == 6

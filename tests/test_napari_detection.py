@@ -141,7 +141,9 @@ def test_every_camera_as_the_reference(make_napari_viewer, scene_file, qtbot):
     np.testing.assert_allclose(got[["x", "y", "height"]].to_numpy(), exp[["x", "y", "height"]].to_numpy())
     # the height map shown stays the main reference's
     np.testing.assert_array_equal(s.heightmaps[f], _core.solve_heightmap(s.mapper(p), f, None, p))
-    # min refs only relinks: with 1 every fused tracklet is kept, with 3 at most as many
+    # min refs only relinks: with 1 every fused tracklet is kept, with 3 at most as many (at
+    # theta_l >= 1: theta_l = 0 keeps every detection)
+    w.theta_l.value = 1
     w.min_refs.value = 1
     n1 = len(s.tracked)
     assert n1 > 0

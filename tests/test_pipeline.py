@@ -312,7 +312,8 @@ class TestMultiReference:
         # 320x180 the detector splits some heads in two maxima 0.1 m apart, which the fusion
         # keeps apart, one detection per reference)
         assert row["recall"] >= 0.9 and row["precision"] >= 0.7
-        # min_refs = 4 (more references than the rig has) drops every tracklet
-        none = run_sweep(tiny_scene / "scene.toml", tmp_path / "sw", [0.6], [0],
-                         tracking=TrackingParams(min_refs=4), **kw)
-        assert none.table.iloc[0]["recall"] == 0.0
+        # min_refs = 4 (more references than the rig has) drops every tracklet, except at
+        # theta_l = 0, which keeps every detection
+        none = run_sweep(tiny_scene / "scene.toml", tmp_path / "sw", [0.6], [0, 1],
+                         tracking=TrackingParams(min_refs=4), **kw).table.set_index("theta_l")
+        assert none.loc[1, "recall"] == 0.0 and none.loc[0, "recall"] >= 0.9

@@ -439,7 +439,8 @@ class TrackingParams:
     min_refs : int
         With multi-reference detection only (``crowdheads detect --references all``, an
         extension, :mod:`crowdheads.detect.fuse`): a tracklet is kept only if at least one
-        of its detections was seen by this many references, ``>= 1`` (1 keeps all).
+        of its detections was seen by this many references, ``>= 1`` (1 keeps all); like the
+        length rule, off with ``theta_l = 0`` (every detection kept).
     max_gap : int
         Processed frames a tracklet may miss and still be extended, ``>= 0`` (an extension,
         :func:`crowdheads.detect.tracklets.link_tracklets`; 0 = the paper's step 5, a

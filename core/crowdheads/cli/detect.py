@@ -77,11 +77,11 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
         g = p.add_argument_group("tracklets (override the scene's [tracking])")
         g.add_argument("--theta-d", type=float, help="max distance to the predicted position, m")
         g.add_argument("--theta-h", type=float, help="max difference to the mean height, m")
-        g.add_argument("--theta-l", type=int, help="drop tracklets of length <= theta_l (0 keeps all; "
-                                                  "with --references all also give --min-refs 1)")
+        g.add_argument("--theta-l", type=int, help="drop tracklets of length <= theta_l (0 keeps every "
+                                                  "detection, --min-refs is then off too)")
         g.add_argument("--min-refs", type=int, metavar="N",
-                       help="with --references all: keep a tracklet only if one of its detections was "
-                            "seen by N references (default 2; 1 keeps all)")
+                       help="with --references all and --theta-l > 0: keep a tracklet only if one of "
+                            "its detections was seen by N references (default 2; 1 keeps all)")
         g.add_argument("--max-gap", type=int, metavar="N",
                        help="a tracklet may miss N processed frames and still be extended "
                             "(default: the scene's [tracking] max_gap; 0 = the paper: a tracklet "

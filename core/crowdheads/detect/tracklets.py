@@ -281,11 +281,17 @@ def fill_gaps(kept: pd.DataFrame, frames=None) -> pd.DataFrame:
 def select_tracklets(det: pd.DataFrame, track_id: np.ndarray, theta_l: int = 1, min_refs: int = 2,
                      fill: bool = False, frames=None) -> pd.DataFrame:
     """The detections of the tracklets kept (``theta_l``, ``min_refs``), with ``track_id``, and
-    the interpolated gaps if ``fill`` (:func:`fill_gaps`); sorted by frame."""
+    the interpolated gaps if ``fill`` (:func:`fill_gaps`); sorted by frame.
+
+    ``theta_l = 0`` keeps every detection: the ``min_refs`` rule is part of the tracklet
+    filter and is off with it."""
     d = det.copy()
     d["track_id"] = np.asarray(track_id, np.int64)
     ids = d["track_id"].to_numpy()
-    kept = d[filter_tracklets(ids, theta_l) & filter_refs(d, ids, min_refs)]
+    keep = filter_tracklets(ids, theta_l)
+    if int(theta_l) > 0:
+        keep &= filter_refs(d, ids, min_refs)
+    kept = d[keep]
     kept = kept.sort_values("frame", kind="stable").reset_index(drop=True)
     return fill_gaps(kept, frames) if fill else kept
 
@@ -312,7 +318,8 @@ def track(detections: pd.DataFrame, params=None, frames=None, theta_d=None, thet
     min_refs : int, optional
         Multi-reference detections (an ``n_refs`` column, :mod:`.fuse`): a tracklet is kept
         only if at least one of its detections was seen by ``min_refs`` references
-        (default 2; 1 keeps all).  Ignored without an ``n_refs`` column.
+        (default 2; 1 keeps all).  Ignored without an ``n_refs`` column, and with
+        ``theta_l = 0`` (which keeps every detection).
     max_gap : int, optional
         Processed frames a tracklet may miss and still be extended (default 1, as
         ``TrackingParams``; 0 is the paper).
