@@ -159,9 +159,10 @@ def main(argv=None) -> int:
     ap.add_argument("--sweep-frames", type=int, default=8, help="frames 0:N for the sweep (0: all)")
     ap.add_argument("--detect-frames", default=None, help="frame range A:B for detect (default: all)")
     ap.add_argument("--workers", type=int, default=0, help="also time detect with N Dask workers")
-    ap.add_argument("--references", default="reference",
-                    help="comma-separated: reference (the paper's single height map) and/or all "
-                         "(every camera as the reference, fused; crowdheads.detect.fuse)")
+    ap.add_argument("--references", default="all",
+                    help="comma-separated: all (the default of crowdheads detect: every camera as "
+                         "the reference, fused; crowdheads.detect.fuse) and/or reference (the "
+                         "paper's single height map)")
     a = ap.parse_args(argv)
     dirs = [Path(s) for s in a.scene]
     if not dirs:

@@ -193,7 +193,9 @@ class TestSweepCommand:
                 "--annotations", str(sparse / "gt" / "heads.csv"), "--lam", "0.08,0.3", "--theta-l", "0,1,2",
                 "--frames", "0:2", "--bp-iterations", "2", "-o", str(out), "--no-progress"]
         assert main(argv) == 0
-        assert len(calls) == 2  # one cost volume per frame, re-used for both values of lam
+        # one cost volume per frame and reference (every camera, the default), re-used for
+        # both values of lam
+        assert len(calls) == 2 * 3
         t = pd.read_csv(out / "sweep.csv")
         assert len(t) == 6 and t[["lam", "theta_l"]].drop_duplicates().shape[0] == 6
         assert {"precision", "recall", "moda", "modp"} <= set(t.columns)
@@ -266,7 +268,9 @@ class TestDetectorOptions:
                                                              min_refs=3), scene)
         assert det.references == "all" and det.fuse_radius == 0.4 and tr.min_refs == 3
         _, det, tr = parameters_from_args(argparse.Namespace(), scene)
-        assert det.references == "reference" and tr.min_refs == 2
+        assert det.references == "all" and tr.min_refs == 2          # the default (session 11)
+        _, det, _ = parameters_from_args(argparse.Namespace(references="reference"), scene)
+        assert det.references == "reference"
         with pytest.raises(UserError, match="fuse_radius"):
             parameters_from_args(argparse.Namespace(fuse_radius=0.0), scene)
         with pytest.raises(ParameterError, match="tracking.min_refs"):

@@ -263,7 +263,7 @@ class TestMultiReference:
         assert r["parameters"]["detect"]["references"] == "all"
         # another setting in the same folder is refused (the per-frame files differ)
         with pytest.raises(UserError):
-            _run(tiny_scene, out)
+            _run(tiny_scene, out, detect=DetectParams(references="reference"))
 
     def test_dask_two_workers_identical(self, run_all, tiny_scene, tmp_path):
         pytest.importorskip("dask.distributed")
@@ -277,9 +277,9 @@ class TestMultiReference:
         made before they existed resume), a multi-reference key has both."""
         from crowdheads.pipeline import _detect_key
 
-        single = _detect_key(DetectParams(fuse_radius=0.5))
+        single = _detect_key(DetectParams(references="reference", fuse_radius=0.5))
         assert "references" not in single and "fuse_radius" not in single
-        assert single == _detect_key(DetectParams())
+        assert single == _detect_key(DetectParams(references="reference"))
         multi = _detect_key(DetectParams(references="all"))
         assert multi["references"] == "all" and multi["fuse_radius"] == 0.3
 

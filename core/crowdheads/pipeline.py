@@ -9,8 +9,7 @@ computed after the per-frame work):
 
 Output folder ``OUT`` (a user-facing contract)
     ``detections.csv``   frame, x, y, height, support, score, u, v, track_id: the detections
-                         kept by the tracklet filter (``theta_l = 0`` keeps all; with several
-                         references also ``min_refs = 1``);
+                         kept by the tracklet filter (``theta_l = 0`` keeps all);
     ``tracklets.csv``    track_id, frame, x, y, height;
     ``run.json``         parameters, frames, versions, timings, counts;
     ``frames/NNNNNN.csv``  per-frame detections (before tracking; ``n_refs`` too with

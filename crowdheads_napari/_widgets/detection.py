@@ -7,9 +7,10 @@ BP.  Results of other frames, computed with the old parameters, are dropped, so 
 always matches the parameters.  Changing ``theta_d``, ``theta_h``, ``theta_l``, ``min refs``,
 ``max gap`` or the gap filling only relinks the tracklets.
 
-``references``: ``reference`` (the paper's method) or ``all``: every camera in turn as the
-reference, the per-reference detections fused on the ground (``crowdheads detect
---references all``; three height maps per frame, each mapper with its own caches, so a
+``references``: ``reference`` (the paper's method; the widget's start value, so that live
+tuning re-runs one BP) or ``all`` (the default of ``crowdheads detect``): every camera in
+turn as the reference, the per-reference detections fused on the ground (three height maps
+per frame, each mapper with its own cost-volume caches and one shared descriptor cache, so a
 ``lam`` change re-runs three BPs).  With ``all``, ``min refs`` keeps a tracklet only if one
 of its heads was seen by that many references (the scene's ``[tracking] min_refs``).
 
@@ -110,8 +111,10 @@ class DetectionWidget(ViewerRef, Container):
         self.theta_l = SpinBox(value=1, min=0, max=100, label="theta_l")
         self.references = ComboBox(choices=["reference", "all"], value="reference",
                                    label="references")
-        self.references.tooltip = ("all: every camera as the reference, detections fused "
-                                   "(crowdheads detect --references all; 3x the time)")
+        self.references.tooltip = ("all: every camera as the reference, detections fused, as "
+                                   "crowdheads detect does by default (3x the time); the widget "
+                                   "starts with the reference alone so that live tuning re-runs "
+                                   "one BP")
         self.min_refs = SpinBox(value=2, min=1, max=16, label="min refs")
         self.min_refs.tooltip = ("references = all: keep a tracklet only if one of its heads "
                                  "was seen by this many references")

@@ -64,8 +64,9 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
                         "or 'min' above 0.4 m and 'mean' below (between the legs; 'split', "
                         "default)")
     g.add_argument("--references", choices=("reference", "all"),
-                   help="'all': one height map per camera as the reference, detections merged on "
-                        "the ground (3x the work; default 'reference', the paper's)")
+                   help="'all' (default): one height map per camera as the reference, detections "
+                        "merged on the ground; 'reference': the paper's one height map, on the "
+                        "reference view (3x faster, lower recall)")
     g.add_argument("--fuse-radius", type=float, metavar="M",
                    help="merge radius of --references all (default 0.3 m)")
     g.add_argument("--free-space", choices=("any", "all", "off"),

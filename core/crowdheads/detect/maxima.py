@@ -113,9 +113,12 @@ class DetectParams:
         guard band of :class:`crowdheads.config.HeightmapParams`) are something taller than
         a pedestrian and dropped (needs ``h_max`` in :func:`detect_heads`; 1 keeps all).
     references : str
-        ``"reference"`` (the paper): one height map per frame, on the rig's reference view.
-        ``"all"`` (an extension, :mod:`.fuse`): one height map per camera as the reference,
-        detections merged on the ground plane (three times the work on a 3-camera rig).
+        ``"all"`` (the default since session 11; an extension, :mod:`.fuse`): one height map
+        per camera as the reference, detections merged on the ground plane (three times the
+        work on a 3-camera rig).  ``"reference"`` (the paper): one height map per frame, on
+        the rig's reference view.  Held out (dense seeds 3 and 5, 60 frames, calibration
+        from the videos) ``"all"`` is the setting that reaches 85 % precision and recall;
+        see the README.
     fuse_radius : float
         Merge radius of ``references = "all"``, metres.
     free_space : str
@@ -145,7 +148,7 @@ class DetectParams:
     body_evidence: str = "split"
     legs_top: float = 0.4
     max_tall_fraction: float = 0.1
-    references: str = "reference"
+    references: str = "all"
     fuse_radius: float = 0.3
     free_space: str = "any"
     free_space_window: float = 3.0
