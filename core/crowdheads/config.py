@@ -437,8 +437,8 @@ class TrackingParams:
     theta_l : int
         Tracklets of length ``<= theta_l`` are dropped (0 keeps all), ``>= 0``.
     min_refs : int
-        With multi-reference detection only (``crowdheads detect --references all``, an
-        extension, :mod:`crowdheads.detect.fuse`): a tracklet is kept only if at least one
+        With multi-reference detection only (``crowdheads detect --references all``, the
+        default, an extension, :mod:`crowdheads.detect.fuse`): a tracklet is kept only if at least one
         of its detections was seen by this many references, ``>= 1`` (1 keeps all); like the
         length rule, off with ``theta_l = 0`` (every detection kept).
     max_gap : int

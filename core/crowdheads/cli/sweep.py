@@ -44,8 +44,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--theta-d", type=float, help="max distance to the predicted position, m")
     p.add_argument("--theta-h", type=float, help="max difference to the mean height, m")
     p.add_argument("--min-refs", type=int, metavar="N",
-                   help="with --references all: keep a tracklet only if one of its detections was "
-                        "seen by N references (default 2; 1 keeps all)")
+                   help="with --references all (the default) and theta_l > 0: keep a tracklet only "
+                        "if one of its detections was seen by N references (default 2; 1 keeps all)")
     p.add_argument("--no-plot", action="store_true", help="do not write sweep_pr.png")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_parameter_arguments(p, tracking=False, lam=False)

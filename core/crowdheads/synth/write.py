@@ -61,7 +61,8 @@ def _parameter_tables() -> str:
     lines += [f"{f.name} = {getattr(hm, f.name)!r}" for f in dataclasses.fields(hm)
               if getattr(hm, f.name) is not None]
     lines += ["", "[tracking]                      # paper defaults (theta_*), crowdheads' gap bridging"]
-    # min_refs only matters with `detect --references all` (an extension): not written
+    # min_refs (every-reference detection, the default since session 11) is left to its
+    # default 2, as in the scene files written before it existed
     lines += [f"{f.name} = {_toml_value(getattr(tr, f.name))}" for f in dataclasses.fields(tr)
               if f.name != "min_refs"]
     return "\n".join(lines) + "\n"
