@@ -6,8 +6,8 @@ Held out (60 frames, 960x540, calibration from the videos, commands in the READM
 issue note), the defaults since session 11 -- every camera as the reference, fused
 (``DetectParams.references = "all"``, :mod:`crowdheads.detect.fuse` with the free-space check
 of :mod:`crowdheads.detect.freespace`), ``theta_l = 1``, ``min_refs = 2`` -- give dense seed 3
-0.861 / 0.868 and dense seed 5 0.855 / 0.866; the paper's single reference 0.844 / 0.806 on
-seed 3.
+0.861 / 0.868, dense seed 5 0.855 / 0.866 and dense seed 6 0.886 / 0.848 (recall 0.2 points
+short); the paper's single reference 0.844 / 0.806 on seed 3.
 
 These tests run on dense seed 1, frames 0:6, with the true cameras (6 frames keep the suite
 short), and assert what is measured here minus a margin, to catch regressions -- NOT the
@@ -19,8 +19,8 @@ and a higher ``lam`` a higher precision.  Measured, precision / recall at ``thet
 .880/.563 .940/.526 .966/.486.
 
 The defaults were tuned on dense seeds 0 and 1 and sparse seed 3 (the README and the issue
-notes say which parameter on which frames); dense seeds 3 and 5 and sparse seed 4 were used
-for nothing else.  The pipeline reads only the frames and the true cameras
+notes say which parameter on which frames); dense seeds 3, 5 and 6 and sparse seed 4 were used
+for nothing else (seeds 3 and 5 decided that every reference is the default).  The pipeline reads only the frames and the true cameras
 (``gt/cameras.json``, the documented "known cameras" calibration); only the evaluation reads
 ``gt/heads.csv``.
 """

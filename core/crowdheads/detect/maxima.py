@@ -116,9 +116,10 @@ class DetectParams:
         ``"all"`` (the default since session 11; an extension, :mod:`.fuse`): one height map
         per camera as the reference, detections merged on the ground plane (three times the
         work on a 3-camera rig).  ``"reference"`` (the paper): one height map per frame, on
-        the rig's reference view.  Held out (dense seeds 3 and 5, 60 frames, calibration
-        from the videos) ``"all"`` is the setting that reaches 85 % precision and recall;
-        see the README.
+        the rig's reference view.  Held out (dense seeds 3, 5 and 6, 60 frames, calibration
+        from the videos) ``"all"`` gives precision / recall 0.861 / 0.868, 0.855 / 0.866 and
+        0.886 / 0.848, one reference 0.844 / 0.806 and 0.842 / 0.797 (seeds 3, 5); see the
+        README.
     fuse_radius : float
         Merge radius of ``references = "all"``, metres.
     free_space : str
