@@ -137,6 +137,24 @@ def _warp(image: np.ndarray, M: np.ndarray, shape) -> np.ndarray:
                                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
 
 
+def check_reduce(reduce: str) -> None:
+    """Raise a ValueError unless ``reduce`` is ``"mean"``, ``"min"`` or ``"both"``."""
+    if reduce not in ("mean", "min", "both"):
+        raise ValueError(f"reduce must be 'mean', 'min' or 'both', got {reduce!r}")
+
+
+def reduced(pair: tuple, reduce: str):
+    """The map of the ``(mean, min)`` ``pair`` that ``reduce`` names, or the pair (``"both"``).
+
+    Examples
+    --------
+    >>> reduced(("G", "low"), "min"), reduced(("G", "low"), "both")
+    ('low', ('G', 'low'))
+    """
+    check_reduce(reduce)
+    return pair[0] if reduce == "mean" else pair[1] if reduce == "min" else pair
+
+
 def ground_cost(ref_image: np.ndarray, neighbour_images: list, ground_homographies: list,
                 ref_geometry, neighbour_geometries: list, daisy: DaisyParams,
                 ref_maps: DaisyMaps | None = None, reduce: str = "mean"):
@@ -164,8 +182,7 @@ def ground_cost(ref_image: np.ndarray, neighbour_images: list, ground_homographi
     G : (H, W) float32, or a pair of them for ``reduce = "both"``
         ``inf`` where no neighbour sees the ground point.
     """
-    if reduce not in ("mean", "min", "both"):
-        raise ValueError(f"reduce must be 'mean', 'min' or 'both', got {reduce!r}")
+    check_reduce(reduce)
     H, W = ref_image.shape[:2]
     a = ref_maps if ref_maps is not None else daisy_maps(ref_image, daisy)
     l = np.asarray(ref_geometry.l, np.float64)
@@ -184,7 +201,7 @@ def ground_cost(ref_image: np.ndarray, neighbour_images: list, ground_homographi
     G = np.full((H, W), np.inf, np.float32)
     m = cnt > 0
     G[m] = acc[m] / cnt[m]
-    return G if reduce == "mean" else low if reduce == "min" else (G, low)
+    return reduced((G, low), reduce)
 
 
 def unknown_shift(G: np.ndarray, K_du: float, ground_margin: float) -> np.ndarray:

@@ -27,7 +27,7 @@ from ..config import HeightmapParams
 from .bp import bp_solve
 from .cost import cost_volume, label_heights, label_homographies
 from .daisy import DaisyParams, daisy_maps, default_radius, prefix_histograms
-from .ground import ground_cost, unknown_shift
+from .ground import check_reduce, ground_cost, reduced, unknown_shift
 from .icm import icm_solve
 from .pairwise import PairwiseTerm, pairwise_term
 from .support import support_colour
@@ -339,8 +339,7 @@ class HeightMapper:
         evidence); ``"min"``: ``G_p^min``, the best neighbour; ``"both"``: the pair
         ``(mean, min)`` (the body check's evidence, :func:`crowdheads.detect.body.body_evidence`).
         """
-        if reduce not in ("mean", "min", "both"):
-            raise ValueError(f"reduce must be 'mean', 'min' or 'both', got {reduce!r}")
+        check_reduce(reduce)
         with self._lock:
             pair = self._grounds.get(frame_index)
             if pair is None:
@@ -349,7 +348,7 @@ class HeightMapper:
                 pair = self._ground_cost(images)
                 if frame_index in self._costs:
                     self._grounds[frame_index] = pair
-            return pair[0] if reduce == "mean" else pair[1] if reduce == "min" else pair
+            return reduced(pair, reduce)
 
     def cached_frames(self) -> list:
         """Frame indices whose cost volume is cached."""
