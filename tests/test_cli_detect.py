@@ -294,6 +294,11 @@ class TestDetectorOptions:
             parameters_from_args(argparse.Namespace(max_gap=-1), scene)
         with pytest.raises(SystemExit):
             main(["detect", "scene.toml", "-o", "out", "--max-gap", "one"])
+        _, _, tr = parameters_from_args(argparse.Namespace(predict_window=2), scene)
+        assert tr.predict_window == 2
+        assert parameters_from_args(argparse.Namespace(), scene)[2].predict_window == 5
+        with pytest.raises(ParameterError, match="tracking.predict_window"):
+            parameters_from_args(argparse.Namespace(predict_window=0), scene)
 
     def test_fine_weight_option(self):
         import argparse

@@ -165,6 +165,74 @@ class TestMaxGap:
             link_tracklets(table(self.WALK), max_gap=-1)
 
 
+class TestPredictWindow:
+    """The linear prediction fitted to the last ``predict_window`` detections (session 12)."""
+
+    def test_fitted_prediction_by_hand(self):
+        from crowdheads.detect.tracklets import _fitted_prediction
+
+        # x = 0, 0.1, 0.3 at t = 0, 1, 2: t_mean 1, x_mean 0.1333, slope (-1 * -0.1333 + 0 +
+        # 1 * 0.1667) / 2 = 0.15, at t = 3: 0.1333 + 0.15 * 2 = 0.4333; y is constant 1
+        hp = np.array([[[0.0, 1.0], [0.1, 1.0], [0.3, 1.0]]])
+        ht = np.array([[0.0, 1.0, 2.0]])
+        p = _fitted_prediction(hp, ht, np.array([3]), 3.0)
+        assert p[0] == pytest.approx([0.4333333, 1.0])
+        # only the last two of the three count: the line through (1, 0.1), (2, 0.3) -> 0.5
+        assert _fitted_prediction(hp, ht, np.array([2]), 3.0)[0] == pytest.approx([0.5, 1.0])
+        # one detection: its position; over a gap the line is evaluated further on
+        assert _fitted_prediction(hp, ht, np.array([1]), 7.0)[0] == pytest.approx([0.3, 1.0])
+        assert _fitted_prediction(hp, ht, np.array([3]), 4.0)[0] == pytest.approx([0.5833333, 1.0])
+
+    def test_windows_agree_on_exact_straight_walks(self):
+        rows = [(f, 0.12 * f, 2.0 - 0.05 * f, 1.7) for f in range(8)]
+        rows += [(f, 3.0, 0.11 * f, 1.8) for f in range(8)]
+        ids = [link_tracklets(table(rows), predict_window=n).tolist() for n in (1, 2, 3, 5, 8)]
+        assert all(i == ids[1] for i in ids[1:]) and len(set(ids[1])) == 2
+        # n = 1 predicts the last position: a 0.12 m step is still closer than theta_d
+        assert len(set(ids[0])) == 2
+
+    def test_window_two_is_the_line_through_the_last_two(self):
+        # 0.1 m per frame, then the detection of frame 4 is 0.12 m too far: the line through
+        # the last two predicts 0.74 in frame 5 (0.24 from 0.50), the fit of five 0.596
+        rows = [(f, x, 0.0, 1.7) for f, x in enumerate([0.0, 0.1, 0.2, 0.3, 0.52, 0.5])]
+        assert link_tracklets(table(rows), predict_window=2).tolist() == [1, 1, 1, 1, 1, 2]
+        assert link_tracklets(table(rows), predict_window=5).tolist() == [1] * 6
+        # the fit of three (0.2, 0.3, 0.52 at frames 2-4: mean 0.34 at frame 3, slope 0.16)
+        # predicts 0.66 in frame 5, 0.16 from 0.5: linked
+        assert link_tracklets(table(rows), predict_window=3).tolist() == [1] * 6
+
+    def test_noisy_walkers_break_less_with_a_longer_window(self):
+        rng = np.random.default_rng(0)
+        rows = []
+        for k in range(40):                       # 40 walkers, 1 m/s at 10 frames/s, 5 cm noise
+            d = rng.normal(size=2)
+            d = 0.1 * d / np.linalg.norm(d)
+            start = np.array([3.0 * (k % 8), 3.0 * (k // 8)])
+            for f in range(30):
+                p = start + f * d + rng.normal(scale=0.05, size=2)
+                rows.append((f, p[0], p[1], 1.7))
+        counts = {n: len(set(link_tracklets(table(rows), predict_window=n))) for n in (2, 5)}
+        assert counts[5] < 0.6 * counts[2]       # measured: 260 tracklets with 2, 101 with 5
+        assert counts[5] >= 40
+
+    def test_track_default_and_refusal(self):
+        from crowdheads.config import ParameterError, TrackingParams
+
+        rows = [(f, x, 0.0, 1.7) for f, x in enumerate([0.0, 0.1, 0.2, 0.3, 0.52, 0.5])]
+        assert TrackingParams().predict_window == 5
+        kept, _ = track(table(rows), frames=range(6))
+        assert kept["track_id"].nunique() == 1
+        kept, _ = track(table(rows), frames=range(6), predict_window=2)
+        assert sorted(kept["track_id"].unique()) == [1]            # the second one (1 long) dropped
+        assert len(kept) == 5
+        with pytest.raises(ValueError, match="predict_window"):
+            link_tracklets(table(rows), predict_window=0)
+        with pytest.raises(ParameterError, match="tracking.predict_window"):
+            TrackingParams(predict_window=0)
+        with pytest.raises(ParameterError, match="tracking.predict_window: expected an integer"):
+            TrackingParams(predict_window=2.5)
+
+
 class TestFillGaps:
     def test_interpolates_position_height_and_marks_support_zero(self):
         from crowdheads.detect.tracklets import fill_gaps

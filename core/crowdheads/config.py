@@ -448,6 +448,11 @@ class TrackingParams:
     fill_gaps : bool
         With ``max_gap > 0``: write an interpolated detection (``support = 0``) in each frame
         a kept tracklet missed (:func:`crowdheads.detect.tracklets.fill_gaps`).
+    predict_window : int
+        The paper's "linearly predicted" tracklet position is the least-squares line through
+        the tracklet's last ``predict_window`` detections, ``>= 1`` (default 5 since session
+        12; 2 = the line through the last two, ``p_k + (p_k - p_{k-1})``, before; 1 = the
+        last position; :mod:`crowdheads.detect.tracklets`).
     """
 
     theta_d: float = 0.20
@@ -456,6 +461,7 @@ class TrackingParams:
     min_refs: int = 2
     max_gap: int = 1
     fill_gaps: bool = True
+    predict_window: int = 5
 
     def __post_init__(self):
         _set(self, "theta_d", _number("tracking.theta_d", self.theta_d, ge=0))
@@ -464,6 +470,8 @@ class TrackingParams:
         _set(self, "min_refs", _number("tracking.min_refs", self.min_refs, ge=1, integer=True))
         _set(self, "max_gap", _number("tracking.max_gap", self.max_gap, ge=0, integer=True))
         _set(self, "fill_gaps", _boolean("tracking.fill_gaps", self.fill_gaps))
+        _set(self, "predict_window", _number("tracking.predict_window", self.predict_window, ge=1,
+                                             integer=True))
 
 
 # --------------------------------------------------------------------------- scene

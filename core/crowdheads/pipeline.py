@@ -775,7 +775,8 @@ def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotat
         tables = [t for t in (read_frame_table(path(lam, i)) for i in idx) if len(t)]
         det = pd.concat(tables, ignore_index=True) if tables else empty_detections()
         det = det.sort_values("frame", kind="stable").reset_index(drop=True)
-        ids = link_tracklets(det, trk.theta_d, trk.theta_h, frames=idx, max_gap=trk.max_gap)
+        ids = link_tracklets(det, trk.theta_d, trk.theta_h, frames=idx, max_gap=trk.max_gap,
+                             predict_window=trk.predict_window)
         for tl in theta_ls:
             kept = select_tracklets(det, ids, tl, trk.min_refs,
                                     fill=trk.fill_gaps and trk.max_gap > 0, frames=idx)

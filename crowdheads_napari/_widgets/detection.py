@@ -121,6 +121,9 @@ class DetectionWidget(ViewerRef, Container):
         self.max_gap = SpinBox(value=1, min=0, max=100, label="max gap")
         self.max_gap.tooltip = ("processed frames a tracklet may miss and still be extended "
                                 "(0 = the paper: a tracklet not extended ends)")
+        self.predict_window = SpinBox(value=5, min=1, max=100, label="predict window")
+        self.predict_window.tooltip = ("the predicted tracklet position is the least-squares line "
+                                       "through its last N detections (2 = the last two)")
         self.fill_gaps = CheckBox(value=True, text="fill the gaps (interpolated heads)")
         self.auto = CheckBox(value=True, text="update the current frame on change")
         self.first = SpinBox(value=0, min=0, max=10**7, label="from frame")
@@ -134,7 +137,7 @@ class DetectionWidget(ViewerRef, Container):
         super().__init__(widgets=[
             self.lam, self.K, self.K_du, self.K_vu_is_K, self.K_vu, self.bp_iterations,
             self.theta_d, self.theta_h, self.theta_l, self.references, self.min_refs,
-            self.max_gap, self.fill_gaps, self.auto, self.first, self.last,
+            self.max_gap, self.predict_window, self.fill_gaps, self.auto, self.first, self.last,
             Container(widgets=[self.run_button, self.run_all_button, self.cancel_button],
                       layout="horizontal", labels=False),
             self.progress, self.status, self.scores])
@@ -152,7 +155,7 @@ class DetectionWidget(ViewerRef, Container):
         self.K_vu_is_K.changed.connect(self._on_bp_param)
         self.references.changed.connect(self._on_bp_param)
         for w in (self.theta_d, self.theta_h, self.theta_l, self.min_refs, self.max_gap,
-                  self.fill_gaps):
+                  self.predict_window, self.fill_gaps):
             w.changed.connect(self._on_tracking_param)
         self.run_button.changed.connect(lambda *a: self.run_current())
         self.run_all_button.changed.connect(lambda *a: self.run_frames())
@@ -167,7 +170,7 @@ class DetectionWidget(ViewerRef, Container):
         hp, tp = scene.heightmap, scene.tracking
         widgets = [self.lam, self.K, self.K_du, self.K_vu, self.bp_iterations, self.theta_d,
                    self.theta_h, self.theta_l, self.K_vu_is_K, self.first, self.last, self.min_refs,
-                   self.max_gap, self.fill_gaps]
+                   self.max_gap, self.predict_window, self.fill_gaps]
         import contextlib
 
         with contextlib.ExitStack() as stack:
@@ -181,6 +184,7 @@ class DetectionWidget(ViewerRef, Container):
             self.theta_d.value, self.theta_h.value, self.theta_l.value = tp.theta_d, tp.theta_h, tp.theta_l
             self.min_refs.value = tp.min_refs
             self.max_gap.value, self.fill_gaps.value = tp.max_gap, tp.fill_gaps
+            self.predict_window.value = tp.predict_window
             idx = _core.frame_indices(scene)
             self.first.value, self.last.value = idx.start, idx[-1]
         self.K_vu.enabled = not self.K_vu_is_K.value
@@ -198,7 +202,8 @@ class DetectionWidget(ViewerRef, Container):
         return _core.with_params(scene.tracking, theta_d=float(self.theta_d.value),
                                  theta_h=float(self.theta_h.value), theta_l=int(self.theta_l.value),
                                  min_refs=int(self.min_refs.value), max_gap=int(self.max_gap.value),
-                                 fill_gaps=bool(self.fill_gaps.value))
+                                 fill_gaps=bool(self.fill_gaps.value),
+                                 predict_window=int(self.predict_window.value))
 
     @property
     def busy(self) -> bool:

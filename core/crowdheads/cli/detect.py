@@ -87,6 +87,10 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
                        help="a tracklet may miss N processed frames and still be extended "
                             "(default: the scene's [tracking] max_gap; 0 = the paper: a tracklet "
                             "not extended ends)")
+        g.add_argument("--predict-window", type=int, metavar="N",
+                       help="the predicted tracklet position is the least-squares line through its "
+                            "last N detections (default: the scene's [tracking] predict_window, 5; "
+                            "2 = the line through the last two)")
         g.add_argument("--fill-gaps", action=argparse.BooleanOptionalAction, default=None,
                        help="with --max-gap > 0: write an interpolated detection (support 0) in the "
                             "frames a kept tracklet missed (default: the scene's [tracking] fill_gaps)")
@@ -125,7 +129,7 @@ def parameters_from_args(args, scene):
     except ValueError as e:
         raise UserError(f"detector: {e}") from None
     tr = {k: getattr(args, k) for k in ("theta_d", "theta_h", "theta_l", "min_refs", "max_gap",
-                                        "fill_gaps")
+                                        "fill_gaps", "predict_window")
           if getattr(args, k, None) is not None}
     tracking = dataclasses.replace(scene.tracking, **tr)
     return heightmap, detect, tracking

@@ -6,9 +6,10 @@ frame without detections is a frame where every tracklet is missed).  For each f
 4. every centroid may extend an *active* tracklet (one extended in the previous processed
    frame) when it is **closer than** ``theta_d`` (m, on the ground) to the tracklet's
    linearly predicted position and its height is **closer than** ``theta_h`` (m) to the
-   tracklet's mean height; otherwise it starts a new tracklet.  The linear prediction is
-   ``p_k + (p_k - p_{k-1})`` (constant velocity over the last two detections) and ``p_k``
-   for a tracklet of length 1.  A tracklet takes at most one centroid and a centroid
+   tracklet's mean height; otherwise it starts a new tracklet.  The linear prediction
+   (see *Linear prediction* below) is the least-squares line through the tracklet's last
+   ``predict_window`` detections, and ``p_k`` for a tracklet of length 1.  A tracklet takes
+   at most one centroid and a centroid
    extends at most one tracklet: among the admissible pairs the assignment minimising the
    summed distance to the predictions is chosen (Hungarian algorithm,
    ``scipy.optimize.linear_sum_assignment``), which maximises the number of extensions first.
@@ -18,14 +19,29 @@ At the end, tracklets of length (number of detections) ``<= theta_l`` are droppe
 ``theta_l = 0`` keeps everything.  Paper defaults ``theta_d = 0.20``, ``theta_h = 0.15``;
 the project's default ``theta_l = 1``.
 
+Linear prediction (``predict_window``)
+    The paper predicts the tracklet "linearly" without saying from what.  With
+    ``predict_window = n >= 3`` (the default of :class:`crowdheads.config.TrackingParams`: 5)
+    the prediction is the least-squares line ``p(t) = a + b t`` fitted to the last ``n``
+    detections of the tracklet (fewer while it is shorter), ``t`` the index of their
+    processed frames, evaluated at the current frame.  ``n = 2`` is the line through the last
+    two detections, ``p_k + (p_k - p_{k-1})`` for consecutive frames (the rule of sessions
+    1-11, and :func:`link_tracklets`' default); ``n = 1`` predicts ``p_k`` (no velocity).
+    The two-point rule extrapolates the detector's position noise threefold (``2 e_k -
+    e_{k-1}``), the fit averages it: measured on the synthetic dense scenes (session 12, every
+    reference, 60 held-out frames each) ``n = 5`` against ``n = 2`` raised the precision /
+    recall of seed 3 from 0.861 / 0.868 to 0.865 / 0.875, seed 5 0.855 / 0.866 -> 0.855 /
+    0.870, seed 6 0.886 / 0.848 -> 0.887 / 0.850 (README, *Quality with the defaults*).
+
 Gap bridging (``max_gap``, an extension; ``max_gap = 0`` is exactly the paper)
     A head missed by the detector in one frame cuts its tracklet in two short ones, which
     ``theta_l`` then drops.  With ``max_gap = g`` step 5 waits: a tracklet not extended stays
     *open* for ``g`` more processed frames.  After step 4 (the active tracklets first, as in
     the paper), the centroids left over may extend an open tracklet under the same two tests,
-    its prediction carried over the gap, ``p_k + a (p_k - p_{k-1}) / dt`` for a tracklet last
-    seen ``a`` processed frames ago (``dt``: processed frames between its last two
-    detections; ``p_k`` for a tracklet of length 1), again by a Hungarian assignment.  The
+    its prediction carried over the gap (the fitted line at the current frame; with
+    ``predict_window = 2``, ``p_k + a (p_k - p_{k-1}) / dt`` for a tracklet last seen ``a``
+    processed frames ago, ``dt`` processed frames between its last two detections; ``p_k``
+    for a tracklet of length 1), again by a Hungarian assignment.  The
     length tested by ``theta_l`` still counts detections only.  :func:`fill_gaps` then adds,
     in each processed frame a kept tracklet missed, a detection interpolated linearly between
     the two around the gap (``support = 0`` marks it).
@@ -55,7 +71,7 @@ def _param(params, name, default):
 
 
 def link_tracklets(detections: pd.DataFrame, theta_d: float = 0.20, theta_h: float = 0.15,
-                   frames=None, max_gap: int = 0) -> np.ndarray:
+                   frames=None, max_gap: int = 0, predict_window: int = 2) -> np.ndarray:
     """Tracklet id of every detection (steps 4-5, and the gap bridging of ``max_gap``).
 
     Parameters
@@ -72,6 +88,10 @@ def link_tracklets(detections: pd.DataFrame, theta_d: float = 0.20, theta_h: flo
     max_gap : int
         0 (default): the paper's step 5, a tracklet not extended in a processed frame ends.
         ``g > 0``: it stays open for ``g`` more processed frames (module docstring).
+    predict_window : int
+        Detections the linear prediction is fitted to (module docstring, *Linear
+        prediction*): 2 (default) the last two, ``n >= 3`` the least-squares line through the
+        last ``n``, 1 the last position.
 
     Returns
     -------
@@ -85,6 +105,15 @@ def link_tracklets(detections: pd.DataFrame, theta_d: float = 0.20, theta_h: flo
     [1, 1, 2]
     >>> link_tracklets(d, frames=range(4), max_gap=1).tolist()  # bridged: one
     [1, 1, 1]
+
+    A walker at 0.1 m per frame detected 0.12 m too far in frame 4: the line through the last
+    two detections overshoots in frame 5 (prediction 0.74 m for a detection at 0.50 m, 0.24 m
+    off: a new tracklet), the least-squares line through the last five does not (0.596 m):
+
+    >>> w = pd.DataFrame({"frame": range(6), "x": [0.0, 0.1, 0.2, 0.3, 0.52, 0.5],
+    ...                   "y": 0.0, "height": 1.7})
+    >>> link_tracklets(w).tolist(), link_tracklets(w, predict_window=5).tolist()
+    ([1, 1, 1, 1, 1, 2], [1, 1, 1, 1, 1, 1])
     """
     n = len(detections)
     ids = np.zeros(n, dtype=np.int64)
@@ -93,6 +122,10 @@ def link_tracklets(detections: pd.DataFrame, theta_d: float = 0.20, theta_h: flo
     max_gap = int(max_gap)
     if max_gap < 0:
         raise ValueError(f"max_gap must be >= 0, got {max_gap}")
+    nw = int(predict_window)
+    if nw < 1:
+        raise ValueError(f"predict_window must be >= 1, got {predict_window}")
+    nh = max(nw, 2)     # history kept per tracklet (positions and their processed frames)
     fr = detections["frame"].to_numpy(dtype=np.int64)
     x = detections["x"].to_numpy(dtype=np.float64)
     y = detections["y"].to_numpy(dtype=np.float64)
@@ -112,14 +145,17 @@ def link_tracklets(detections: pd.DataFrame, theta_d: float = 0.20, theta_h: flo
     t_dt = np.ones(0, np.int64)      # positions between the previous and the last detection
     t_len = np.zeros(0, np.int64)
     t_hsum = np.zeros(0)
+    t_hp = np.zeros((0, nh, 2))      # last nh positions, oldest first (right-aligned)
+    t_ht = np.zeros((0, nh))         # their processed-frame positions
     next_id = 1
     for pos, (a, b) in enumerate(zip(starts, stops)):
         rows = order[a:b]
         m = len(rows)
         # tracklets whose last detection is more than max_gap + 1 processed frames back end
         keep = pos - t_at <= max_gap + 1
-        t_id, t_last, t_prev, t_at, t_dt, t_len, t_hsum = (
-            t_id[keep], t_last[keep], t_prev[keep], t_at[keep], t_dt[keep], t_len[keep], t_hsum[keep])
+        t_id, t_last, t_prev, t_at, t_dt, t_len, t_hsum, t_hp, t_ht = (
+            t_id[keep], t_last[keep], t_prev[keep], t_at[keep], t_dt[keep], t_len[keep], t_hsum[keep],
+            t_hp[keep], t_ht[keep])
         if m == 0:
             continue
         c = np.column_stack([x[rows], y[rows]])
@@ -132,6 +168,10 @@ def link_tracklets(detections: pd.DataFrame, theta_d: float = 0.20, theta_h: flo
             step = (t_last - t_prev) / t_dt[:, None]
             pred = np.where(((age == 1) & (t_dt == 1))[:, None], 2 * t_last - t_prev,
                             t_last + step * age[:, None])
+            if nw == 1:
+                pred = t_last
+            elif nw > 2:
+                pred = _fitted_prediction(t_hp, t_ht, np.minimum(t_len, nw), float(pos))
             d = np.linalg.norm(pred[:, None, :] - c[None, :, :], axis=2)  # (T, m)
             mean_h = t_hsum / t_len
             ok = (d < theta_d) & (np.abs(mean_h[:, None] - ch[None, :]) < theta_h)
@@ -160,6 +200,12 @@ def link_tracklets(detections: pd.DataFrame, theta_d: float = 0.20, theta_h: flo
         new_len[ext] = t_len[t] + 1
         new_hsum = ch.copy()
         new_hsum[ext] = t_hsum[t] + ch[ext]
+        new_hp = np.zeros((m, nh, 2))
+        new_ht = np.zeros((m, nh))
+        new_hp[ext, :-1] = t_hp[t, 1:]
+        new_ht[ext, :-1] = t_ht[t, 1:]
+        new_hp[:, -1] = c
+        new_ht[:, -1] = pos
         # the open set of the next frame: tracklets extended here, then those not extended
         # (step 5 ends these at the next frame unless max_gap > 0)
         rest = np.ones(len(t_id), bool)
@@ -171,7 +217,51 @@ def link_tracklets(detections: pd.DataFrame, theta_d: float = 0.20, theta_h: flo
         t_dt = np.concatenate([new_dt, t_dt[rest]])
         t_len = np.concatenate([new_len, t_len[rest]])
         t_hsum = np.concatenate([new_hsum, t_hsum[rest]])
+        t_hp = np.concatenate([new_hp, t_hp[rest]])
+        t_ht = np.concatenate([new_ht, t_ht[rest]])
     return ids
+
+
+def _fitted_prediction(hp: np.ndarray, ht: np.ndarray, n: np.ndarray, t: float) -> np.ndarray:
+    """Least-squares lines through the last ``n`` positions of each tracklet, at time ``t``.
+
+    Parameters
+    ----------
+    hp : (T, M, 2) array
+        Positions, metres, oldest first, right-aligned (the last ``n[i]`` rows of ``hp[i]``
+        are valid).
+    ht : (T, M) array
+        Their processed-frame positions.
+    n : (T,) int array
+        Valid positions per tracklet, ``1 <= n <= M``.
+    t : float
+        Processed-frame position to predict.
+
+    Returns
+    -------
+    (T, 2) array
+        ``a + b t`` of the line fitted to each tracklet's positions against ``ht`` (per
+        coordinate); the last position where ``n = 1``.
+
+    Examples
+    --------
+    Three positions on a line and a noisy pair (the line of the pair):
+
+    >>> hp = np.array([[[0.0, 0.0], [0.1, 0.0], [0.2, 0.0]], [[0.0, 0.0], [0.0, 0.0], [0.3, 0.1]]])
+    >>> ht = np.array([[0.0, 1.0, 2.0], [0.0, 0.0, 5.0]])
+    >>> _fitted_prediction(hp, ht, np.array([3, 1]), 3.0).round(3).tolist()
+    [[0.3, 0.0], [0.3, 0.1]]
+    """
+    M = hp.shape[1]
+    w = (np.arange(M)[None, :] >= (M - n)[:, None]).astype(np.float64)      # (T, M)
+    cnt = w.sum(axis=1)
+    tm = (w * ht).sum(axis=1) / cnt
+    pm = (w[:, :, None] * hp).sum(axis=1) / cnt[:, None]
+    dt = (ht - tm[:, None]) * w
+    stt = (dt * dt).sum(axis=1)
+    stp = (dt[:, :, None] * (hp - pm[:, None, :])).sum(axis=1)
+    slope = np.divide(stp, stt[:, None], out=np.zeros_like(stp), where=stt[:, None] > 0)
+    return np.where((n > 1)[:, None], pm + slope * (t - tm)[:, None], hp[:, -1])
 
 
 def filter_tracklets(track_id: np.ndarray, theta_l: int = 1) -> np.ndarray:
@@ -303,7 +393,8 @@ def tracklets_table(detections: pd.DataFrame) -> pd.DataFrame:
 
 
 def track(detections: pd.DataFrame, params=None, frames=None, theta_d=None, theta_h=None,
-          theta_l=None, min_refs=None, max_gap=None, fill=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+          theta_l=None, min_refs=None, max_gap=None, fill=None, predict_window=None
+          ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Link, filter and tabulate tracklets.
 
     Parameters
@@ -326,6 +417,9 @@ def track(detections: pd.DataFrame, params=None, frames=None, theta_d=None, thet
     fill : bool, optional
         Add the interpolated detections of the gaps (:func:`fill_gaps`; default True, which
         changes nothing when ``max_gap = 0``).
+    predict_window : int, optional
+        Detections the linear prediction is fitted to (default 5, as ``TrackingParams``; 2 is
+        the line through the last two, :func:`link_tracklets`).
 
     Returns
     -------
@@ -340,7 +434,8 @@ def track(detections: pd.DataFrame, params=None, frames=None, theta_d=None, thet
     mg = int(_param(params, "max_gap", 1) if max_gap is None else max_gap)
     fl = bool(_param(params, "fill_gaps", True) if fill is None else fill)
     mr = int(_param(params, "min_refs", 2) if min_refs is None else min_refs)
+    pw = int(_param(params, "predict_window", 5) if predict_window is None else predict_window)
     det = detections.sort_values("frame", kind="stable").reset_index(drop=True)
-    ids = link_tracklets(det, td, th, frames, max_gap=mg)
+    ids = link_tracklets(det, td, th, frames, max_gap=mg, predict_window=pw)
     kept = select_tracklets(det, ids, tl, mr, fill=fl and mg > 0, frames=frames)
     return kept, tracklets_table(kept)
