@@ -116,6 +116,9 @@ def stages(rows, n_people=150):
     holed = det[(det.index.to_numpy() % 7) != 3]   # one detection in seven missed
     t, m = timed(lambda: link_tracklets(holed, max_gap=1, frames=range(F)), repeat=3)
     rows.append(("link_tracklets", f"{F} frames x {n_people}, 1/7 missed, max_gap 1", t, m))
+    t, m = timed(lambda: link_tracklets(holed, max_gap=1, frames=range(F), predict_window=5), repeat=3)
+    rows.append(("link_tracklets", f"{F} frames x {n_people}, 1/7 missed, max_gap 1, predict_window 5",
+                 t, m))
     ids = link_tracklets(holed, max_gap=1, frames=range(F))
     kept = holed.assign(track_id=ids, support=10)
     t, m = timed(lambda: fill_gaps(kept, range(F)), repeat=3)

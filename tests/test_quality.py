@@ -5,18 +5,19 @@ is precision >= 85 % and recall >= 85 % (dense preset, and sparse at the best ``
 Held out (60 frames, 960x540, calibration from the videos, commands in the README and the
 issue note), the defaults since session 11 -- every camera as the reference, fused
 (``DetectParams.references = "all"``, :mod:`crowdheads.detect.fuse` with the free-space check
-of :mod:`crowdheads.detect.freespace`), ``theta_l = 1``, ``min_refs = 2`` -- give dense seed 3
-0.861 / 0.868, dense seed 5 0.855 / 0.866 and dense seed 6 0.886 / 0.848 (recall 0.2 points
-short); the paper's single reference 0.844 / 0.806 on seed 3.
+of :mod:`crowdheads.detect.freespace`), ``theta_l = 1``, ``min_refs = 2``, and since session 12
+the tracklet prediction fitted to the last 5 detections (``predict_window = 5``) -- give dense
+seed 3 0.865 / 0.875, dense seed 5 0.855 / 0.870 and dense seed 6 0.887 / 0.8495 (recall 0.05
+points short); the paper's single reference 0.844 / 0.806 on seed 3 (session 10).
 
 These tests run on dense seed 1, frames 0:6, with the true cameras (6 frames keep the suite
 short), and assert what is measured here minus a margin, to catch regressions -- NOT the
-issue's 85 % / 85 % on 60 frames.  Measured (session 11): the defaults 0.892 / 0.832; one
-reference 0.869 / 0.739.  They also check the paper's trends on a sweep of the paper's
+issue's 85 % / 85 % on 60 frames.  Measured (session 12): the defaults 0.893 / 0.837; one
+reference 0.869 / 0.743.  They also check the paper's trends on a sweep of the paper's
 method (one reference): a higher ``theta_l`` gives a higher precision (and a lower recall),
 and a higher ``lam`` a higher precision.  Measured, precision / recall at ``theta_l`` = 0, 1,
-2: lam 0.2 .642/.850 .800/.729 .907/.637; lam 0.45 .726/.823 .869/.739 .926/.660; lam 0.8
-.880/.563 .940/.526 .966/.486.
+2: lam 0.2 .642/.850 .801/.734 .911/.646; lam 0.45 .726/.823 .869/.743 .927/.663; lam 0.8
+.881/.564 .941/.530 .972/.492.
 
 The defaults were tuned on dense seeds 0 and 1 and sparse seed 3 (the README and the issue
 notes say which parameter on which frames); dense seeds 3, 5 and 6 and sparse seed 4 were used
@@ -31,20 +32,22 @@ import pytest
 N_FRAMES = 6
 LAMS = (0.2, 0.45, 0.8)
 #: every camera as the reference vs the reference alone, on these 6 frames: measured
-#: precision 0.869 -> 0.892, recall 0.739 -> 0.832 (+0.093; session 11)
+#: precision 0.869 -> 0.893, recall 0.743 -> 0.837 (+0.094; session 12)
 RECALL_GAIN = 0.05
-#: the defaults (every reference) on these 6 frames: measured 0.892 / 0.832 (session 11)
+#: the defaults (every reference) on these 6 frames: measured 0.893 / 0.837 (session 12;
+#: 0.892 / 0.832 in session 11, before predict_window 5)
 DEFAULT_MIN = (0.86, 0.80)
-#: one reference (the paper's method), lam 0.45, theta_l 1: measured 0.869 / 0.739
+#: one reference (the paper's method), lam 0.45, theta_l 1: measured 0.869 / 0.743 (session 12)
 ONE_REF_MIN = (0.84, 0.71)
 FUSED_MIN_PRECISION = 0.78
-#: the free-space check of every-reference detections, off -> on (these 6 frames, session 11):
-#: measured precision 0.797 -> 0.892 (+0.095), recall 0.841 -> 0.832 (-0.009)
+#: the free-space check of every-reference detections, off -> on (these 6 frames, session 12):
+#: measured precision 0.789 -> 0.893 (+0.104), recall 0.847 -> 0.837 (-0.010)
 FREE_SPACE_PRECISION_GAIN = 0.05
 FREE_SPACE_RECALL_LOSS = 0.05
 THETA_LS = (0, 1, 2)
 #: the body check, mean everywhere at 30 % (sessions 1-9) -> split at 0.4 m, 10 % (session 10),
-#: one reference, these 6 frames: measured precision 0.809 -> 0.869, recall 0.748 -> 0.739
+#: one reference, these 6 frames: measured precision 0.809 -> 0.869, recall 0.751 -> 0.743
+#: (session 12)
 BODY_PRECISION_GAIN = 0.03
 BODY_RECALL_LOSS = 0.03
 

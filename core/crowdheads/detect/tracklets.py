@@ -31,7 +31,7 @@ Linear prediction (``predict_window``)
     e_{k-1}``), the fit averages it: measured on the synthetic dense scenes (session 12, every
     reference, 60 held-out frames each) ``n = 5`` against ``n = 2`` raised the precision /
     recall of seed 3 from 0.861 / 0.868 to 0.865 / 0.875, seed 5 0.855 / 0.866 -> 0.855 /
-    0.870, seed 6 0.886 / 0.848 -> 0.887 / 0.850 (README, *Quality with the defaults*).
+    0.870, seed 6 0.886 / 0.848 -> 0.887 / 0.8495 (README, *Quality with the defaults*).
 
 Gap bridging (``max_gap``, an extension; ``max_gap = 0`` is exactly the paper)
     A head missed by the detector in one frame cuts its tracklet in two short ones, which
