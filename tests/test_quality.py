@@ -7,8 +7,9 @@ issue note), the defaults since session 11 -- every camera as the reference, fus
 (``DetectParams.references = "all"``, :mod:`crowdheads.detect.fuse` with the free-space check
 of :mod:`crowdheads.detect.freespace`), ``theta_l = 1``, ``min_refs = 2``, and since session 12
 the tracklet prediction fitted to the last 5 detections (``predict_window = 5``) -- give dense
-seed 3 0.865 / 0.875, dense seed 5 0.855 / 0.870 and dense seed 6 0.887 / 0.8495 (recall 0.05
-points short); the paper's single reference 0.844 / 0.806 on seed 3 (session 10).
+seed 3 0.865 / 0.875, dense seed 5 0.855 / 0.870, dense seed 6 0.887 / 0.8495 (recall 0.05
+points short) and dense seed 7 0.829 / 0.837 (rendered in session 12); the paper's single
+reference 0.844 / 0.806 on seed 3 (session 10).
 
 These tests run on dense seed 1, frames 0:6, with the true cameras (6 frames keep the suite
 short), and assert what is measured here minus a margin, to catch regressions -- NOT the
@@ -21,7 +22,8 @@ and a higher ``lam`` a higher precision.  Measured, precision / recall at ``thet
 
 The defaults were tuned on dense seeds 0 and 1 and sparse seed 3 (the README and the issue
 notes say which parameter on which frames); dense seeds 3, 5 and 6 and sparse seed 4 were used
-for nothing else (seeds 3 and 5 decided that every reference is the default).  The pipeline reads only the frames and the true cameras
+for nothing else (seeds 3 and 5 decided that every reference is the default; seed 7 was
+rendered after the session-12 change).  The pipeline reads only the frames and the true cameras
 (``gt/cameras.json``, the documented "known cameras" calibration); only the evaluation reads
 ``gt/heads.csv``.
 """

@@ -118,8 +118,8 @@ class DetectParams:
         work on a 3-camera rig).  ``"reference"`` (the paper): one height map per frame, on
         the rig's reference view.  Held out (dense seeds 3, 5 and 6, 60 frames, calibration
         from the videos, tracklets with ``predict_window = 5``) ``"all"`` gives precision /
-        recall 0.865 / 0.875, 0.855 / 0.870 and 0.887 / 0.8495, one reference (seeds 5 and 6)
-        0.842 / 0.804 and 0.871 / 0.787; see the README.
+        recall 0.865 / 0.875, 0.855 / 0.870 and 0.887 / 0.8495 (seed 7: 0.829 / 0.837), one
+        reference (seeds 5 and 6) 0.842 / 0.804 and 0.871 / 0.787; see the README.
     fuse_radius : float
         Merge radius of ``references = "all"``, metres.
     free_space : str
