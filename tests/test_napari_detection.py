@@ -96,6 +96,13 @@ def test_multi_frame_run_gives_tracks(make_napari_viewer, scene_file, qtbot):
         assert len(got) == len(exp) and (got["support"] == 0).sum() == (exp["support"] == 0).sum()
         if mg == 0 or not fill:
             assert (got["support"] > 0).all()
+    # the predict window (the scene's default 5) relinks the same way
+    assert w.predict_window.value == 5
+    for n in (2, 8):
+        w.predict_window.value = n
+        assert w.tracking().predict_window == n and not w.busy
+        exp, _ = track(w.session.all_detections(), w.tracking(), frames=list(range(N_FRAMES)))
+        assert w.session.tracked["track_id"].tolist() == exp["track_id"].tolist()
     # the height map layer follows the frame slider
     viewer.dims.set_point(0, 2)
     np.testing.assert_array_equal(viewer.layers["height map"].data, w.session.heightmaps[2])
