@@ -27,8 +27,8 @@ Linear prediction (``predict_window``)
     processed frames, evaluated at the current frame.  ``n = 2`` is the line through the last
     two detections, ``p_k + (p_k - p_{k-1})`` for consecutive frames (the rule of sessions
     1-11, and :func:`link_tracklets`' default); ``n = 1`` predicts ``p_k`` (no velocity).
-    The two-point rule extrapolates the detector's position noise threefold (``2 e_k -
-    e_{k-1}``), the fit averages it: measured on the synthetic dense scenes (session 12, every
+    The two-point rule amplifies the detector's position noise (``2 e_k - e_{k-1}``), the fit
+    averages it: measured on the synthetic dense scenes (session 12, every
     reference, 60 held-out frames each) ``n = 5`` against ``n = 2`` raised the precision /
     recall of seed 3 from 0.861 / 0.868 to 0.865 / 0.875, seed 5 0.855 / 0.866 -> 0.855 /
     0.870, seed 6 0.886 / 0.848 -> 0.887 / 0.8495 (README, *Quality with the defaults*).
