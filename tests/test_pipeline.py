@@ -144,7 +144,8 @@ class TestRunDetect:
         assert r["format"] == "crowdheads-run" and r["status"] == "complete"
         assert r["parameters"]["heightmap"]["bp_iterations"] == 2
         assert r["parameters"]["tracking"] == {"theta_d": 0.2, "theta_h": 0.15, "theta_l": 1,
-                                                "min_refs": 2, "max_gap": 1, "fill_gaps": True}
+                                                "min_refs": 2, "max_gap": 1, "fill_gaps": True,
+                                                "predict_window": 5}
         assert r["parameters"]["detect"]["radius"] == 0.25
         assert {"crowdheads", "numpy", "python"} <= set(r["versions"])
         assert r["frames"] == {"first": 0, "last": N_FRAMES - 1, "step": 1, "count": N_FRAMES}
