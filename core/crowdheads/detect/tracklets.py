@@ -136,41 +136,40 @@ def link_tracklets(detections: pd.DataFrame, theta_d: float = 0.20, theta_h: flo
     starts = np.searchsorted(fr[order], all_frames, side="left")
     stops = np.searchsorted(fr[order], all_frames, side="right")
 
-    # open tracklets (parallel arrays): id, last and previous position, processed-frame
-    # positions of those two detections, length, summed height
+    # open tracklets (parallel arrays): id, length, summed height, and the positions of their
+    # last nh detections with the processed-frame positions of these (oldest first; a new
+    # tracklet fills every slot with its first detection, so its "previous" one is itself)
     t_id = np.zeros(0, np.int64)
-    t_last = np.zeros((0, 2))
-    t_prev = np.zeros((0, 2))
-    t_at = np.zeros(0, np.int64)     # position (in all_frames) of the last detection
-    t_dt = np.ones(0, np.int64)      # positions between the previous and the last detection
     t_len = np.zeros(0, np.int64)
     t_hsum = np.zeros(0)
-    t_hp = np.zeros((0, nh, 2))      # last nh positions, oldest first (right-aligned)
-    t_ht = np.zeros((0, nh))         # their processed-frame positions
+    t_hp = np.zeros((0, nh, 2))
+    t_ht = np.zeros((0, nh), np.int64)
     next_id = 1
     for pos, (a, b) in enumerate(zip(starts, stops)):
         rows = order[a:b]
         m = len(rows)
         # tracklets whose last detection is more than max_gap + 1 processed frames back end
-        keep = pos - t_at <= max_gap + 1
-        t_id, t_last, t_prev, t_at, t_dt, t_len, t_hsum, t_hp, t_ht = (
-            t_id[keep], t_last[keep], t_prev[keep], t_at[keep], t_dt[keep], t_len[keep], t_hsum[keep],
-            t_hp[keep], t_ht[keep])
+        keep = pos - t_ht[:, -1] <= max_gap + 1
+        t_id, t_len, t_hsum, t_hp, t_ht = t_id[keep], t_len[keep], t_hsum[keep], t_hp[keep], t_ht[keep]
         if m == 0:
             continue
         c = np.column_stack([x[rows], y[rows]])
         ch = h[rows]
         assigned = np.full(m, -1, dtype=np.int64)  # index into the open tracklets
         if len(t_id):
-            age = pos - t_at  # 1: extended in the previous processed frame (the paper's active set)
-            # a tracklet of length 1 has t_prev == t_last, so its prediction is t_last; the
-            # paper's p_k + (p_k - p_{k-1}) is written as such for age 1 (bit for bit as before)
-            step = (t_last - t_prev) / t_dt[:, None]
-            pred = np.where(((age == 1) & (t_dt == 1))[:, None], 2 * t_last - t_prev,
-                            t_last + step * age[:, None])
+            t_last = t_hp[:, -1]
+            age = pos - t_ht[:, -1]  # 1: extended in the previous processed frame (the paper's active set)
             if nw == 1:
                 pred = t_last
-            elif nw > 2:
+            elif nw == 2:
+                # a tracklet of length 1 has t_prev == t_last, so its prediction is t_last; the
+                # paper's p_k + (p_k - p_{k-1}) is written as such for age 1 (bit for bit as before)
+                t_prev = t_hp[:, -2]
+                t_dt = np.maximum(t_ht[:, -1] - t_ht[:, -2], 1)
+                step = (t_last - t_prev) / t_dt[:, None]
+                pred = np.where(((age == 1) & (t_dt == 1))[:, None], 2 * t_last - t_prev,
+                                t_last + step * age[:, None])
+            else:
                 pred = _fitted_prediction(t_hp, t_ht, np.minimum(t_len, nw), float(pos))
             d = np.linalg.norm(pred[:, None, :] - c[None, :, :], axis=2)  # (T, m)
             mean_h = t_hsum / t_len
@@ -192,29 +191,19 @@ def link_tracklets(detections: pd.DataFrame, theta_d: float = 0.20, theta_h: flo
         new_id[~ext] = np.arange(next_id, next_id + k)
         next_id += k
         ids[rows] = new_id
-        new_prev = c.copy()
-        new_prev[ext] = t_last[t]
-        new_dt = np.ones(m, np.int64)
-        new_dt[ext] = pos - t_at[t]
         new_len = np.ones(m, np.int64)
         new_len[ext] = t_len[t] + 1
         new_hsum = ch.copy()
         new_hsum[ext] = t_hsum[t] + ch[ext]
-        new_hp = np.zeros((m, nh, 2))
-        new_ht = np.zeros((m, nh))
+        new_hp = np.repeat(c[:, None, :], nh, axis=1)
+        new_ht = np.full((m, nh), pos, np.int64)
         new_hp[ext, :-1] = t_hp[t, 1:]
         new_ht[ext, :-1] = t_ht[t, 1:]
-        new_hp[:, -1] = c
-        new_ht[:, -1] = pos
         # the open set of the next frame: tracklets extended here, then those not extended
         # (step 5 ends these at the next frame unless max_gap > 0)
         rest = np.ones(len(t_id), bool)
         rest[t] = False
         t_id = np.concatenate([new_id, t_id[rest]])
-        t_last = np.concatenate([c, t_last[rest]])
-        t_prev = np.concatenate([new_prev, t_prev[rest]])
-        t_at = np.concatenate([np.full(m, pos, np.int64), t_at[rest]])
-        t_dt = np.concatenate([new_dt, t_dt[rest]])
         t_len = np.concatenate([new_len, t_len[rest]])
         t_hsum = np.concatenate([new_hsum, t_hsum[rest]])
         t_hp = np.concatenate([new_hp, t_hp[rest]])
