@@ -278,6 +278,33 @@ class TestDetectorOptions:
         with pytest.raises(SystemExit):
             main(["detect", "scene.toml", "-o", "out", "--references", "some"])
 
+    def test_free_space_options(self):
+        import argparse
+
+        from crowdheads.cli import build_parser
+        from crowdheads.cli.detect import parameters_from_args
+        from crowdheads.config import HeightmapParams, TrackingParams
+        from crowdheads.detect import DetectParams
+        from crowdheads.errors import UserError
+        from crowdheads.pipeline import _detect_key
+
+        scene = argparse.Namespace(heightmap=HeightmapParams(), tracking=TrackingParams())
+        a = build_parser().parse_args(["detect", "scene.toml", "-o", "out", "--free-space-window", "4",
+                                       "--free-space-tol", "0.15"])
+        _, det, _ = parameters_from_args(a, scene)
+        assert (det.free_space_window, det.free_space_tol) == (4.0, 0.15)
+        # part of the per-frame key: a run with another window does not resume this one's frames
+        assert (_detect_key(det)["free_space_window"], _detect_key(det)["free_space_tol"]) == (4.0, 0.15)
+        a = build_parser().parse_args(["sweep", "scene.toml", "-o", "out", "--free-space-window", "2"])
+        assert a.free_space_window == 2.0          # the sweep shares the detector options
+        _, det, _ = parameters_from_args(argparse.Namespace(), scene)
+        assert (det.free_space_window, det.free_space_tol) == (DetectParams.free_space_window,
+                                                               DetectParams.free_space_tol)
+        with pytest.raises(UserError, match="free_space_window"):
+            parameters_from_args(argparse.Namespace(free_space_window=-1.0), scene)
+        with pytest.raises(UserError, match="free_space_tol"):
+            parameters_from_args(argparse.Namespace(free_space_tol=0.0), scene)
+
     def test_gap_options(self):
         import argparse
 

@@ -74,6 +74,13 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
                         "(its height map shows only lower surfaces or unknown there) and none "
                         "confirms ('any', the default), only if every other camera sees through it "
                         "('all'), or never ('off')")
+    g.add_argument("--free-space-window", type=float, metavar="PX",
+                   help="free-space check: half-size of the window read in the other cameras' "
+                        "height maps, pixels of a 960-px-wide image, scaled with the width "
+                        "(default 3: a 7x7 window)")
+    g.add_argument("--free-space-tol", type=float, metavar="M",
+                   help="free-space check: a height within M of the detection's confirms it "
+                        "(default 0.1 m)")
     if tracking:
         g = p.add_argument_group("tracklets (override the scene's [tracking])")
         g.add_argument("--theta-d", type=float, help="max distance to the predicted position, m")
@@ -124,6 +131,10 @@ def parameters_from_args(args, scene):
         det["fuse_radius"] = args.fuse_radius
     if getattr(args, "free_space", None) is not None:
         det["free_space"] = args.free_space
+    if getattr(args, "free_space_window", None) is not None:
+        det["free_space_window"] = args.free_space_window
+    if getattr(args, "free_space_tol", None) is not None:
+        det["free_space_tol"] = args.free_space_tol
     try:
         detect = DetectParams(**det)
     except ValueError as e:
