@@ -103,6 +103,15 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
                             "frames a kept tracklet missed (default: the scene's [tracking] fill_gaps)")
 
 
+#: ``(argparse dest, DetectParams field)`` of the detector options of :func:`add_parameter_arguments`
+_DETECT_OPTIONS = (("peak_radius", "radius"), ("min_support", "min_support"),
+                   ("min_head_px", "min_head_px"), ("max_ground_seen", "max_ground_seen"),
+                   ("ground_G", "ground_G"), ("body_evidence", "body_evidence"),
+                   ("references", "references"), ("fuse_radius", "fuse_radius"),
+                   ("free_space", "free_space"), ("free_space_window", "free_space_window"),
+                   ("free_space_tol", "free_space_tol"))
+
+
 def parameters_from_args(args, scene):
     """``(heightmap, detect, tracking)`` parameters: the scene's with the command-line overrides."""
     from ..detect import DetectParams
@@ -112,29 +121,9 @@ def parameters_from_args(args, scene):
                                         "support_gamma")
           if getattr(args, k, None) is not None}
     heightmap = dataclasses.replace(scene.heightmap, **hm)
-    det = {}
-    if getattr(args, "peak_radius", None) is not None:
-        det["radius"] = args.peak_radius
-    if getattr(args, "min_support", None) is not None:
-        det["min_support"] = args.min_support
-    if getattr(args, "min_head_px", None) is not None:
-        det["min_head_px"] = args.min_head_px
-    if getattr(args, "max_ground_seen", None) is not None:
-        det["max_ground_seen"] = args.max_ground_seen
-    if getattr(args, "ground_G", None) is not None:
-        det["ground_G"] = args.ground_G
-    if getattr(args, "body_evidence", None) is not None:
-        det["body_evidence"] = args.body_evidence
-    if getattr(args, "references", None) is not None:
-        det["references"] = args.references
-    if getattr(args, "fuse_radius", None) is not None:
-        det["fuse_radius"] = args.fuse_radius
-    if getattr(args, "free_space", None) is not None:
-        det["free_space"] = args.free_space
-    if getattr(args, "free_space_window", None) is not None:
-        det["free_space_window"] = args.free_space_window
-    if getattr(args, "free_space_tol", None) is not None:
-        det["free_space_tol"] = args.free_space_tol
+    # command-line option (argparse dest) -> DetectParams field
+    det = {field: getattr(args, dest) for dest, field in _DETECT_OPTIONS
+           if getattr(args, dest, None) is not None}
     try:
         detect = DetectParams(**det)
     except ValueError as e:
