@@ -67,11 +67,10 @@ def dump_frames(scene, rig, cal_path, frames, out: Path, progress: bool = True) 
             continue
         t0 = time.perf_counter()
         images = read_rig_frame(scene, i)
+        maps, evidence = proc.frame_maps(i, images)
         arrays = {}
-        for ref in proc.references:
-            r = None if ref == rig.reference else ref
-            arrays[f"h_{ref}"] = proc.heights(i, images, ref=r)
-            gm, gn = proc.ground_evidence(i, images, r)
+        for ref, h, (gm, gn) in zip(proc.references, maps, evidence):
+            arrays[f"h_{ref}"] = h
             arrays[f"gm_{ref}"] = np.asarray(gm, np.float32)
             arrays[f"gn_{ref}"] = np.asarray(gn, np.float32)
         tmp = out / f".{i:06d}.tmp.npz"
@@ -82,24 +81,11 @@ def dump_frames(scene, rig, cal_path, frames, out: Path, progress: bool = True) 
 
 
 def replay_frame(proc, index: int, arrays: dict) -> pd.DataFrame:
-    """The fused (or single-reference) detections of one frame from its dumped arrays."""
-    from crowdheads.detect import fuse_references
-
-    main = proc.rig.reference
-
-    def evidence(i, images, ref=None):
-        r = ref or main
-        return (arrays[f"gm_{r}"], arrays[f"gn_{r}"]) if proc.spec.detect.max_ground_seen < 1.0 else None
-
-    proc.ground_evidence = evidence          # the dumped evidence instead of a height-map run
+    """The fused (or single-reference) detections of one frame from its dumped arrays
+    (:meth:`crowdheads.pipeline.FrameProcessor.detect_maps`, as ``crowdheads detect`` runs it)."""
     refs = proc.references
-    maps = [arrays[f"h_{r}"] for r in refs]
-    tables = [proc.detections(index, maps[k], None, ref=None if r == main else r)
-              for k, r in enumerate(refs)]
-    if len(refs) == 1:
-        return tables[0]
-    return fuse_references(tables, maps, [proc.rig.cameras[r].camera for r in refs], proc.rig.ref,
-                           proc.spec.detect)
+    return proc.detect_maps(index, [arrays[f"h_{r}"] for r in refs],
+                            [(arrays[f"gm_{r}"], arrays[f"gn_{r}"]) for r in refs])
 
 
 def split_variant(variant: dict, tracking):

@@ -201,6 +201,9 @@ class FrameResult:
     seconds: float
 
 
+_COMPUTE = object()   # FrameProcessor.detections: compute the ground evidence
+
+
 class FrameProcessor:
     """Process single frames of one scene with one rig and one set of parameters.
 
@@ -280,25 +283,44 @@ class FrameProcessor:
                                        else read_rig_frame(self.scene, index), reduce="both")
 
     def detections(self, index: int, heights: np.ndarray, images: dict | None = None,
-                   ref: str | None = None) -> pd.DataFrame:
+                   ref: str | None = None, evidence=_COMPUTE) -> pd.DataFrame:
+        """Detections of one reference's height map (``evidence``: its ground evidence as
+        :meth:`ground_evidence` returns it, computed when not given)."""
+        if evidence is _COMPUTE:
+            evidence = self.ground_evidence(index, images, ref)
         return detect_heads(heights, self._rig(ref).ref, self.spec.detect, frame=index,
-                            ground_evidence=self.ground_evidence(index, images, ref),
+                            ground_evidence=evidence,
                             h_max=float(self.spec.heightmap.h_max),
                             h_min=float(self.spec.heightmap.h_min))
+
+    def detect_maps(self, index: int, maps: list, evidence: list) -> pd.DataFrame:
+        """Detections of one frame from the height maps and ground evidence of
+        :attr:`references` (same order, as :meth:`frame_maps` gives them, or dumped ones:
+        ``benchmarks/bench_detect_params.py``): the main reference's, or every reference's
+        fused (with an ``n_refs`` column)."""
+        refs = self.references
+        tables = [self.detections(index, m, ref=None if k == 0 else r, evidence=e)
+                  for k, (r, m, e) in enumerate(zip(refs, maps, evidence))]
+        if len(refs) == 1:
+            return tables[0]
+        return fuse_references(tables, maps, [self.rig.cameras[r].camera for r in refs],
+                               self.rig.ref, self.spec.detect)
+
+    def frame_maps(self, index: int, images: dict, params=None) -> tuple[list, list]:
+        """``(height maps, ground evidence)`` of one frame, one of each per reference of
+        :attr:`references` (the main one first): what :meth:`detect_maps` reads."""
+        maps, evidence = [], []
+        for k, r in enumerate(self.references):
+            ref = None if k == 0 else r
+            maps.append(self.heights(index, images, params, ref=ref))
+            evidence.append(self.ground_evidence(index, images, ref))
+        return maps, evidence
 
     def detect_frame(self, index: int, images: dict, params=None) -> tuple[pd.DataFrame, np.ndarray]:
         """``(detections, height map of the main reference)`` of one frame: one reference,
         or every reference fused (with an ``n_refs`` column)."""
-        h = self.heights(index, images, params)
-        det = self.detections(index, h, images)
-        if len(self.references) > 1:
-            tables, maps = [det], [h]
-            for ref in self.references[1:]:
-                maps.append(self.heights(index, images, params, ref=ref))
-                tables.append(self.detections(index, maps[-1], images, ref=ref))
-            det = fuse_references(tables, maps, [self.rig.cameras[r].camera for r in self.references],
-                                  self.rig.ref, self.spec.detect)
-        return det, h
+        maps, evidence = self.frame_maps(index, images, params)
+        return self.detect_maps(index, maps, evidence), maps[0]
 
     def process(self, index: int) -> FrameResult:
         from .frames import read_rig_frame
