@@ -223,6 +223,7 @@ class FrameProcessor:
         self._estimators: dict = {}
         self._rigs = {self.rig.reference: self.rig}
         self.shared_descriptors = None    # DescriptorCache shared by the references' estimators
+        self._region = None               # (evaluation region, its area), see crowd_density
 
     @property
     def references(self) -> list[str]:
@@ -283,12 +284,13 @@ class FrameProcessor:
                                        else read_rig_frame(self.scene, index), reduce="both")
 
     def detections(self, index: int, heights: np.ndarray, images: dict | None = None,
-                   ref: str | None = None, evidence=_COMPUTE) -> pd.DataFrame:
+                   ref: str | None = None, evidence=_COMPUTE, params=None) -> pd.DataFrame:
         """Detections of one reference's height map (``evidence``: its ground evidence as
-        :meth:`ground_evidence` returns it, computed when not given)."""
+        :meth:`ground_evidence` returns it, computed when not given; ``params``: the
+        :class:`crowdheads.detect.DetectParams`, default the spec's)."""
         if evidence is _COMPUTE:
             evidence = self.ground_evidence(index, images, ref)
-        return detect_heads(heights, self._rig(ref).ref, self.spec.detect, frame=index,
+        return detect_heads(heights, self._rig(ref).ref, params or self.spec.detect, frame=index,
                             ground_evidence=evidence,
                             h_max=float(self.spec.heightmap.h_max),
                             h_min=float(self.spec.heightmap.h_min))
@@ -298,13 +300,36 @@ class FrameProcessor:
         :attr:`references` (same order, as :meth:`frame_maps` gives them, or dumped ones:
         ``benchmarks/bench_detect_params.py``): the main reference's, or every reference's
         fused (with an ``n_refs`` column)."""
+        p = self.spec.detect
+        det = self._detect_maps(index, maps, evidence, p)
+        if p.dense_density > 0 and self.crowd_density(det) >= p.dense_density:
+            det = self._detect_maps(index, maps, evidence, p.dense())
+        return det
+
+    def _detect_maps(self, index, maps, evidence, params) -> pd.DataFrame:
         refs = self.references
-        tables = [self.detections(index, m, ref=None if k == 0 else r, evidence=e)
+        tables = [self.detections(index, m, ref=None if k == 0 else r, evidence=e, params=params)
                   for k, (r, m, e) in enumerate(zip(refs, maps, evidence))]
         if len(refs) == 1:
             return tables[0]
         return fuse_references(tables, maps, [self.rig.cameras[r].camera for r in refs],
-                               self.rig.ref, self.spec.detect)
+                               self.rig.ref, params)
+
+    def crowd_density(self, detections: pd.DataFrame) -> float:
+        """People per square metre of one frame's detections: those inside the evaluation
+        region (:func:`crowdheads.evaluate.evaluation_region`: the scene's ``[evaluation]
+        region``, else the ground all cameras see) over its area (the density switch of
+        :class:`crowdheads.detect.DetectParams` ``dense_density``)."""
+        from .evaluate import evaluation_region, points_in_polygon, polygon_area
+
+        if self._region is None:
+            region, _ = evaluation_region(self.scene.path, self.rig, float(self.spec.heightmap.h_max))
+            self._region = (region, abs(polygon_area(region)))
+        region, area = self._region
+        if len(detections) == 0 or not area > 0:
+            return 0.0
+        xy = detections[["x", "y"]].to_numpy(np.float64)
+        return float(points_in_polygon(xy, region).sum()) / area
 
     def frame_maps(self, index: int, images: dict, params=None) -> tuple[list, list]:
         """``(height maps, ground evidence)`` of one frame, one of each per reference of
@@ -411,7 +436,8 @@ def _sha256_json(obj) -> str:
 def _detect_key(p) -> dict:
     """Detector parameters of the key: ``references``, ``fuse_radius`` and the ``free_space*``
     fields only when several references are used, ``body_evidence`` only when it is not the
-    earlier ``"mean"`` (a run keeps the key it had before they existed)."""
+    earlier ``"mean"``, the ``dense_*`` fields only when the density switch is on (a run keeps
+    the key it had before they existed)."""
     d = _params_dict(p)
     if d.get("body_evidence") == "mean":   # the body check of sessions 1-9: the key it had
         d.pop("body_evidence", None)
@@ -420,6 +446,9 @@ def _detect_key(p) -> dict:
         d.pop("legs_top", None)
     if d.get("references", "reference") == "reference":
         for k in ("references", "fuse_radius", "free_space", "free_space_window", "free_space_tol"):
+            d.pop(k, None)
+    if not d.get("dense_density"):          # the density switch off: the key it had before
+        for k in ("dense_density", "dense_ground_G", "dense_free_space_window"):
             d.pop(k, None)
     return d
 

@@ -81,6 +81,14 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
     g.add_argument("--free-space-tol", type=float, metavar="M",
                    help="free-space check: a height within M of the detection's confirms it "
                         "(default 0.1 m)")
+    g.add_argument("--dense-density", type=float, metavar="RHO",
+                   help="density switch: a frame with at least RHO detections per m^2 of the "
+                        "evaluation region is detected again with --dense-ground-G and "
+                        "--dense-free-space-window (default 0: off; 0.1 tried, see README)")
+    g.add_argument("--dense-ground-G", type=float, metavar="G", dest="dense_ground_G",
+                   help="body-check threshold of a dense frame (default 0.35)")
+    g.add_argument("--dense-free-space-window", type=float, metavar="PX",
+                   help="free-space window of a dense frame (default 4 px)")
     if tracking:
         g = p.add_argument_group("tracklets (override the scene's [tracking])")
         g.add_argument("--theta-d", type=float, help="max distance to the predicted position, m")
@@ -109,7 +117,9 @@ _DETECT_OPTIONS = (("peak_radius", "radius"), ("min_support", "min_support"),
                    ("ground_G", "ground_G"), ("body_evidence", "body_evidence"),
                    ("references", "references"), ("fuse_radius", "fuse_radius"),
                    ("free_space", "free_space"), ("free_space_window", "free_space_window"),
-                   ("free_space_tol", "free_space_tol"))
+                   ("free_space_tol", "free_space_tol"), ("dense_density", "dense_density"),
+                   ("dense_ground_G", "dense_ground_G"),
+                   ("dense_free_space_window", "dense_free_space_window"))
 
 
 def parameters_from_args(args, scene):

@@ -44,7 +44,7 @@ ground truth; measured on the synthetic dense scene, seed 0, see benchmarks/benc
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -132,6 +132,15 @@ class DetectParams:
         960-pixel-wide image (scaled with each image's width, at least 1).
     free_space_tol : float
         Height tolerance of a confirmation in another camera, metres.
+    dense_density : float
+        Crowd-density switch (an extension; 0, the default, is off): a frame whose
+        detections with these parameters number at least ``dense_density`` people per square
+        metre of the evaluation region (:func:`crowdheads.evaluate.evaluation_region`) is
+        detected again with ``ground_G = dense_ground_G`` and ``free_space_window =
+        dense_free_space_window`` (:meth:`dense`): in a dense crowd phantoms are many and a
+        stricter body check pays, in a sparse one it drops people (README, *Method notes*).
+    dense_ground_G, dense_free_space_window : float
+        The body-check threshold and free-space window of a dense frame.
     """
 
     cell: float = 0.05
@@ -154,6 +163,9 @@ class DetectParams:
     free_space: str = "any"
     free_space_window: float = 3.0
     free_space_tol: float = 0.1
+    dense_density: float = 0.0
+    dense_ground_G: float = 0.35
+    dense_free_space_window: float = 4.0
 
     def __post_init__(self):
         if self.free_space not in ("any", "all", "off"):
@@ -193,9 +205,21 @@ class DetectParams:
             raise ValueError(f"legs_top must be >= 0 m, got {self.legs_top}")
         if not self.body_top > 0:
             raise ValueError(f"body_top must be > 0 m, got {self.body_top}")
+        if not self.dense_density >= 0:
+            raise ValueError(f"dense_density must be >= 0 people / m^2 (0: off), got {self.dense_density}")
+        if not self.dense_ground_G > 0:
+            raise ValueError(f"dense_ground_G must be > 0, got {self.dense_ground_G}")
+        if not self.dense_free_space_window >= 0:
+            raise ValueError(f"dense_free_space_window must be >= 0 px, got {self.dense_free_space_window}")
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def dense(self) -> "DetectParams":
+        """The parameters of a frame the density switch calls dense (``dense_density``):
+        ``ground_G`` and ``free_space_window`` from their ``dense_`` fields, the switch off."""
+        return replace(self, ground_G=self.dense_ground_G,
+                       free_space_window=self.dense_free_space_window, dense_density=0.0)
 
 
 @njit(cache=True)

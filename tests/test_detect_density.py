@@ -1,0 +1,102 @@
+"""The crowd-density switch (``DetectParams.dense_density``): a frame with many detections per
+square metre of the evaluation region is detected again with the dense parameters."""
+
+import argparse
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from crowdheads.detect import DetectParams
+from crowdheads.pipeline import FrameProcessor, FrameSpec, _detect_key
+
+
+class TestDenseParams:
+    def test_dense_takes_the_dense_fields(self):
+        p = DetectParams(dense_density=0.1, dense_ground_G=0.4, dense_free_space_window=5.0,
+                         ground_G=0.2, free_space_window=2.0, fuse_radius=0.25)
+        d = p.dense()
+        assert (d.ground_G, d.free_space_window, d.dense_density) == (0.4, 5.0, 0.0)
+        assert d.fuse_radius == 0.25 and p.ground_G == 0.2          # the rest kept, p unchanged
+
+    def test_off_by_default(self):
+        assert DetectParams().dense_density == 0.0
+
+    @pytest.mark.parametrize("field, value", [("dense_density", -0.1), ("dense_ground_G", 0.0),
+                                              ("dense_free_space_window", -1.0)])
+    def test_bad_values_name_the_field(self, field, value):
+        with pytest.raises(ValueError, match=field):
+            DetectParams(**{field: value})
+
+    def test_key_keeps_earlier_runs(self):
+        assert not any(k.startswith("dense_") for k in _detect_key(DetectParams()))
+        key = _detect_key(DetectParams(dense_density=0.1))
+        assert (key["dense_density"], key["dense_ground_G"], key["dense_free_space_window"]) == \
+            (0.1, 0.35, 4.0)
+
+
+def _processor(detect: DetectParams) -> FrameProcessor:
+    proc = FrameProcessor(FrameSpec("scene.toml", "calibration.json", None, detect),
+                          scene=object(), rig=type("R", (), {"reference": "c"})())
+    square = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
+    proc._region = (square, 100.0)        # the evaluation region: 100 m^2
+    return proc
+
+
+def _detections(n_in: int, n_out: int) -> pd.DataFrame:
+    rng = np.random.default_rng(0)
+    xy = np.vstack([rng.uniform(0.5, 9.5, (n_in, 2)), rng.uniform(20.0, 30.0, (n_out, 2))])
+    return pd.DataFrame({"frame": 0, "x": xy[:, 0], "y": xy[:, 1], "height": 1.7})
+
+
+class TestCrowdDensity:
+    def test_people_per_square_metre_inside_the_region(self):
+        proc = _processor(DetectParams())
+        assert proc.crowd_density(_detections(10, 4)) == pytest.approx(10 / 100.0)
+        assert proc.crowd_density(_detections(0, 0)) == 0.0
+
+
+class TestDensitySwitch:
+    def _run(self, monkeypatch, detect, n_in):
+        proc = _processor(detect)
+        calls = []
+
+        def fake(index, maps, evidence, params):
+            calls.append(params)
+            return _detections(n_in, 2)
+
+        monkeypatch.setattr(proc, "_detect_maps", fake)
+        proc.detect_maps(0, [None], [None])
+        return calls
+
+    def test_dense_frame_is_detected_again(self, monkeypatch):
+        calls = self._run(monkeypatch, DetectParams(dense_density=0.1), n_in=12)   # 0.12 / m^2
+        assert len(calls) == 2
+        assert (calls[0].ground_G, calls[1].ground_G) == (0.25, 0.35)
+        assert (calls[0].free_space_window, calls[1].free_space_window) == (3.0, 4.0)
+
+    def test_sparse_frame_keeps_the_first_pass(self, monkeypatch):
+        calls = self._run(monkeypatch, DetectParams(dense_density=0.1), n_in=8)    # 0.08 / m^2
+        assert len(calls) == 1 and calls[0].ground_G == 0.25
+
+    def test_off(self, monkeypatch):
+        calls = self._run(monkeypatch, DetectParams(), n_in=50)
+        assert len(calls) == 1
+
+
+class TestCommandLine:
+    def test_options(self):
+        from crowdheads.cli import build_parser
+        from crowdheads.cli.detect import parameters_from_args
+        from crowdheads.config import HeightmapParams, TrackingParams
+        from crowdheads.errors import UserError
+
+        scene = argparse.Namespace(heightmap=HeightmapParams(), tracking=TrackingParams())
+        a = build_parser().parse_args(["detect", "scene.toml", "-o", "out", "--dense-density", "0.1",
+                                       "--dense-ground-G", "0.3", "--dense-free-space-window", "5"])
+        _, det, _ = parameters_from_args(a, scene)
+        assert (det.dense_density, det.dense_ground_G, det.dense_free_space_window) == (0.1, 0.3, 5.0)
+        a = build_parser().parse_args(["sweep", "scene.toml", "-o", "out", "--dense-density", "0.2"])
+        assert a.dense_density == 0.2
+        with pytest.raises(UserError, match="dense_density"):
+            parameters_from_args(argparse.Namespace(dense_density=-1.0), scene)
