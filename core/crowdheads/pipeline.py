@@ -299,7 +299,9 @@ class FrameProcessor:
         """Detections of one frame from the height maps and ground evidence of
         :attr:`references` (same order, as :meth:`frame_maps` gives them, or dumped ones:
         ``benchmarks/bench_detect_params.py``): the main reference's, or every reference's
-        fused (with an ``n_refs`` column)."""
+        fused (with an ``n_refs`` column).  With the density switch on
+        (``DetectParams.dense_density > 0``) a frame whose detections reach that
+        :meth:`crowd_density` is detected again with :meth:`DetectParams.dense` parameters."""
         p = self.spec.detect
         det = self._detect_maps(index, maps, evidence, p)
         if p.dense_density > 0 and self.crowd_density(det) >= p.dense_density:
