@@ -15,8 +15,8 @@ import numpy as np
 __all__ = ["load_scene", "open_frames", "frame_indices", "load_rig", "save_rig", "rig_for_scene",
            "read_annotations", "write_annotations", "autosave_annotations", "autosave_path",
            "fill_positions", "write_table", "render_sample", "make_mapper", "solve_heightmap",
-           "cost_volume", "label_costs", "detect", "track", "evaluate", "evaluation_region", "calibrate",
-           "with_params", "reference_rig", "reference_order", "fuse", "default_fuse_radius",
+           "cost_volume", "label_costs", "track", "evaluate", "evaluation_region", "calibrate",
+           "with_params", "reference_rig", "reference_order", "detect_params", "density_region", "frame_detections",
            "UserError"]
 
 from crowdheads.errors import UserError  # noqa: E402  (re-exported for the widgets)
@@ -219,17 +219,42 @@ def ground_evidence(mapper, frame: int, images):
         return mapper.ground_cost(int(frame), images(), reduce="both")
 
 
-def detect(heights, rig, frame: int, ground_evidence=None, h_max=None, h_min=None):
-    """:func:`crowdheads.detect.detect_heads` on one height map -> detections DataFrame.
+def detect_params(references: str = "reference", fuse_radius: float | None = None):
+    """The detector parameters of ``crowdheads detect`` (``DetectParams()``) with the widget's
+    ``references`` and, when given, its merge radius (metres)."""
+    import dataclasses
 
-    With ``ground_evidence`` (:func:`ground_evidence`) the body check runs, with ``h_max``
-    (the height-map parameter) the guard-band check, and with ``h_min`` the body band is
-    left out, as in ``crowdheads detect``.
-    """
-    from crowdheads.detect import detect_heads
+    from crowdheads.detect import DetectParams
 
-    return detect_heads(heights, rig.ref, frame=int(frame), ground_evidence=ground_evidence,
-                        h_max=h_max, h_min=h_min)
+    p = dataclasses.replace(DetectParams(), references=references)
+    return p if fuse_radius is None else dataclasses.replace(p, fuse_radius=float(fuse_radius))
+
+
+def density_region(scene, rig, h_max: float):
+    """``(polygon, area)`` where the density switch counts detections: the evaluation region
+    of ``crowdheads detect`` (:func:`crowdheads.evaluate.evaluation_region`); ``(None, None)``
+    (the switch off) when the cameras share no ground and the scene gives no region."""
+    from crowdheads.errors import UserError
+    from crowdheads.evaluate import evaluation_region, polygon_area
+
+    try:
+        region, _ = evaluation_region(scene.path, rig, float(h_max))
+    except UserError:
+        return None, None
+    return region, abs(polygon_area(region))
+
+
+def frame_detections(maps, rigs, frame: int, evidence, h_max, h_min, params, region=None,
+                     region_area=None):
+    """One frame's detections from the height maps of its references (``rigs``: the rig seen
+    from each, main first): :func:`crowdheads.detect.frame_detections`, as ``crowdheads detect``
+    runs it (detection with the body and guard-band checks, the free-space check and the
+    fusion of several references, the crowd-density switch in ``region``)."""
+    from crowdheads.detect import frame_detections as _frame_detections
+
+    return _frame_detections(maps, [r.ref for r in rigs], params, frame=int(frame),
+                             evidence=evidence, h_max=h_max, h_min=h_min, region=region,
+                             region_area=region_area)
 
 
 def reference_rig(rig, camera: str):
@@ -242,28 +267,6 @@ def reference_order(rig) -> list:
     """Every camera of the rig, the rig's own reference first, then its neighbours: the order
     of ``FrameProcessor.references`` (``crowdheads detect --references all``)."""
     return [rig.reference] + list(rig.neighbours)
-
-
-def default_fuse_radius() -> float:
-    """The merge radius of ``crowdheads detect --references all`` (``DetectParams``), metres."""
-    from crowdheads.detect import DetectParams
-
-    return float(DetectParams().fuse_radius)
-
-
-def fuse(tables, height_maps, rig, radius: float | None = None):
-    """One frame's per-reference detections (``tables[0]`` from the rig's reference, in
-    :func:`reference_order`) and height maps -> detections with an ``n_refs`` column: the
-    free-space check and the fusion of ``crowdheads detect --references all``
-    (:func:`crowdheads.detect.fuse_references`, default ``DetectParams``; ``radius``
-    overrides the merge radius)."""
-    import dataclasses
-
-    from crowdheads.detect import DetectParams, fuse_references
-
-    params = DetectParams() if radius is None else dataclasses.replace(DetectParams(), fuse_radius=radius)
-    cams = [rig.cameras[c].camera for c in reference_order(rig)]
-    return fuse_references(tables, height_maps, cams, rig.ref, params)
 
 
 def track(detections, tracking, frames=None):

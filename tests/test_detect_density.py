@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from crowdheads.detect import DetectParams
+from crowdheads.detect import DetectParams, crowd_density, frame_detections
 from crowdheads.pipeline import FrameProcessor, FrameSpec, _detect_key
 
 
@@ -19,8 +19,9 @@ class TestDenseParams:
         assert (d.ground_G, d.free_space_window, d.dense_density) == (0.4, 5.0, 0.0)
         assert d.fuse_radius == 0.25 and p.ground_G == 0.2          # the rest kept, p unchanged
 
-    def test_off_by_default(self):
-        assert DetectParams().dense_density == 0.0
+    def test_on_by_default(self):
+        assert DetectParams().dense_density == 0.1
+        assert DetectParams(dense_density=0.0).dense_density == 0.0     # 0: off
 
     @pytest.mark.parametrize("field, value", [("dense_density", -0.1), ("dense_ground_G", 0.0),
                                               ("dense_free_space_window", -1.0)])
@@ -29,17 +30,20 @@ class TestDenseParams:
             DetectParams(**{field: value})
 
     def test_key_keeps_earlier_runs(self):
-        assert not any(k.startswith("dense_") for k in _detect_key(DetectParams()))
-        key = _detect_key(DetectParams(dense_density=0.1))
+        # a run with the switch off keeps the key it had before the switch existed
+        assert not any(k.startswith("dense_") for k in _detect_key(DetectParams(dense_density=0.0)))
+        key = _detect_key(DetectParams())
         assert (key["dense_density"], key["dense_ground_G"], key["dense_free_space_window"]) == \
             (0.1, 0.35, 4.0)
 
 
-def _processor(detect: DetectParams) -> FrameProcessor:
-    proc = FrameProcessor(FrameSpec("scene.toml", "calibration.json", None, detect),
+SQUARE = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])   # 100 m^2
+
+
+def _processor(detect: DetectParams, heightmap=None) -> FrameProcessor:
+    proc = FrameProcessor(FrameSpec("scene.toml", "calibration.json", heightmap, detect),
                           scene=object(), rig=type("R", (), {"reference": "c"})())
-    square = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
-    proc._region = (square, 100.0)        # the evaluation region: 100 m^2
+    proc._region = (SQUARE, 100.0)        # the evaluation region: 100 m^2
     return proc
 
 
@@ -51,22 +55,36 @@ def _detections(n_in: int, n_out: int) -> pd.DataFrame:
 
 class TestCrowdDensity:
     def test_people_per_square_metre_inside_the_region(self):
+        assert crowd_density(_detections(10, 4), SQUARE) == pytest.approx(10 / 100.0)
+        assert crowd_density(_detections(10, 4), SQUARE, area=50.0) == pytest.approx(10 / 50.0)
+        assert crowd_density(_detections(0, 0), SQUARE) == 0.0
+        assert crowd_density(_detections(3, 0), SQUARE[:2]) == 0.0      # no area
+
+    def test_processor_counts_in_its_region(self):
         proc = _processor(DetectParams())
         assert proc.crowd_density(_detections(10, 4)) == pytest.approx(10 / 100.0)
-        assert proc.crowd_density(_detections(0, 0)) == 0.0
+
+
+class _Geom:
+    camera = None
 
 
 class TestDensitySwitch:
-    def _run(self, monkeypatch, detect, n_in):
-        proc = _processor(detect)
+    """:func:`crowdheads.detect.frame_detections` with the per-reference detection replaced
+    by one that returns ``n_in`` detections in the 100 m^2 region and records its parameters."""
+
+    def _run(self, monkeypatch, detect, n_in, region=SQUARE):
+        import crowdheads.detect.frame as frame
+
         calls = []
 
-        def fake(index, maps, evidence, params):
+        def fake(points, maps, geoms, params, *args):
             calls.append(params)
             return _detections(n_in, 2)
 
-        monkeypatch.setattr(proc, "_detect_maps", fake)
-        proc.detect_maps(0, [None], [None])
+        monkeypatch.setattr(frame, "_detect", fake)
+        monkeypatch.setattr(frame, "project_heightmap", lambda h, g: None)
+        frame_detections([np.zeros((2, 2), np.float32)], [_Geom()], detect, region=region)
         return calls
 
     def test_dense_frame_is_detected_again(self, monkeypatch):
@@ -80,8 +98,35 @@ class TestDensitySwitch:
         assert len(calls) == 1 and calls[0].ground_G == 0.25
 
     def test_off(self, monkeypatch):
-        calls = self._run(monkeypatch, DetectParams(), n_in=50)
+        calls = self._run(monkeypatch, DetectParams(dense_density=0.0), n_in=50)
         assert len(calls) == 1
+
+    def test_no_region_no_switch(self, monkeypatch):
+        calls = self._run(monkeypatch, DetectParams(), n_in=50, region=None)
+        assert len(calls) == 1
+
+    def test_one_geometry_per_map(self):
+        with pytest.raises(ValueError, match="one camera geometry per height map"):
+            frame_detections([np.zeros((2, 2), np.float32)] * 2, [_Geom()])
+
+
+class TestProcessorUsesTheSwitch:
+    def test_detect_maps_passes_the_region(self, monkeypatch):
+        import crowdheads.pipeline as pipeline
+
+        seen = {}
+
+        def fake(maps, geoms, params, **kw):
+            seen.update(kw, params=params)
+            return _detections(1, 0)
+
+        hm = type("HM", (), {"h_max": 2.2, "h_min": 1.0})()
+        proc = _processor(DetectParams(references="reference"), hm)
+        monkeypatch.setattr(proc, "_rig", lambda ref: type("G", (), {"ref": _Geom()})())
+        monkeypatch.setattr(pipeline, "frame_detections", fake)
+        proc.detect_maps(3, [None], [None])
+        assert seen["region"] is SQUARE and seen["region_area"] == 100.0 and seen["frame"] == 3
+        assert (seen["h_max"], seen["h_min"]) == (2.2, 1.0) and seen["params"].dense_density == 0.1
 
 
 class TestCommandLine:

@@ -112,7 +112,8 @@ def test_every_camera_as_the_reference(make_napari_viewer, scene_file, qtbot):
     """references = all: one mapper per camera, fused detections with n_refs (equal to the
     core's free-space check and fusion of the per-reference detections), min refs relinks
     without recomputing."""
-    from crowdheads.detect import DetectParams, fuse_references
+    from crowdheads.detect import DetectParams, frame_detections
+    from crowdheads.evaluate import evaluation_region
 
     viewer, w = _open(make_napari_viewer, scene_file)
     w.theta_l.value = 0
@@ -135,14 +136,15 @@ def test_every_camera_as_the_reference(make_napari_viewer, scene_file, qtbot):
     det = s.all_detections()
     assert sorted(s.detections) == list(range(N_FRAMES)) and "n_refs" in det.columns
     assert det["n_refs"].between(1, 3).all() and (det["n_refs"] >= 2).any()
-    # frame 1 by hand: each reference's height map -> detections -> the core's fusion
+    # frame 1 by hand: each reference's height map -> the core's detections, check and fusion,
+    # with the density switch in the evaluation region, as crowdheads detect runs them
     f, p = 1, w.params()
     order = _core.reference_order(rig)
     maps = [_core.solve_heightmap(s.mapper(p, c), f, None, p) for c in order]
-    tables = [_core.detect(h, s.reference_rig(c), f, _core.ground_evidence(s.mapper(p, c), f, None),
-                           h_max=p.h_max, h_min=p.h_min) for h, c in zip(maps, order)]
-    exp = fuse_references(tables, maps, [rig.cameras[c].camera for c in order], rig.ref,
-                          DetectParams(references="all"))
+    evidence = [_core.ground_evidence(s.mapper(p, c), f, None) for c in order]
+    region, _ = evaluation_region(s.scene.path, rig, p.h_max)
+    exp = frame_detections(maps, [s.reference_rig(c).ref for c in order], DetectParams(references="all"),
+                           frame=f, evidence=evidence, h_max=p.h_max, h_min=p.h_min, region=region)
     got = s.detections[f]
     assert len(got) == len(exp)
     np.testing.assert_allclose(got[["x", "y", "height"]].to_numpy(), exp[["x", "y", "height"]].to_numpy())

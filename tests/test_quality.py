@@ -33,20 +33,29 @@ import pytest
 
 N_FRAMES = 6
 LAMS = (0.2, 0.45, 0.8)
-#: every camera as the reference vs the reference alone, on these 6 frames: measured
-#: precision 0.869 -> 0.893, recall 0.743 -> 0.837 (+0.094; session 12)
+#: every camera as the reference vs the reference alone, on these 6 frames, both with the
+#: density switch: measured precision 0.909 -> 0.903, recall 0.712 -> 0.828 (+0.116; session
+#: 15; without the switch, session 12: 0.869 -> 0.893, 0.743 -> 0.837)
 RECALL_GAIN = 0.05
-#: the defaults (every reference) on these 6 frames: measured 0.893 / 0.837 (session 12;
-#: 0.892 / 0.832 in session 11, before predict_window 5)
+#: the defaults (every reference, the density switch) on these 6 frames: measured 0.903 / 0.828
+#: (session 15; 0.893 / 0.837 without the switch, session 12)
 DEFAULT_MIN = (0.86, 0.80)
-#: one reference (the paper's method), lam 0.45, theta_l 1: measured 0.869 / 0.743 (session 12)
-ONE_REF_MIN = (0.84, 0.71)
+#: one reference (the paper's method), lam 0.45, theta_l 1, the density switch: measured
+#: 0.909 / 0.712 (session 15; 0.869 / 0.743 without it, session 12)
+ONE_REF_MIN = (0.87, 0.68)
 FUSED_MIN_PRECISION = 0.78
-#: the free-space check of every-reference detections, off -> on (these 6 frames, session 12):
-#: measured precision 0.789 -> 0.893 (+0.104), recall 0.847 -> 0.837 (-0.010)
+#: the free-space check of every-reference detections, off -> on (these 6 frames, the density
+#: switch off, session 12): measured precision 0.789 -> 0.893 (+0.104), recall 0.847 -> 0.837
+#: (-0.010)
 FREE_SPACE_PRECISION_GAIN = 0.05
 FREE_SPACE_RECALL_LOSS = 0.05
 THETA_LS = (0, 1, 2)
+#: the density switch on these 6 frames (session 15): detections per m^2 of the region
+#: measured 0.263-0.275; off -> on precision 0.893 -> 0.903 (+0.010), recall 0.837 -> 0.828
+#: (-0.009)
+DENSITY_MIN = 0.15
+SWITCH_PRECISION_GAIN = 0.005
+SWITCH_RECALL_LOSS = 0.02
 #: the body check, mean everywhere at 30 % (sessions 1-9) -> split at 0.4 m, 10 % (session 10),
 #: one reference, these 6 frames: measured precision 0.809 -> 0.869, recall 0.751 -> 0.743
 #: (session 12)
@@ -117,31 +126,34 @@ def every_reference(sweep):
     rig = load_calibration(cal, scene.reference)
     proc = FrameProcessor(FrameSpec(str(scene.path), str(cal), scene.heightmap, DetectParams(references="all")),
                           scene=scene, rig=rig)
-    frames = []
-    for i in range(N_FRAMES):
-        images = read_rig_frame(scene, i)
-        maps, tables = [], []
-        for ref in proc.references:
-            r = None if ref == rig.reference else ref
-            maps.append(proc.heights(i, images, ref=r))
-            tables.append(proc.detections(i, maps[-1], images, ref=r))
-        frames.append((tables, maps, proc.ground_evidence(i, images)))
-    cams = [rig.cameras[c].camera for c in proc.references]
+    frames = [proc.frame_maps(i, read_rig_frame(scene, i)) for i in range(N_FRAMES)]
+    geoms = [proc._rig(None if k == 0 else r).ref for k, r in enumerate(proc.references)]
     ann = prepare_annotations(load_annotations(d / "gt" / "heads.csv"), rig, scene.heightmap.h_mid)
     region, _ = evaluation_region(scene.path, rig, scene.heightmap.h_max)
-    return scene, rig, frames, cams, ann, region
+    return scene, rig, frames, geoms, ann, region
+
+
+def _fused_detections(every_reference, **detect):
+    """Every frame's detections as ``crowdheads detect`` makes them from these height maps
+    (:func:`crowdheads.detect.frame_detections`, the density switch in the evaluation region)."""
+    import pandas as pd
+
+    from crowdheads.detect import DetectParams, frame_detections
+
+    scene, rig, frames, geoms, ann, region = every_reference
+    params = DetectParams(references="all", **detect)
+    hp = scene.heightmap
+    return pd.concat([frame_detections(maps, geoms, params, frame=i, evidence=ev, h_max=hp.h_max,
+                                       h_min=hp.h_min, region=region)
+                      for i, (maps, ev) in enumerate(frames)], ignore_index=True)
 
 
 def _fused_scores(every_reference, **detect):
-    import pandas as pd
-
-    from crowdheads.detect import DetectParams, fuse_references, track
+    from crowdheads.detect import track
     from crowdheads.evaluate import evaluate
 
-    scene, rig, frames, cams, ann, region = every_reference
-    params = DetectParams(references="all", **detect)
-    det = pd.concat([fuse_references(t, m, cams, rig.ref, params) for t, m, _ in frames], ignore_index=True)
-    kept, _ = track(det, scene.tracking, frames=range(N_FRAMES))
+    scene, rig, frames, geoms, ann, region = every_reference
+    kept, _ = track(_fused_detections(every_reference, **detect), scene.tracking, frames=range(N_FRAMES))
     return evaluate(kept, ann, radius=0.5, region=region, frames=list(range(N_FRAMES))).overall
 
 
@@ -176,8 +188,8 @@ def test_free_space_check_raises_precision(every_reference):
     """The free-space check drops the per-reference detections that the other cameras see
     through: on the same height maps, precision rises by :data:`FREE_SPACE_PRECISION_GAIN`
     or more and recall falls by at most :data:`FREE_SPACE_RECALL_LOSS`."""
-    off = _fused_scores(every_reference, free_space="off")
-    on = _fused_scores(every_reference)
+    off = _fused_scores(every_reference, free_space="off", dense_density=0.0)
+    on = _fused_scores(every_reference, dense_density=0.0)
     print(f"free space off: P {off['precision']:.3f} R {off['recall']:.3f}; "
           f"any: P {on['precision']:.3f} R {on['recall']:.3f}")
     assert on["precision"] >= off["precision"] + FREE_SPACE_PRECISION_GAIN
@@ -191,11 +203,11 @@ def _reference_scores(every_reference, **detect):
     from crowdheads.detect import DetectParams, detect_heads, track
     from crowdheads.evaluate import evaluate
 
-    scene, rig, frames, cams, ann, region = every_reference
+    scene, rig, frames, geoms, ann, region = every_reference
     params = DetectParams(**detect)
     hp = scene.heightmap
-    det = pd.concat([detect_heads(m[0], rig.ref, params, frame=i, ground_evidence=G, h_max=hp.h_max,
-                                  h_min=hp.h_min) for i, (_, m, G) in enumerate(frames)],
+    det = pd.concat([detect_heads(m[0], rig.ref, params, frame=i, ground_evidence=ev[0], h_max=hp.h_max,
+                                  h_min=hp.h_min) for i, (m, ev) in enumerate(frames)],
                     ignore_index=True)
     kept, _ = track(det, scene.tracking, frames=range(N_FRAMES))
     return evaluate(kept, ann, radius=0.5, region=region, frames=list(range(N_FRAMES))).overall
@@ -212,3 +224,24 @@ def test_split_body_check_raises_precision(every_reference):
           f"split 10 %: P {new['precision']:.3f} R {new['recall']:.3f}")
     assert new["precision"] >= old["precision"] + BODY_PRECISION_GAIN
     assert new["recall"] >= old["recall"] - BODY_RECALL_LOSS
+
+
+def test_density_switch_on_a_dense_crowd(every_reference):
+    """The crowd-density switch (``DetectParams.dense_density``, :mod:`crowdheads.detect.frame`)
+    calls every frame of this dense scene dense (measured detections per m^2 of the region
+    above :data:`DENSITY_MIN`, against 0.015-0.021 on the sparse scenes) and, detected again
+    with the dense body check and free-space window, precision rises by at least
+    :data:`SWITCH_PRECISION_GAIN` at a recall cost of at most :data:`SWITCH_RECALL_LOSS`."""
+    from crowdheads.detect import crowd_density
+
+    scene, rig, frames, geoms, ann, region = every_reference
+    first = _fused_detections(every_reference, dense_density=0.0)
+    rho = [crowd_density(first[first["frame"] == i], region) for i in range(N_FRAMES)]
+    print("detections per m^2:", " ".join(f"{r:.3f}" for r in rho))
+    assert min(rho) >= DENSITY_MIN
+    off = _fused_scores(every_reference, dense_density=0.0)
+    on = _fused_scores(every_reference)
+    print(f"switch off: P {off['precision']:.3f} R {off['recall']:.3f}; "
+          f"on: P {on['precision']:.3f} R {on['recall']:.3f}")
+    assert on["precision"] >= off["precision"] + SWITCH_PRECISION_GAIN
+    assert on["recall"] >= off["recall"] - SWITCH_RECALL_LOSS

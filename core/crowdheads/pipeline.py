@@ -61,8 +61,8 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from .detect import (FUSED_COLUMNS, DetectParams, detect_heads, empty_detections, empty_fused,
-                     fuse_references, track)
+from .detect import (FUSED_COLUMNS, DetectParams, crowd_density, detect_heads, empty_detections, empty_fused,
+                     frame_detections, track)
 from .detect.maxima import DETECTION_COLUMNS
 from .detect.tracklets import TRACKLET_COLUMNS
 from .errors import UserError
@@ -295,43 +295,38 @@ class FrameProcessor:
                             h_max=float(self.spec.heightmap.h_max),
                             h_min=float(self.spec.heightmap.h_min))
 
-    def detect_maps(self, index: int, maps: list, evidence: list) -> pd.DataFrame:
+    def detect_maps(self, index: int, maps: list, evidence: list, params=None) -> pd.DataFrame:
         """Detections of one frame from the height maps and ground evidence of
         :attr:`references` (same order, as :meth:`frame_maps` gives them, or dumped ones:
         ``benchmarks/bench_detect_params.py``): the main reference's, or every reference's
-        fused (with an ``n_refs`` column).  With the density switch on
-        (``DetectParams.dense_density > 0``) a frame whose detections reach that
-        :meth:`crowd_density` is detected again with :meth:`DetectParams.dense` parameters."""
-        p = self.spec.detect
-        det = self._detect_maps(index, maps, evidence, p)
-        if p.dense_density > 0 and self.crowd_density(det) >= p.dense_density:
-            det = self._detect_maps(index, maps, evidence, p.dense())
-        return det
+        fused (with an ``n_refs`` column); :func:`crowdheads.detect.frame_detections`, with
+        the density switch (``DetectParams.dense_density``) measured in the evaluation
+        region (:meth:`region`).  ``params``: the :class:`crowdheads.detect.DetectParams`,
+        default the spec's."""
+        p = params or self.spec.detect
+        region, area = self.region() if p.dense_density > 0 else (None, None)
+        geoms = [self._rig(None if k == 0 else r).ref for k, r in enumerate(self.references)]
+        return frame_detections(maps, geoms, p, frame=index, evidence=evidence,
+                                h_max=float(self.spec.heightmap.h_max),
+                                h_min=float(self.spec.heightmap.h_min),
+                                region=region, region_area=area)
 
-    def _detect_maps(self, index, maps, evidence, params) -> pd.DataFrame:
-        refs = self.references
-        tables = [self.detections(index, m, ref=None if k == 0 else r, evidence=e, params=params)
-                  for k, (r, m, e) in enumerate(zip(refs, maps, evidence))]
-        if len(refs) == 1:
-            return tables[0]
-        return fuse_references(tables, maps, [self.rig.cameras[r].camera for r in refs],
-                               self.rig.ref, params)
-
-    def crowd_density(self, detections: pd.DataFrame) -> float:
-        """People per square metre of one frame's detections: those inside the evaluation
-        region (:func:`crowdheads.evaluate.evaluation_region`: the scene's ``[evaluation]
-        region``, else the ground all cameras see) over its area (the density switch of
-        :class:`crowdheads.detect.DetectParams` ``dense_density``)."""
-        from .evaluate import evaluation_region, points_in_polygon, polygon_area
+    def region(self) -> tuple[np.ndarray, float]:
+        """``(polygon (P, 2), area m^2)`` of the evaluation region
+        (:func:`crowdheads.evaluate.evaluation_region`: the scene's ``[evaluation] region``,
+        else the ground all cameras see), where the density switch counts detections."""
+        from .evaluate import evaluation_region, polygon_area
 
         if self._region is None:
             region, _ = evaluation_region(self.scene.path, self.rig, float(self.spec.heightmap.h_max))
             self._region = (region, abs(polygon_area(region)))
-        region, area = self._region
-        if len(detections) == 0 or not area > 0:
-            return 0.0
-        xy = detections[["x", "y"]].to_numpy(np.float64)
-        return float(points_in_polygon(xy, region).sum()) / area
+        return self._region
+
+    def crowd_density(self, detections: pd.DataFrame) -> float:
+        """People per square metre of one frame's detections in the evaluation region
+        (:func:`crowdheads.detect.crowd_density` in :meth:`region`)."""
+        region, area = self.region()
+        return crowd_density(detections, region, area)
 
     def frame_maps(self, index: int, images: dict, params=None) -> tuple[list, list]:
         """``(height maps, ground evidence)`` of one frame, one of each per reference of

@@ -48,10 +48,11 @@ _BP_FIELDS = ("lam", "K", "K_du", "K_vu", "bp_iterations")
 def _work(session, frames, params, runner, references="reference", fuse_radius=None):
     """Worker: height map + detections per frame (yields progress and each frame's result).
 
-    ``references = "all"``: a height map and detections with every camera as the reference,
-    checked against the other views and fused (:func:`crowdheads.detect.fuse_references`, an
-    ``n_refs`` column), as
-    ``crowdheads detect --references all``; the height map shown is the main reference's.
+    Detections as ``crowdheads detect`` makes them (:func:`crowdheads.detect.frame_detections`,
+    the crowd-density switch included); ``references = "all"``: a height map and detections
+    with every camera as the reference, checked against the other views and fused (an
+    ``n_refs`` column), as ``crowdheads detect --references all``; the height map shown is the
+    main reference's.
     Cancel takes effect after the current BP iteration (the BP callback raises).
     """
     rig = session.require_rig()
@@ -60,8 +61,9 @@ def _work(session, frames, params, runner, references="reference", fuse_radius=N
     mappers = [session.mapper(params, ref) for ref in refs]
     rigs = [session.reference_rig(ref) for ref in refs]
     n = len(frames)
-    if fuse_radius is None:
-        fuse_radius = _core.default_fuse_radius()
+    detect = _core.detect_params(references, fuse_radius)
+    region, area = (_core.density_region(session.scene, rig, params.h_max)
+                    if detect.dense_density > 0 else (None, None))
     iters = max(int(params.bp_iterations), 1)
     state = {"r": 0}
 
@@ -72,23 +74,20 @@ def _work(session, frames, params, runner, references="reference", fuse_radius=N
 
     yield (0, n, f"computing {n} frame(s)...", None)
     for k, f in enumerate(frames):
-        tables, maps = [], []
-        hm = None
-        for r, (mapper, ref_rig) in enumerate(zip(mappers, rigs)):
+        maps, evidence = [], []
+        for r, mapper in enumerate(mappers):
             state["r"] = r
             try:
                 h = _core.solve_heightmap(mapper, f, lambda: session.images(f), params, bp_callback)
             except Cancelled:
                 return None
             maps.append(h)
-            tables.append(_core.detect(h, ref_rig, f,
-                                       _core.ground_evidence(mapper, f, lambda: session.images(f)),
-                                       h_max=params.h_max, h_min=params.h_min))
+            evidence.append(_core.ground_evidence(mapper, f, lambda: session.images(f)))
             if r == 0:
-                hm = h
                 costs = _core.cost_volume(mapper, f)  # for the epipolar inspector's plot
-        det = tables[0] if len(tables) == 1 else _core.fuse(tables, maps, rig, fuse_radius)
-        yield (k + 1, n, f"frame {f}: {len(det)} heads ({k + 1}/{n})", (f, hm, det, costs))
+        det = _core.frame_detections(maps, rigs, f, evidence, params.h_max, params.h_min, detect,
+                                     region, area)
+        yield (k + 1, n, f"frame {f}: {len(det)} heads ({k + 1}/{n})", (f, maps[0], det, costs))
     return list(frames)
 
 

@@ -84,7 +84,8 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
     g.add_argument("--dense-density", type=float, metavar="RHO",
                    help="density switch: a frame with at least RHO detections per m^2 of the "
                         "evaluation region is detected again with --dense-ground-G and "
-                        "--dense-free-space-window (default 0: off; 0.1 tried, see README)")
+                        "--dense-free-space-window (default 0.1; 0: off; dense synthetic scenes "
+                        "have about 0.3, sparse ones 0.02)")
     g.add_argument("--dense-ground-G", type=float, metavar="G", dest="dense_ground_G",
                    help="body-check threshold of a dense frame (default 0.35)")
     g.add_argument("--dense-free-space-window", type=float, metavar="PX",

@@ -10,7 +10,9 @@
 * :mod:`.fuse` -- detections of every camera as the reference merged on the ground (an
   extension);
 * :mod:`.freespace` -- the free-space check of those detections against the other cameras'
-  height maps (an extension).
+  height maps (an extension);
+* :mod:`.frame` -- one frame's detections from its references' height maps (detection,
+  check, fusion) and the crowd-density switch (an extension).
 """
 
 from .body import body_samples, ground_seen_fraction
@@ -18,11 +20,13 @@ from .ground import GroundPoints, ground_points, head_pixels, project_heightmap
 from .maxima import DETECTION_COLUMNS, DetectParams, cluster_points, detect_heads, empty_detections, local_maxima
 from .freespace import free_space_filter
 from .fuse import FUSED_COLUMNS, empty_fused, fuse_detections, fuse_references
+from .frame import crowd_density, frame_detections
 from .tracklets import (TRACKLET_COLUMNS, filter_refs, filter_tracklets, link_tracklets, track,
                         tracklets_table)
 
 __all__ = ["body_samples", "ground_seen_fraction", "GroundPoints", "ground_points", "head_pixels", "project_heightmap", "DETECTION_COLUMNS",
            "DetectParams", "cluster_points", "detect_heads", "empty_detections", "local_maxima",
            "FUSED_COLUMNS", "empty_fused", "fuse_detections", "fuse_references", "free_space_filter",
+           "crowd_density", "frame_detections",
            "TRACKLET_COLUMNS", "filter_refs", "filter_tracklets", "link_tracklets", "track",
            "tracklets_table"]

@@ -133,12 +133,14 @@ class DetectParams:
     free_space_tol : float
         Height tolerance of a confirmation in another camera, metres.
     dense_density : float
-        Crowd-density switch (an extension; 0, the default, is off): a frame whose
-        detections with these parameters number at least ``dense_density`` people per square
-        metre of the evaluation region (:func:`crowdheads.evaluate.evaluation_region`) is
-        detected again with ``ground_G = dense_ground_G`` and ``free_space_window =
-        dense_free_space_window`` (:meth:`dense`): in a dense crowd phantoms are many and a
-        stricter body check pays, in a sparse one it drops people (README, *Method notes*).
+        Crowd-density switch (an extension, :mod:`.frame`; on by default since session 15,
+        0 turns it off): a frame whose detections with these parameters number at least
+        ``dense_density`` people per square metre of the evaluation region
+        (:func:`crowdheads.evaluate.evaluation_region`) is detected again with ``ground_G =
+        dense_ground_G`` and ``free_space_window = dense_free_space_window`` (:meth:`dense`):
+        in a dense crowd phantoms are many and a stricter body check pays, in a sparse one
+        it drops people (README, *Method notes*).  The synthetic dense scenes have 0.29-0.33
+        detections per m^2, the sparse ones 0.015-0.021.
     dense_ground_G, dense_free_space_window : float
         The body-check threshold and free-space window of a dense frame.
     """
@@ -163,7 +165,7 @@ class DetectParams:
     free_space: str = "any"
     free_space_window: float = 3.0
     free_space_tol: float = 0.1
-    dense_density: float = 0.0
+    dense_density: float = 0.1
     dense_ground_G: float = 0.35
     dense_free_space_window: float = 4.0
 
