@@ -3,22 +3,23 @@
 The issue's target, on rendered scenes of at least 60 frames with the default parameters,
 is precision >= 85 % and recall >= 85 % (dense preset, and sparse at the best ``lam``).
 Held out (60 frames, 960x540, calibration from the videos, commands in the README and the
-issue note), the defaults since session 11 -- every camera as the reference, fused
-(``DetectParams.references = "all"``, :mod:`crowdheads.detect.fuse` with the free-space check
-of :mod:`crowdheads.detect.freespace`), ``theta_l = 1``, ``min_refs = 2``, and since session 12
-the tracklet prediction fitted to the last 5 detections (``predict_window = 5``) -- give dense
-seed 3 0.865 / 0.875, dense seed 5 0.855 / 0.870, dense seed 6 0.887 / 0.8495 (recall 0.05
-points short) and dense seed 7 0.829 / 0.837 (rendered in session 12); the paper's single
-reference 0.844 / 0.806 on seed 3 (session 10).
+issue note), the defaults -- every camera as the reference, fused (since session 11,
+``DetectParams.references = "all"``, :mod:`crowdheads.detect.fuse` with the free-space check
+of :mod:`crowdheads.detect.freespace`), ``theta_l = 1``, ``min_refs = 2``, the tracklet
+prediction fitted to the last 5 detections (``predict_window = 5``, session 12) and the
+crowd-density switch (``dense_density = 0.1``, session 15, :mod:`crowdheads.detect.frame`) --
+give dense seed 3 0.882 / 0.878, dense seed 5 0.871 / 0.877, dense seed 6 0.902 / 0.854 and dense
+seed 7 0.854 / 0.844 (recall 0.6 points short); the paper's single reference 0.878 / 0.793 on
+seed 3.
 
 These tests run on dense seed 1, frames 0:6, with the true cameras (6 frames keep the suite
 short), and assert what is measured here minus a margin, to catch regressions -- NOT the
-issue's 85 % / 85 % on 60 frames.  Measured (session 12): the defaults 0.893 / 0.837; one
-reference 0.869 / 0.743.  They also check the paper's trends on a sweep of the paper's
+issue's 85 % / 85 % on 60 frames.  Measured (session 15): the defaults 0.903 / 0.828; one
+reference 0.909 / 0.712.  They also check the paper's trends on a sweep of the paper's
 method (one reference): a higher ``theta_l`` gives a higher precision (and a lower recall),
-and a higher ``lam`` a higher precision.  Measured, precision / recall at ``theta_l`` = 0, 1,
-2: lam 0.2 .642/.850 .801/.734 .911/.646; lam 0.45 .726/.823 .869/.743 .927/.663; lam 0.8
-.881/.564 .941/.530 .972/.492.
+and a higher ``lam`` a higher precision.  Measured (session 15), precision / recall at
+``theta_l`` = 0, 1, 2: lam 0.2 .704/.829 .851/.706 .940/.613; lam 0.45 .785/.800 .909/.712
+.952/.633; lam 0.8 .903/.545 .952/.504 .984/.457.
 
 The defaults were tuned on dense seeds 0 and 1 and sparse seed 3 (the README and the issue
 notes say which parameter on which frames); dense seeds 3, 5 and 6 and sparse seed 4 were used

@@ -13,6 +13,10 @@ turn as the reference, the per-reference detections fused on the ground (three h
 per frame, each mapper with its own cost-volume caches and one shared descriptor cache, so a
 ``lam`` change re-runs three BPs).  With ``all``, ``min refs`` keeps a tracklet only if one
 of its heads was seen by that many references (the scene's ``[tracking] min_refs``).
+Detections are made as ``crowdheads detect`` makes them (:func:`crowdheads.detect.frame_detections`,
+default detector parameters): a frame with at least ``DetectParams.dense_density`` detections
+per m^2 of the evaluation region is detected again with the dense body check and free-space
+window (the crowd-density switch).
 
 Layers (all on the reference view):
 

@@ -116,10 +116,11 @@ class DetectParams:
         ``"all"`` (the default since session 11; an extension, :mod:`.fuse`): one height map
         per camera as the reference, detections merged on the ground plane (three times the
         work on a 3-camera rig).  ``"reference"`` (the paper): one height map per frame, on
-        the rig's reference view.  Held out (dense seeds 3, 5 and 6, 60 frames, calibration
-        from the videos, tracklets with ``predict_window = 5``) ``"all"`` gives precision /
-        recall 0.865 / 0.875, 0.855 / 0.870 and 0.887 / 0.8495 (seed 7: 0.829 / 0.837), one
-        reference (seeds 5 and 6) 0.842 / 0.804 and 0.871 / 0.787; see the README.
+        the rig's reference view.  Held out (dense seeds 3, 5, 6 and 7, 60 frames,
+        calibration from the videos, tracklets with ``predict_window = 5``, the density
+        switch) ``"all"`` gives precision / recall 0.882 / 0.878, 0.871 / 0.877, 0.902 / 0.854 and
+        0.854 / 0.844, one reference 0.878 / 0.793, 0.877 / 0.785, 0.904 / 0.766 and 0.851 / 0.745;
+        see the README.
     fuse_radius : float
         Merge radius of ``references = "all"``, metres.
     free_space : str
