@@ -1,7 +1,7 @@
 """One frame's detections from its height maps, and the crowd-density switch.
 
 :func:`frame_detections` is what ``crowdheads detect`` (``FrameProcessor.detect_maps``) and the
-napari detection widget run on a frame once its height maps are made: the heads of every
+plugin's detection widget run on a frame once its height maps are made: the heads of every
 reference's height map (:func:`crowdheads.detect.detect_heads`, steps 1-3 of the paper's
 temporal filtering), with several references checked against the other views and fused on the
 ground (:func:`crowdheads.detect.fuse_references`); then, when ``DetectParams.dense_density``
