@@ -231,17 +231,12 @@ def detect_params(references: str = "reference", fuse_radius: float | None = Non
 
 
 def density_region(scene, rig, h_max: float):
-    """``(polygon, area)`` where the density switch counts detections: the evaluation region
-    of ``crowdheads detect`` (:func:`crowdheads.evaluate.evaluation_region`); ``(None, None)``
+    """``(polygon, area)`` where the density switch counts detections
+    (:func:`crowdheads.detect.density_region`, as ``crowdheads detect``); ``(None, None)``
     (the switch off) when the cameras share no ground and the scene gives no region."""
-    from crowdheads.errors import UserError
-    from crowdheads.evaluate import evaluation_region, polygon_area
+    from crowdheads.detect import density_region as _density_region
 
-    try:
-        region, _ = evaluation_region(scene.path, rig, float(h_max))
-    except UserError:
-        return None, None
-    return region, abs(polygon_area(region))
+    return _density_region(scene.path, rig, h_max)
 
 
 def frame_detections(maps, rigs, frame: int, evidence, h_max, h_min, params, region=None,

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from crowdheads.detect import DetectParams, crowd_density, frame_detections
+from crowdheads.detect import DetectParams, crowd_density, density_region, frame_detections
 from crowdheads.pipeline import FrameProcessor, FrameSpec, _detect_key
 
 
@@ -145,3 +145,37 @@ class TestCommandLine:
         assert a.dense_density == 0.2
         with pytest.raises(UserError, match="dense_density"):
             parameters_from_args(argparse.Namespace(dense_density=-1.0), scene)
+
+
+def _rig(targets):
+    from crowdheads import camera as cm
+    from crowdheads.rig import rig_from_cameras
+
+    K = cm.intrinsics(800, 800, 479.5, 269.5)
+    cams = {c: cm.look_at(K, eye=(t[0], t[1] - 8.0, 6.0), target=(t[0], t[1], 0.0), width=960,
+                          height=540, id=c) for c, t in zip(("a", "b", "c"), targets)}
+    return rig_from_cameras(cams, "a")
+
+
+class TestDensityRegion:
+    def test_shared_ground(self):
+        region, area = density_region(None, _rig([(0, 0), (0.5, 0), (-0.5, 0)]), 2.0)
+        assert region is not None and region.shape[1] == 2 and area > 1.0
+
+    def test_no_shared_ground_turns_the_switch_off(self, monkeypatch):
+        rig = _rig([(0, 0), (200, 0), (-200, 0)])
+        assert density_region(None, rig, 2.0) == (None, None)
+        hm = type("HM", (), {"h_max": 2.2, "h_min": 1.0})()
+        scene = type("S", (), {"path": "scene.toml"})()
+        proc = FrameProcessor(FrameSpec("scene.toml", "calibration.json", hm,
+                                        DetectParams(references="reference")), scene=scene, rig=rig)
+        import crowdheads.pipeline as pipeline
+
+        monkeypatch.setattr(pipeline, "density_region", lambda *a: (None, None))
+        seen = {}
+        monkeypatch.setattr(pipeline, "frame_detections",
+                            lambda maps, geoms, params, **kw: seen.update(kw) or _detections(1, 0))
+        with pytest.warns(UserWarning, match=r"scene.toml.*\[evaluation\] region"):
+            proc.detect_maps(0, [None], [None])
+        assert seen["region"] is None
+        assert proc.crowd_density(_detections(5, 0)) == 0.0

@@ -54,6 +54,7 @@ import platform
 import sys
 import threading
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -61,8 +62,8 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from .detect import (FUSED_COLUMNS, DetectParams, crowd_density, detect_heads, empty_detections, empty_fused,
-                     frame_detections, track)
+from .detect import (FUSED_COLUMNS, DetectParams, crowd_density, density_region, detect_heads,
+                     empty_detections, empty_fused, frame_detections, track)
 from .detect.maxima import DETECTION_COLUMNS
 from .detect.tracklets import TRACKLET_COLUMNS
 from .errors import UserError
@@ -223,7 +224,8 @@ class FrameProcessor:
         self._estimators: dict = {}
         self._rigs = {self.rig.reference: self.rig}
         self.shared_descriptors = None    # DescriptorCache shared by the references' estimators
-        self._region = None               # (evaluation region, its area), see crowd_density
+        self._region = None               # (evaluation region, its area), see region()
+        self._warned_region = False
 
     @property
     def references(self) -> list[str]:
@@ -305,28 +307,31 @@ class FrameProcessor:
         default the spec's."""
         p = params or self.spec.detect
         region, area = self.region() if p.dense_density > 0 else (None, None)
+        if p.dense_density > 0 and region is None and not self._warned_region:
+            self._warned_region = True
+            warnings.warn(f"{self.scene.path}: the cameras share no ground and the scene gives no "
+                          "[evaluation] region, so the crowd-density switch (dense_density) is off; "
+                          "give [evaluation] region to use it", stacklevel=2)
         geoms = [self._rig(None if k == 0 else r).ref for k, r in enumerate(self.references)]
         return frame_detections(maps, geoms, p, frame=index, evidence=evidence,
                                 h_max=float(self.spec.heightmap.h_max),
                                 h_min=float(self.spec.heightmap.h_min),
                                 region=region, region_area=area)
 
-    def region(self) -> tuple[np.ndarray, float]:
-        """``(polygon (P, 2), area m^2)`` of the evaluation region
-        (:func:`crowdheads.evaluate.evaluation_region`: the scene's ``[evaluation] region``,
-        else the ground all cameras see), where the density switch counts detections."""
-        from .evaluate import evaluation_region, polygon_area
-
+    def region(self) -> tuple:
+        """``(polygon (P, 2), area m^2)`` of the evaluation region, where the density switch
+        counts detections (:func:`crowdheads.detect.density_region`: the scene's
+        ``[evaluation] region``, else the ground all cameras see; ``(None, None)`` when
+        there is none)."""
         if self._region is None:
-            region, _ = evaluation_region(self.scene.path, self.rig, float(self.spec.heightmap.h_max))
-            self._region = (region, abs(polygon_area(region)))
+            self._region = density_region(self.scene.path, self.rig, float(self.spec.heightmap.h_max))
         return self._region
 
     def crowd_density(self, detections: pd.DataFrame) -> float:
         """People per square metre of one frame's detections in the evaluation region
         (:func:`crowdheads.detect.crowd_density` in :meth:`region`)."""
         region, area = self.region()
-        return crowd_density(detections, region, area)
+        return 0.0 if region is None else crowd_density(detections, region, area)
 
     def frame_maps(self, index: int, images: dict, params=None) -> tuple[list, list]:
         """``(height maps, ground evidence)`` of one frame, one of each per reference of

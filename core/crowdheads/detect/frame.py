@@ -28,7 +28,40 @@ from .fuse import fuse_references
 from .ground import project_heightmap
 from .maxima import DetectParams, detect_heads
 
-__all__ = ["crowd_density", "frame_detections"]
+__all__ = ["crowd_density", "density_region", "frame_detections"]
+
+
+def density_region(scene_path, rig, h_max: float) -> tuple:
+    """Where the density switch counts detections: the evaluation region.
+
+    Parameters
+    ----------
+    scene_path : str or Path or None
+        Scene file (its ``[evaluation] region`` is used when it has one).
+    rig : crowdheads.rig.Rig
+        Else the ground every camera sees, feet and ``h_max`` above
+        (:func:`crowdheads.evaluate.evaluation_region`).
+    h_max : float
+        Top of the height range, metres.
+
+    Returns
+    -------
+    region : (P, 2) float64 array or None
+        None when the scene gives no region and the cameras share no ground: the switch
+        is then off (detection itself does not need a region).
+    area : float or None
+        Its area, m^2.
+    """
+    from ..errors import UserError
+    from ..evaluate import evaluation_region, polygon_area
+
+    try:
+        region, _ = evaluation_region(scene_path, rig, float(h_max))
+    except UserError:
+        return None, None
+    if region is None or len(region) < 3:
+        return None, None
+    return np.asarray(region, np.float64), abs(polygon_area(region))
 
 
 def crowd_density(detections: pd.DataFrame, region: np.ndarray, area: float | None = None) -> float:
