@@ -219,15 +219,19 @@ def ground_evidence(mapper, frame: int, images):
         return mapper.ground_cost(int(frame), images(), reduce="both")
 
 
-def detect_params(references: str = "reference", fuse_radius: float | None = None):
+def detect_params(references: str = "reference", fuse_radius: float | None = None,
+                  dense_density: float | None = None):
     """The detector parameters of ``crowdheads detect`` (``DetectParams()``) with the widget's
-    ``references`` and, when given, its merge radius (metres)."""
-    import dataclasses
-
+    ``references`` and, when given, its merge radius (metres) and density switch (people per
+    m^2, 0 = off); validated by the core."""
     from crowdheads.detect import DetectParams
 
     p = dataclasses.replace(DetectParams(), references=references)
-    return p if fuse_radius is None else dataclasses.replace(p, fuse_radius=float(fuse_radius))
+    if fuse_radius is not None:
+        p = dataclasses.replace(p, fuse_radius=float(fuse_radius))
+    if dense_density is not None:
+        p = dataclasses.replace(p, dense_density=float(dense_density))
+    return p
 
 
 def density_region(scene, rig, h_max: float):

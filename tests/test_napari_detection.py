@@ -216,3 +216,38 @@ def test_overlay_screenshot(make_napari_viewer, scene_file, qtbot):
         assert shot.std() > 10  # not blank
     diff = np.abs(with_overlay.astype(int) - without.astype(int)).sum(axis=-1)
     assert (diff > 30).mean() > 0.001  # the overlay changes a visible part of the image
+
+
+def test_dense_density_setting(make_napari_viewer, scene_file, qtbot):
+    """The widget's density switch starts at the core default and detects as the core does with
+    the value set (0 = off; 0.01 per m^2 makes this sparse frame dense); a change re-runs
+    the current frame."""
+    from crowdheads.detect import DetectParams, crowd_density, density_region, frame_detections
+
+    viewer, w = _open(make_napari_viewer, scene_file)
+    assert w.dense_density.value == DetectParams().dense_density
+    s = w.session
+    f = s.frame()
+    for rho in (0.0, 0.01):
+        w.dense_density.value = rho
+        assert w.dense_density.value == rho
+        w.run_button.changed.emit(True)
+        _wait(qtbot, w)
+        p = w.params()
+        rig = s.require_rig()
+        h = _core.solve_heightmap(s.mapper(p), f, None, p)
+        ev = _core.ground_evidence(s.mapper(p), f, None)
+        region, area = density_region(s.scene.path, rig, p.h_max)
+        exp = frame_detections([h], [rig.ref], DetectParams(references="reference", dense_density=rho),
+                               frame=f, evidence=[ev], h_max=p.h_max, h_min=p.h_min, region=region,
+                               region_area=area)
+        got = s.detections[f]
+        assert len(got) == len(exp)
+        np.testing.assert_allclose(got[["x", "y", "height"]].to_numpy(), exp[["x", "y", "height"]].to_numpy())
+        if rho == 0.0:      # the first pass of this frame: dense for the switch at 0.01
+            assert crowd_density(exp, region, area) >= 0.01
+    # auto update: a change re-runs the current frame
+    before = dict(s.detections)
+    w.dense_density.value = 0.5
+    _wait(qtbot, w)
+    assert f in s.detections and s.detections[f] is not before[f]

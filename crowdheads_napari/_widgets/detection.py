@@ -14,9 +14,10 @@ per frame, each mapper with its own cost-volume caches and one shared descriptor
 ``lam`` change re-runs three BPs).  With ``all``, ``min refs`` keeps a tracklet only if one
 of its heads was seen by that many references (the scene's ``[tracking] min_refs``).
 Detections are made as ``crowdheads detect`` makes them (:func:`crowdheads.detect.frame_detections`,
-default detector parameters): a frame with at least ``DetectParams.dense_density`` detections
-per m^2 of the evaluation region is detected again with the dense body check and free-space
-window (the crowd-density switch).
+default detector parameters): a frame with at least ``dense density`` detections per m^2 of
+the evaluation region (``DetectParams.dense_density`` to start with) is detected again with the
+dense body check and free-space window (the crowd-density switch; 0 turns it off).  Changing
+it re-runs the current frame as a ``lam`` change does.
 
 Layers (all on the reference view):
 
@@ -49,7 +50,8 @@ TRACKLETS = "tracklets"
 _BP_FIELDS = ("lam", "K", "K_du", "K_vu", "bp_iterations")
 
 
-def _work(session, frames, params, runner, references="reference", fuse_radius=None):
+def _work(session, frames, params, runner, references="reference", fuse_radius=None,
+          dense_density=None):
     """Worker: height map + detections per frame (yields progress and each frame's result).
 
     Detections as ``crowdheads detect`` makes them (:func:`crowdheads.detect.frame_detections`,
@@ -57,7 +59,8 @@ def _work(session, frames, params, runner, references="reference", fuse_radius=N
     with every camera as the reference, checked against the other views and fused (an
     ``n_refs`` column), as ``crowdheads detect --references all``; the height map shown is the
     main reference's.
-    Cancel takes effect after the current BP iteration (the BP callback raises).
+    ``dense_density`` (None: the default) sets the switch.  Cancel takes effect after the
+    current BP iteration (the BP callback raises).
     """
     rig = session.require_rig()
     refs = _core.reference_order(rig) if references == "all" else [rig.reference]
@@ -65,7 +68,7 @@ def _work(session, frames, params, runner, references="reference", fuse_radius=N
     mappers = [session.mapper(params, ref) for ref in refs]
     rigs = [session.reference_rig(ref) for ref in refs]
     n = len(frames)
-    detect = _core.detect_params(references, fuse_radius)
+    detect = _core.detect_params(references, fuse_radius, dense_density)
     region, area = (_core.density_region(session.scene, rig, params.h_max)
                     if detect.dense_density > 0 else (None, None))
     iters = max(int(params.bp_iterations), 1)
@@ -118,6 +121,12 @@ class DetectionWidget(ViewerRef, Container):
                                    "crowdheads detect does by default (3x the time); the widget "
                                    "starts with the reference alone so that live tuning re-runs "
                                    "one BP")
+        self.dense_density = FloatSpinBox(value=_core.detect_params().dense_density, min=0.0,
+                                          max=10.0, step=0.05, label="dense density (/m²)")
+        self.dense_density.tooltip = ("crowd-density switch: a frame with at least this many "
+                                      "detections per m² of the evaluation region is detected "
+                                      "again with the dense body check and free-space window "
+                                      "(as crowdheads detect --dense-density; 0 = off)")
         self.min_refs = SpinBox(value=2, min=1, max=16, label="min refs")
         self.min_refs.tooltip = ("references = all: keep a tracklet only if one of its heads "
                                  "was seen by this many references")
@@ -139,7 +148,7 @@ class DetectionWidget(ViewerRef, Container):
         self.scores = Label(value="")
         super().__init__(widgets=[
             self.lam, self.K, self.K_du, self.K_vu_is_K, self.K_vu, self.bp_iterations,
-            self.theta_d, self.theta_h, self.theta_l, self.references, self.min_refs,
+            self.theta_d, self.theta_h, self.theta_l, self.references, self.dense_density, self.min_refs,
             self.max_gap, self.predict_window, self.fill_gaps, self.auto, self.first, self.last,
             Container(widgets=[self.run_button, self.run_all_button, self.cancel_button],
                       layout="horizontal", labels=False),
@@ -157,6 +166,7 @@ class DetectionWidget(ViewerRef, Container):
             w.changed.connect(self._on_bp_param)
         self.K_vu_is_K.changed.connect(self._on_bp_param)
         self.references.changed.connect(self._on_bp_param)
+        self.dense_density.changed.connect(self._on_bp_param)
         for w in (self.theta_d, self.theta_h, self.theta_l, self.min_refs, self.max_gap,
                   self.predict_window, self.fill_gaps):
             w.changed.connect(self._on_tracking_param)
@@ -242,7 +252,8 @@ class DetectionWidget(ViewerRef, Container):
             self.runner.cancel()
             return None
         references = str(self.references.value)
-        key = tuple(getattr(params, f) for f in _BP_FIELDS) + (params.K_vu_effective, references)
+        dense = float(self.dense_density.value)
+        key = tuple(getattr(params, f) for f in _BP_FIELDS) + (params.K_vu_effective, references, dense)
         if self._ran_with is not None and key != self._ran_with:
             self._drop_results(keep=())
         self._ran_with = key
@@ -250,7 +261,7 @@ class DetectionWidget(ViewerRef, Container):
         if references == "reference":
             self.session.drop_mappers(keep_main=True)   # free the other references' caches
         return self.runner.start(_work, self.session, frames, params, self.runner, references,
-                                 on_yield=self._on_result,
+                                 dense_density=dense, on_yield=self._on_result,
                                  on_done=self._on_done, on_finish=self._on_finish)
 
     def _on_finish(self):
