@@ -202,9 +202,6 @@ class FrameResult:
     seconds: float
 
 
-_COMPUTE = object()   # FrameProcessor.detections: compute the ground evidence
-
-
 class FrameProcessor:
     """Process single frames of one scene with one rig and one set of parameters.
 
@@ -286,14 +283,11 @@ class FrameProcessor:
                                        else read_rig_frame(self.scene, index), reduce="both")
 
     def detections(self, index: int, heights: np.ndarray, images: dict | None = None,
-                   ref: str | None = None, evidence=_COMPUTE, params=None) -> pd.DataFrame:
-        """Detections of one reference's height map (``evidence``: its ground evidence as
-        :meth:`ground_evidence` returns it, computed when not given; ``params``: the
-        :class:`crowdheads.detect.DetectParams`, default the spec's)."""
-        if evidence is _COMPUTE:
-            evidence = self.ground_evidence(index, images, ref)
-        return detect_heads(heights, self._rig(ref).ref, params or self.spec.detect, frame=index,
-                            ground_evidence=evidence,
+                   ref: str | None = None) -> pd.DataFrame:
+        """Detections of one reference's height map alone (no fusion, no density switch:
+        :meth:`detect_maps` makes a frame's)."""
+        return detect_heads(heights, self._rig(ref).ref, self.spec.detect, frame=index,
+                            ground_evidence=self.ground_evidence(index, images, ref),
                             h_max=float(self.spec.heightmap.h_max),
                             h_min=float(self.spec.heightmap.h_min))
 
