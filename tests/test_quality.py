@@ -128,32 +128,30 @@ def every_reference(sweep):
     proc = FrameProcessor(FrameSpec(str(scene.path), str(cal), scene.heightmap, DetectParams(references="all")),
                           scene=scene, rig=rig)
     frames = [proc.frame_maps(i, read_rig_frame(scene, i)) for i in range(N_FRAMES)]
-    geoms = [proc._rig(None if k == 0 else r).ref for k, r in enumerate(proc.references)]
     ann = prepare_annotations(load_annotations(d / "gt" / "heads.csv"), rig, scene.heightmap.h_mid)
     region, _ = evaluation_region(scene.path, rig, scene.heightmap.h_max)
-    return scene, rig, frames, geoms, ann, region
+    return scene, rig, frames, proc, ann, region
 
 
 def _fused_detections(every_reference, **detect):
     """Every frame's detections as ``crowdheads detect`` makes them from these height maps
-    (:func:`crowdheads.detect.frame_detections`, the density switch in the evaluation region)."""
+    (``FrameProcessor.detect_maps``: :func:`crowdheads.detect.frame_detections`, the density
+    switch in the evaluation region)."""
     import pandas as pd
 
-    from crowdheads.detect import DetectParams, frame_detections
+    from crowdheads.detect import DetectParams
 
-    scene, rig, frames, geoms, ann, region = every_reference
+    scene, rig, frames, proc, ann, region = every_reference
     params = DetectParams(references="all", **detect)
-    hp = scene.heightmap
-    return pd.concat([frame_detections(maps, geoms, params, frame=i, evidence=ev, h_max=hp.h_max,
-                                       h_min=hp.h_min, region=region)
-                      for i, (maps, ev) in enumerate(frames)], ignore_index=True)
+    return pd.concat([proc.detect_maps(i, maps, ev, params) for i, (maps, ev) in enumerate(frames)],
+                     ignore_index=True)
 
 
 def _fused_scores(every_reference, **detect):
     from crowdheads.detect import track
     from crowdheads.evaluate import evaluate
 
-    scene, rig, frames, geoms, ann, region = every_reference
+    scene, rig, frames, proc, ann, region = every_reference
     kept, _ = track(_fused_detections(every_reference, **detect), scene.tracking, frames=range(N_FRAMES))
     return evaluate(kept, ann, radius=0.5, region=region, frames=list(range(N_FRAMES))).overall
 
@@ -204,7 +202,7 @@ def _reference_scores(every_reference, **detect):
     from crowdheads.detect import DetectParams, detect_heads, track
     from crowdheads.evaluate import evaluate
 
-    scene, rig, frames, geoms, ann, region = every_reference
+    scene, rig, frames, proc, ann, region = every_reference
     params = DetectParams(**detect)
     hp = scene.heightmap
     det = pd.concat([detect_heads(m[0], rig.ref, params, frame=i, ground_evidence=ev[0], h_max=hp.h_max,
@@ -235,7 +233,7 @@ def test_density_switch_on_a_dense_crowd(every_reference):
     :data:`SWITCH_PRECISION_GAIN` at a recall cost of at most :data:`SWITCH_RECALL_LOSS`."""
     from crowdheads.detect import crowd_density
 
-    scene, rig, frames, geoms, ann, region = every_reference
+    scene, rig, frames, proc, ann, region = every_reference
     first = _fused_detections(every_reference, dense_density=0.0)
     rho = [crowd_density(first[first["frame"] == i], region) for i in range(N_FRAMES)]
     print("detections per m^2:", " ".join(f"{r:.3f}" for r in rho))
