@@ -103,6 +103,22 @@ def split_variant(variant: dict, tracking):
     return det, trk
 
 
+def save_stream(out: Path, det: pd.DataFrame, ann: pd.DataFrame, region, frames) -> None:
+    """Write a detection stream (per-frame detections before the tracklets, rounded to 0.1 mm /
+    0.01 px), its ground annotations and the evaluation region, for tracking tests."""
+    out.mkdir(parents=True, exist_ok=True)
+    d = det.copy()
+    for c, n in (("x", 4), ("y", 4), ("height", 4), ("score", 4), ("u", 2), ("v", 2)):
+        d[c] = d[c].round(n)
+    d.to_csv(out / "detections.csv.gz", index=False)
+    g = ann[["frame", "person_id", "x", "y", "z"]].copy()
+    for c in ("x", "y", "z"):
+        g[c] = g[c].round(4)
+    g.to_csv(out / "annotations.csv.gz", index=False)
+    (out / "region.json").write_text(json.dumps(
+        {"region": np.asarray(region).round(4).tolist(), "frames": [int(i) for i in frames]}))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scene", type=Path, help="a crowdheads synth folder")
@@ -112,6 +128,11 @@ def main(argv=None) -> int:
     ap.add_argument("--dump", type=Path, required=True, help="folder of the per-frame arrays")
     ap.add_argument("--variant", action="append", default=None,
                     help="JSON object of DetectParams / TrackingParams fields (repeatable; default '{}')")
+    ap.add_argument("--save-stream", type=Path, default=None, metavar="DIR",
+                    help="also write the first variant's per-frame detections (before the tracklets, "
+                         "detections.csv.gz), the annotations on the ground (annotations.csv.gz) and "
+                         "the evaluation region (region.json) to DIR: the test data of "
+                         "tests/test_tracking_stream.py")
     ap.add_argument("--check", action="store_true",
                     help="assert the replay of the defaults equals FrameProcessor on the first frame")
     a = ap.parse_args(argv)
@@ -153,6 +174,8 @@ def main(argv=None) -> int:
         proc = _processor(scene, rig, cal_path, det_p)
         tables = [t for t in (replay_frame(proc, i, arr) for i, arr in data) if len(t)]
         det = pd.concat(tables, ignore_index=True) if tables else empty_detections()
+        if a.save_stream is not None and not rows:
+            save_stream(a.save_stream, frame_table(det), ann, region, idx)
         kept, _ = track(det, trk_p, frames=idx)
         o = evaluate(kept, ann, radius=0.5, region=region, frames=idx).overall
         rows.append({"variant": json.dumps(v), "precision": o["precision"], "recall": o["recall"],

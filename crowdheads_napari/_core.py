@@ -268,6 +268,20 @@ def reference_order(rig) -> list:
     return [rig.reference] + list(rig.neighbours)
 
 
+def tracking_params():
+    """The library's default tracklet parameters (``TrackingParams()``)."""
+    from crowdheads.config import TrackingParams
+
+    return TrackingParams()
+
+
+def length_threshold(theta_l: int, max_gap: int) -> int:
+    """:func:`crowdheads.detect.tracklets.length_threshold`: the length a kept tracklet exceeds."""
+    from crowdheads.detect.tracklets import length_threshold as _lt
+
+    return _lt(theta_l, max_gap)
+
+
 def track(detections, tracking, frames=None):
     """:func:`crowdheads.detect.track` -> (kept detections with track_id, tracklets table)."""
     from crowdheads.detect import track as _track

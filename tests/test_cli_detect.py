@@ -191,7 +191,8 @@ class TestSweepCommand:
         out = tmp_path / "sw"
         argv = ["sweep", str(sparse / "scene.toml"), "--calibration", str(sparse / "gt" / "cameras.json"),
                 "--annotations", str(sparse / "gt" / "heads.csv"), "--lam", "0.08,0.3", "--theta-l", "0,1,2",
-                "--frames", "0:2", "--bp-iterations", "2", "-o", str(out), "--no-progress"]
+                "--frames", "0:2", "--bp-iterations", "2", "-o", str(out), "--no-progress",
+                "--max-gap", "1"]  # 2 frames: the paper's length rule (max_gap 3 keeps nothing)
         assert main(argv) == 0
         # one cost volume per frame and reference (every camera, the default), re-used for
         # both values of lam
@@ -202,6 +203,7 @@ class TestSweepCommand:
         # raising theta_l only removes detections
         for _, g in t.groupby("lam"):
             assert g.sort_values("theta_l")["n_det"].is_monotonic_decreasing
+            assert g.loc[g["theta_l"] == 1, "n_det"].iloc[0] > 0
         md = (out / "sweep.md").read_text()
         assert "| lambda | theta_l | Recall | Precision" in md and md.count("\n| 0.") == 6
         png = (out / "sweep_pr.png").read_bytes()

@@ -75,6 +75,7 @@ class TestValidate:
             assert cid in out
         assert f"{W}x{H}" in out and "3 of 3 frames used" in out
         assert "h_min=1.4" in out and "25 height labels" in out and "theta_l=1" in out
+        assert "max_gap=3 (a kept tracklet has more than 3 detections)" in out
         assert "calibration: none named" in out and "annotations: none" in out
         assert err == ""
 

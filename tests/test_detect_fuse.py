@@ -1,6 +1,7 @@
 """Multi-reference detection: fuse_detections and the min_refs tracklet filter
 (``Rig.with_reference`` is tested in test_rig.py)."""
 
+import functools
 import importlib.util
 from pathlib import Path
 
@@ -8,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from crowdheads.detect import track
+from crowdheads.detect import track as track_
 from crowdheads.detect.fuse import FUSED_COLUMNS, fuse_detections
 from crowdheads.detect.ground import head_pixels
 from crowdheads.detect.tracklets import filter_refs
@@ -83,6 +84,7 @@ class TestMinRefs:
             rows.append([f, 0.05 * f, 0.0, 1.7, 10, 0.5, 0, 0, 2 if f == 1 else 1])
             rows.append([f, 3.0, 0.05 * f, 1.6, 10, 0.5, 0, 0, 1])
         det = pd.DataFrame(rows, columns=FUSED_COLUMNS)
+        track = functools.partial(track_, max_gap=1)  # 3 frames: the paper's length rule
         kept, tr = track(det, theta_l=1)
         assert len(kept) == 3 and np.allclose(kept.y, 0.0)
         kept1, _ = track(det, theta_l=1, min_refs=1)

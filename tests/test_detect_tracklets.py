@@ -4,7 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from crowdheads.detect.tracklets import filter_tracklets, link_tracklets, track, tracklets_table
+from crowdheads.detect.tracklets import (filter_tracklets, length_threshold, link_tracklets, track,
+                                         tracklets_table)
 
 
 def table(rows):
@@ -81,6 +82,48 @@ class TestFilterTracklets:
         assert int(filter_tracklets(ids, theta_l).sum()) == kept
 
 
+class TestLengthThreshold:
+    """The length rule with gap bridging: more than ``theta_l + max_gap - 1`` detections."""
+
+    @pytest.mark.parametrize("theta_l, max_gap, n", [(1, 0, 1), (1, 1, 1), (1, 2, 2), (1, 3, 3),
+                                                      (2, 3, 4), (3, 5, 7), (0, 0, 0), (0, 4, 0)])
+    def test_hand_computed(self, theta_l, max_gap, n):
+        assert length_threshold(theta_l, max_gap) == n
+
+    def test_rejects_negative(self):
+        with pytest.raises(ValueError, match="theta_l and max_gap"):
+            length_threshold(-1, 1)
+        with pytest.raises(ValueError, match="theta_l and max_gap"):
+            length_threshold(1, -2)
+
+    def test_filter_uses_it(self):
+        ids = np.array([1, 2, 2, 3, 3, 3, 4, 4, 4, 4])  # lengths 1, 2, 3, 4
+        assert filter_tracklets(ids, 1, max_gap=0).sum() == 9
+        assert filter_tracklets(ids, 1, max_gap=2).sum() == 7       # > 2: lengths 3 and 4
+        assert filter_tracklets(ids, 1, max_gap=3).sum() == 4       # > 3: length 4 only
+        assert filter_tracklets(ids, 0, max_gap=3).all()            # theta_l = 0 keeps all
+
+    def test_intermittent_head_kept_scattered_pairs_dropped(self):
+        # a walker detected every other frame (gaps of 1-2 frames) and, in the same frames,
+        # phantoms that come in pairs of nearby frames at random places
+        rng = np.random.default_rng(3)
+        rows = [(f, 0.05 * f, 0.0, 1.55) for f in (0, 2, 3, 6, 8, 9, 11)]
+        for f in range(0, 12, 3):
+            x, y = rng.uniform(3, 20, 2)
+            rows += [(f, x, y, 1.7), (f + 2, x, y, 1.7)]
+        det = table(rows)
+        frames = range(12)
+        # the paper (no bridging): the walker falls apart into short pieces, the phantoms die
+        kept0, _ = track(det, frames=frames, theta_l=1, max_gap=0, fill=False)
+        assert set(kept0["x"].round(2)) <= {0.1, 0.15, 0.4, 0.45}
+        # bridging 2 frames with the paper's length rule: the walker and every phantom pair
+        ids = link_tracklets(det, frames=frames, max_gap=2, predict_window=5)
+        assert filter_tracklets(ids, 1, max_gap=0).sum() == len(det)
+        # the length rule with gaps: the walker (7 detections > 2), no phantom pair
+        kept, _ = track(det, frames=frames, theta_l=1, max_gap=2, fill=False)
+        assert kept["track_id"].nunique() == 1 and len(kept) == 7 and kept["x"].max() < 0.6
+
+
 class TestTrack:
     def test_filters_and_tabulates(self):
         rng = np.random.default_rng(0)
@@ -107,8 +150,10 @@ class TestTrack:
         det = table([(0, 0.0, 0.0, 1.7), (1, 0.1, 0.0, 1.7)])
         kept, _ = track(det, SimpleNamespace(theta_d=0.05, theta_h=0.15, theta_l=0))
         assert kept["track_id"].nunique() == 2
-        kept, _ = track(det, {"theta_d": 0.2, "theta_h": 0.15, "theta_l": 1})
+        kept, _ = track(det, {"theta_d": 0.2, "theta_h": 0.15, "theta_l": 1, "max_gap": 1})
         assert kept["track_id"].nunique() == 1
+        # without max_gap the default (3) applies: a 2-detection tracklet is then too short
+        assert len(track(det, {"theta_d": 0.2, "theta_h": 0.15, "theta_l": 1})[0]) == 0
 
     def test_tracklets_table_sorted(self):
         det = table([(1, 0.0, 0.0, 1.7), (0, 0.0, 0.0, 1.7)])

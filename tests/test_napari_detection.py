@@ -103,6 +103,13 @@ def test_multi_frame_run_gives_tracks(make_napari_viewer, scene_file, qtbot):
         assert w.tracking().predict_window == n and not w.busy
         exp, _ = track(w.session.all_detections(), w.tracking(), frames=list(range(N_FRAMES)))
         assert w.session.tracked["track_id"].tolist() == exp["track_id"].tolist()
+    # a length threshold the computed frames cannot pass (max gap 5, theta_l 1: more than 5
+    # detections of 4 frames): every detection is shown, as for a single frame
+    w.theta_l.value, w.max_gap.value = 1, 5
+    assert w.session.tracked is None and not w.busy
+    assert len(viewer.layers["detections"].data) == len(w.session.all_detections()) > 0
+    w.max_gap.value = 3
+    assert w.session.tracked is not None
     # the height map layer follows the frame slider
     viewer.dims.set_point(0, 2)
     np.testing.assert_array_equal(viewer.layers["height map"].data, w.session.heightmaps[2])

@@ -7,6 +7,7 @@ map is in ``test_cli_detect.py``.
 """
 
 import json
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -144,7 +145,7 @@ class TestRunDetect:
         assert r["format"] == "crowdheads-run" and r["status"] == "complete"
         assert r["parameters"]["heightmap"]["bp_iterations"] == 2
         assert r["parameters"]["tracking"] == {"theta_d": 0.2, "theta_h": 0.15, "theta_l": 1,
-                                                "min_refs": 2, "max_gap": 1, "fill_gaps": True,
+                                                "min_refs": 2, "max_gap": 3, "fill_gaps": True,
                                                 "predict_window": 5}
         assert r["parameters"]["detect"]["radius"] == 0.25
         assert {"crowdheads", "numpy", "python"} <= set(r["versions"])
@@ -167,6 +168,20 @@ class TestRunDetect:
         raw = sum(len(read_frame_table(out / "frames" / f"{i:06d}.csv")) for i in range(N_FRAMES))
         assert s0.n_kept == raw == s0.n_detections >= s.n_kept
         _run(tiny_scene, out, save_heightmaps=True)  # restore the theta_l = 1 outputs
+
+    def test_a_range_too_short_for_the_length_rule_warns(self, tiny_scene, tmp_path):
+        from crowdheads.config import TrackingParams
+
+        # max_gap 3, theta_l 1: a kept tracklet needs 4 detections; 3 frames keep nothing
+        with pytest.warns(UserWarning, match=r"3 frame\(s\) selected.*more than 3 detections"):
+            s = _run(tiny_scene, tmp_path / "short", frames="0:3")
+        assert s.n_detections > 0 and s.n_kept == 0
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            s1 = _run(tiny_scene, tmp_path / "short", frames="0:3",
+                      tracking=TrackingParams(max_gap=1))   # the paper's rule: 2 detections
+            assert s1.skipped == 3 and s1.n_kept > 0
+            _run(tiny_scene, tmp_path / "short", frames="0:3", tracking=TrackingParams(theta_l=0))
 
     def test_resume_gives_identical_outputs(self, full_run, tiny_scene, tmp_path):
         ref = _files(full_run[0])

@@ -10,11 +10,15 @@ prediction fitted to the last 5 detections (``predict_window = 5``, session 12) 
 crowd-density switch (``dense_density = 0.1``, session 15, :mod:`crowdheads.detect.frame`) --
 give dense seed 3 0.882 / 0.878, dense seed 5 0.871 / 0.877, dense seed 6 0.902 / 0.854 and dense
 seed 7 0.854 / 0.844 (recall 0.6 points short); the paper's single reference 0.878 / 0.793 on
-seed 3.
+seed 3.  Since session 16 (``max_gap = 3`` with the length rule of
+:func:`crowdheads.detect.tracklets.length_threshold`): 0.900 / 0.879, 0.900 / 0.877, 0.915 /
+0.851, 0.875 / 0.851, and seed 8 (rendered afterwards) 0.900 / 0.867.
 
 These tests run on dense seed 1, frames 0:6, with the true cameras (6 frames keep the suite
-short), and assert what is measured here minus a margin, to catch regressions -- NOT the
-issue's 85 % / 85 % on 60 frames.  Measured (session 15): the defaults 0.903 / 0.828; one
+short) and ``max_gap = 1`` (:data:`MAX_GAP`: the default 3 and its length rule want longer
+sequences; ``tests/test_tracking_stream.py`` checks them on a recorded 60-frame stream), and
+assert what is measured here minus a margin, to catch regressions -- NOT the issue's 85 % /
+85 % on 60 frames.  Measured (session 15): the defaults 0.903 / 0.828; one
 reference 0.909 / 0.712.  They also check the paper's trends on a sweep of the paper's
 method (one reference): a higher ``theta_l`` gives a higher precision (and a lower recall),
 and a higher ``lam`` a higher precision.  Measured (session 15), precision / recall at
@@ -33,6 +37,11 @@ import numpy as np
 import pytest
 
 N_FRAMES = 6
+#: the gap bridging of these tests: ``max_gap = 1`` (sessions 1-15) instead of the default 3,
+#: whose length rule needs 4 detections per tracklet and so cuts most people of a 6-frame clip
+#: (one reference at lam 0.45, theta_l 1: recall 0.712 -> 0.580, session 16); the default is
+#: checked on 60 frames in ``tests/test_tracking_stream.py``
+MAX_GAP = 1
 LAMS = (0.2, 0.45, 0.8)
 #: every camera as the reference vs the reference alone, on these 6 frames, both with the
 #: density switch: measured precision 0.909 -> 0.903, recall 0.712 -> 0.828 (+0.116; session
@@ -73,6 +82,11 @@ def sweep(tmp_path_factory):
 
     d = tmp_path_factory.mktemp("quality_dense1")
     render_scene("dense", N_FRAMES, seed=1, size=(960, 540), out=d, progress=False)
+    # 6 frames are too few for the length rule of max_gap 3 (a kept tracklet needs 4
+    # detections): these tests keep the gap bridging of sessions 1-15 (module docstring)
+    toml = (d / "scene.toml").read_text()
+    assert "max_gap = 3\n" in toml
+    (d / "scene.toml").write_text(toml.replace("max_gap = 3\n", f"max_gap = {MAX_GAP}\n"))
     scene = load_scene(d / "scene.toml")
     # the paper's method (one reference): its trends; the default (every reference) below
     res = run_sweep(scene, d / "sweep", LAMS, THETA_LS, calibration=d / "gt" / "cameras.json",

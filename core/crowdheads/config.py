@@ -444,7 +444,10 @@ class TrackingParams:
     max_gap : int
         Processed frames a tracklet may miss and still be extended, ``>= 0`` (an extension,
         :func:`crowdheads.detect.tracklets.link_tracklets`; 0 = the paper's step 5, a
-        tracklet not extended ends).
+        tracklet not extended ends).  Above 1 a tracklet must also hold more than
+        ``theta_l + max_gap - 1`` detections to be kept
+        (:func:`crowdheads.detect.tracklets.length_threshold`); default 3 since session 16
+        (1 before, with the paper's length rule).
     fill_gaps : bool
         With ``max_gap > 0``: write an interpolated detection (``support = 0``) in each frame
         a kept tracklet missed (:func:`crowdheads.detect.tracklets.fill_gaps`).
@@ -459,7 +462,7 @@ class TrackingParams:
     theta_h: float = 0.15
     theta_l: int = 1
     min_refs: int = 2
-    max_gap: int = 1
+    max_gap: int = 3
     fill_gaps: bool = True
     predict_window: int = 5
 

@@ -597,6 +597,7 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
     idx = frame_indices(scene, frames)
     if not idx:
         raise UserError(f"{scene.path}: the frame range selects no frames")
+    _warn_short_range(scene, idx, trk_params)
     spec = FrameSpec(str(scene.path), str(cal_path), hm_params, det_params, save_heightmaps, estimator)
     out.mkdir(parents=True, exist_ok=True)
     key = _frame_key(scene, rig, spec)
@@ -684,6 +685,18 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
                outputs=[os.path.relpath(p, out) for p in outputs])
     atomic_write_json(out / "run.json", run)
     return summary
+
+
+def _warn_short_range(scene, idx: list, trk) -> None:
+    """Warn when no tracklet of ``len(idx)`` frames can pass the length threshold."""
+    from .detect.tracklets import length_threshold
+
+    n_min = length_threshold(trk.theta_l, trk.max_gap)
+    if n_min and len(idx) <= n_min:
+        warnings.warn(f"{scene.path}: {len(idx)} frame(s) selected, but a tracklet is kept only "
+                      f"with more than {n_min} detections (theta_l = {trk.theta_l}, max_gap = "
+                      f"{trk.max_gap}): no detection will be kept; process more frames, or use "
+                      f"--theta-l 0 (keep every detection) or --max-gap 1", stacklevel=3)
 
 
 def _frames_record(idx: list) -> dict:
@@ -786,6 +799,9 @@ def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotat
     det_params = detect or DetectParams()
     trk = tracking or scene.tracking
     idx = frame_indices(scene, frames)
+    positive = [tl for tl in theta_ls if tl > 0]
+    if positive and idx:
+        _warn_short_range(scene, idx, dataclasses.replace(trk, theta_l=min(positive)))
     base = scene.heightmap
     hm = {lam: dataclasses.replace(base, lam=lam) for lam in lams}
     spec = FrameSpec(str(scene.path), str(cal_path), base, det_params, False, estimator)
@@ -826,7 +842,8 @@ def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotat
                              predict_window=trk.predict_window)
         for tl in theta_ls:
             kept = select_tracklets(det, ids, tl, trk.min_refs,
-                                    fill=trk.fill_gaps and trk.max_gap > 0, frames=idx)
+                                    fill=trk.fill_gaps and trk.max_gap > 0, frames=idx,
+                                    max_gap=trk.max_gap)
             ev = evaluate(kept, ann, radius=radius, region=region, frames=idx)
             o = ev.overall
             rows.append({"lam": lam, "theta_l": tl, **{k: o[k] for k in SWEEP_COLUMNS[2:]}})

@@ -114,7 +114,11 @@ class DetectionWidget(ViewerRef, Container):
         self.bp_iterations = SpinBox(value=30, min=1, max=500, label="BP iterations")
         self.theta_d = FloatSpinBox(value=0.20, min=0.0, max=5.0, step=0.05, label="theta_d (m)")
         self.theta_h = FloatSpinBox(value=0.15, min=0.0, max=2.0, step=0.05, label="theta_h (m)")
-        self.theta_l = SpinBox(value=1, min=0, max=100, label="theta_l")
+        tp0 = _core.tracking_params()
+        self.theta_l = SpinBox(value=tp0.theta_l, min=0, max=100, label="theta_l")
+        self.theta_l.tooltip = ("drop tracklets of length <= theta_l, or <= theta_l + max gap - 1 "
+                                "when max gap > 1 (0 keeps every detection); until enough frames "
+                                "are computed for a tracklet to pass, every detection is shown")
         self.references = ComboBox(choices=["reference", "all"], value="reference",
                                    label="references")
         self.references.tooltip = ("all: every camera as the reference, detections fused, as "
@@ -127,16 +131,17 @@ class DetectionWidget(ViewerRef, Container):
                                       "detections per m² of the evaluation region is detected "
                                       "again with the dense body check and free-space window "
                                       "(as crowdheads detect --dense-density; 0 = off)")
-        self.min_refs = SpinBox(value=2, min=1, max=16, label="min refs")
+        self.min_refs = SpinBox(value=tp0.min_refs, min=1, max=16, label="min refs")
         self.min_refs.tooltip = ("references = all: keep a tracklet only if one of its heads "
                                  "was seen by this many references")
-        self.max_gap = SpinBox(value=1, min=0, max=100, label="max gap")
+        self.max_gap = SpinBox(value=tp0.max_gap, min=0, max=100, label="max gap")
         self.max_gap.tooltip = ("processed frames a tracklet may miss and still be extended "
-                                "(0 = the paper: a tracklet not extended ends)")
-        self.predict_window = SpinBox(value=5, min=1, max=100, label="predict window")
+                                "(0 = the paper: a tracklet not extended ends); above 1 a kept "
+                                "tracklet needs more than theta_l + max gap - 1 detections")
+        self.predict_window = SpinBox(value=tp0.predict_window, min=1, max=100, label="predict window")
         self.predict_window.tooltip = ("the predicted tracklet position is the least-squares line "
                                        "through its last N detections (2 = the last two)")
-        self.fill_gaps = CheckBox(value=True, text="fill the gaps (interpolated heads)")
+        self.fill_gaps = CheckBox(value=tp0.fill_gaps, text="fill the gaps (interpolated heads)")
         self.auto = CheckBox(value=True, text="update the current frame on change")
         self.first = SpinBox(value=0, min=0, max=10**7, label="from frame")
         self.last = SpinBox(value=0, min=0, max=10**7, label="to frame")
@@ -303,7 +308,7 @@ class DetectionWidget(ViewerRef, Container):
         s.heightmaps[f] = hm
         s.keep_costs(f, costs)
         s.detections[f] = det
-        if len(s.detections) < 2:
+        if not self._can_track():
             s.tracked, s.tracklets = None, None
         self._show_heightmap()
         self._show_detections()
@@ -316,8 +321,13 @@ class DetectionWidget(ViewerRef, Container):
         else:
             self._show_tracks()
         s = self.session
+        note = ""
+        if s.tracked is None and len(s.detections) >= 2:
+            tp = self.tracking()
+            note = (f" (no tracklet filter: a kept tracklet needs more than "
+                    f"{_core.length_threshold(tp.theta_l, tp.max_gap)} frames; all detections shown)")
         self.status.value = (f"done: {len(frames)} frame(s) run; {len(s.shown_detections())} heads "
-                             f"over the {len(s.detections)} computed frame(s)")
+                             f"over the {len(s.detections)} computed frame(s){note}")
         self._show_scores()
         self.session.results_changed.emit(-1)
 
@@ -325,12 +335,19 @@ class DetectionWidget(ViewerRef, Container):
         """Link the tracklets of all computed frames with the current theta_d, theta_h, theta_l."""
         s = self.session
         det = s.all_detections()
-        if len(s.detections) < 2:
+        if not self._can_track():
             s.tracked, s.tracklets = None, None
         else:
             s.tracked, s.tracklets = _core.track(det, self.tracking(), frames=sorted(s.detections))
         self._show_detections()
         self._show_tracks()
+
+    def _can_track(self) -> bool:
+        """Enough frames computed for a tracklet to pass the length threshold (and two at
+        least): before that the widget shows every detection, as for a single frame."""
+        tp = self.tracking()
+        n = len(self.session.detections)
+        return n >= 2 and n > _core.length_threshold(tp.theta_l, tp.max_gap)
 
     def _on_tracking_param(self, *args):
         try:

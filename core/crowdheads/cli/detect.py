@@ -94,15 +94,17 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
         g = p.add_argument_group("tracklets (override the scene's [tracking])")
         g.add_argument("--theta-d", type=float, help="max distance to the predicted position, m")
         g.add_argument("--theta-h", type=float, help="max difference to the mean height, m")
-        g.add_argument("--theta-l", type=int, help="drop tracklets of length <= theta_l (0 keeps every "
+        g.add_argument("--theta-l", type=int, help="drop tracklets of length <= theta_l, or <= theta_l + "
+                                                  "max_gap - 1 with --max-gap > 1 (0 keeps every "
                                                   "detection, --min-refs is then off too)")
         g.add_argument("--min-refs", type=int, metavar="N",
                        help="with --references all and --theta-l > 0: keep a tracklet only if one of "
                             "its detections was seen by N references (default 2; 1 keeps all)")
         g.add_argument("--max-gap", type=int, metavar="N",
                        help="a tracklet may miss N processed frames and still be extended "
-                            "(default: the scene's [tracking] max_gap; 0 = the paper: a tracklet "
-                            "not extended ends)")
+                            "(default: the scene's [tracking] max_gap, 3; 0 = the paper: a tracklet "
+                            "not extended ends; above 1 a kept tracklet needs more than theta_l + "
+                            "N - 1 detections)")
         g.add_argument("--predict-window", type=int, metavar="N",
                        help="the predicted tracklet position is the least-squares line through its "
                             "last N detections (default: the scene's [tracking] predict_window, 5; "
@@ -183,6 +185,7 @@ def add_parser(subparsers) -> None:
 
 def run(args) -> int:
     from ..config import load_scene
+    from ..detect.tracklets import length_threshold
     from ..pipeline import run_detect
 
     if args.workers is not None and args.scheduler:
@@ -198,7 +201,8 @@ def run(args) -> int:
     fps = f", {s.fps:.2f} frames/s" if s.computed else ""
     print(f"{len(s.frames)} frames ({s.computed} computed, {s.skipped} already done{fps}): "
           f"{s.n_detections} detections, {s.n_kept} kept in {s.n_tracklets} tracklets "
-          f"(theta_l = {tracking.theta_l})")
+          f"(theta_l = {tracking.theta_l}, max_gap = {tracking.max_gap}: tracklets of more than "
+          f"{length_threshold(tracking.theta_l, tracking.max_gap)} detections)")
     for o in s.outputs:
         print(f"  wrote {o}")
     return 0

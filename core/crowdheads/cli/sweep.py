@@ -46,6 +46,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--min-refs", type=int, metavar="N",
                    help="with --references all (the default) and theta_l > 0: keep a tracklet only "
                         "if one of its detections was seen by N references (default 2; 1 keeps all)")
+    p.add_argument("--max-gap", type=int, metavar="N",
+                   help="a tracklet may miss N processed frames and still be extended (default: the "
+                        "scene's [tracking] max_gap, 3; 0 = the paper; above 1 a kept tracklet needs "
+                        "more than theta_l + N - 1 detections)")
     p.add_argument("--no-plot", action="store_true", help="do not write sweep_pr.png")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_parameter_arguments(p, tracking=False, lam=False)

@@ -71,7 +71,11 @@ def summarize(scene, rig_status: str | None = None) -> str:
                  f"K_du={hm.K_du:g} K_vu={kvu} head_length={hm.head_length:g} "
                  f"bp_iterations={hm.bp_iterations}")
     tr = scene.tracking
-    lines.append(f"tracking: theta_d={tr.theta_d:g} theta_h={tr.theta_h:g} theta_l={tr.theta_l}")
+    from ..detect.tracklets import length_threshold
+
+    lines.append(f"tracking: theta_d={tr.theta_d:g} theta_h={tr.theta_h:g} theta_l={tr.theta_l} "
+                 f"max_gap={tr.max_gap} (a kept tracklet has more than "
+                 f"{length_threshold(tr.theta_l, tr.max_gap)} detections)")
     if scene.calibration is None:
         lines.append("calibration: none named (crowdheads calibrate writes one)")
     else:

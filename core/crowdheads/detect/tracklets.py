@@ -17,7 +17,10 @@ frame without detections is a frame where every tracklet is missed).  For each f
 
 At the end, tracklets of length (number of detections) ``<= theta_l`` are dropped;
 ``theta_l = 0`` keeps everything.  Paper defaults ``theta_d = 0.20``, ``theta_h = 0.15``;
-the project's default ``theta_l = 1``.
+the project's default ``theta_l = 1``.  With gap bridging over more than one frame
+(``max_gap = g > 1``, below) the length a tracklet must exceed grows with the gaps it may
+bridge: ``theta_l + g - 1`` (:func:`length_threshold`; the paper's ``theta_l`` for
+``g <= 1``).
 
 Linear prediction (``predict_window``)
     The paper predicts the tracklet "linearly" without saying from what.  With
@@ -46,6 +49,19 @@ Gap bridging (``max_gap``, an extension; ``max_gap = 0`` is exactly the paper)
     in each processed frame a kept tracklet missed, a detection interpolated linearly between
     the two around the gap (``support = 0`` marks it).
 
+Length threshold with gaps (:func:`length_threshold`)
+    Bridging lets a tracklet collect its detections from ``g + 1`` frames instead of one, so
+    scattered phantoms (a second peak on a shoulder, a mismatch) chain into tracklets more
+    easily: with ``g = 3`` and the paper's rule ``length > theta_l = 1`` precision fell from
+    0.872 to 0.822 on the dense tuning scene (recall 0.902 -> 0.923).  A tracklet that may bridge gaps of ``g`` frames must
+    hold more than ``theta_l + g - 1`` detections (``theta_l > 0``; ``theta_l = 0`` still
+    keeps everything), which is the paper's rule for ``g <= 1``.  It lets the tracker follow
+    people seen intermittently (short people behind taller ones) without admitting the
+    phantoms: measured on the dense tuning scene (seed 0, frames 0-19, every reference, the
+    defaults otherwise) ``g = 1, 2, 3, 4`` gave F1 0.887, 0.894, 0.897, 0.896 (precision /
+    recall 0.872 / 0.902 for ``g = 1``, 0.911 / 0.884 for ``g = 3``, the default since
+    session 16; README *Method notes*).
+
 Track ids are ``1, 2, ...`` in order of creation (first frame, then the row order of the
 detections table), so they do not change when only ``theta_l`` changes.
 """
@@ -56,7 +72,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
-__all__ = ["link_tracklets", "filter_tracklets", "filter_refs", "fill_gaps", "select_tracklets",
+__all__ = ["link_tracklets", "length_threshold", "filter_tracklets", "filter_refs", "fill_gaps", "select_tracklets",
            "tracklets_table", "track", "TRACKLET_COLUMNS"]
 
 TRACKLET_COLUMNS = ["track_id", "frame", "x", "y", "height"]
@@ -253,21 +269,46 @@ def _fitted_prediction(hp: np.ndarray, ht: np.ndarray, n: np.ndarray, t: float) 
     return np.where((n > 1)[:, None], pm + slope * (t - tm)[:, None], hp[:, -1])
 
 
-def filter_tracklets(track_id: np.ndarray, theta_l: int = 1) -> np.ndarray:
-    """Boolean mask (N,) of the detections whose tracklet is longer than ``theta_l``.
+def length_threshold(theta_l: int = 1, max_gap: int = 0) -> int:
+    """The length (detections) a tracklet must exceed to be kept.
+
+    ``theta_l`` for ``max_gap <= 1`` (the paper's rule), ``theta_l + max_gap - 1`` when the
+    tracklets may bridge longer gaps (module docstring, *Length threshold with gaps*); 0 for
+    ``theta_l = 0``, which keeps every tracklet.
+
+    Examples
+    --------
+    >>> length_threshold(1, 0), length_threshold(1, 1), length_threshold(1, 3), length_threshold(2, 3)
+    (1, 1, 3, 4)
+    >>> length_threshold(0, 3)
+    0
+    """
+    theta_l, max_gap = int(theta_l), int(max_gap)
+    if theta_l < 0 or max_gap < 0:
+        raise ValueError(f"theta_l and max_gap must be >= 0, got {theta_l} and {max_gap}")
+    return 0 if theta_l == 0 else theta_l + max(max_gap - 1, 0)
+
+
+def filter_tracklets(track_id: np.ndarray, theta_l: int = 1, max_gap: int = 0) -> np.ndarray:
+    """Boolean mask (N,) of the detections whose tracklet is longer than
+    :func:`length_threshold` ``(theta_l, max_gap)``: ``theta_l`` detections for
+    ``max_gap <= 1`` (the paper), ``theta_l + max_gap - 1`` for longer gaps.
 
     Examples
     --------
     >>> filter_tracklets(np.array([1, 1, 2, 3, 3, 3]), theta_l=1).tolist()
     [True, True, False, True, True, True]
+    >>> filter_tracklets(np.array([1, 1, 2, 3, 3, 3]), theta_l=1, max_gap=3).tolist()
+    [False, False, False, False, False, False]
     >>> bool(filter_tracklets(np.array([4]), theta_l=0)[0])
     True
     """
     track_id = np.asarray(track_id, dtype=np.int64)
+    n_min = length_threshold(theta_l, max_gap)
     if len(track_id) == 0:
         return np.zeros(0, dtype=bool)
     _, inv, cnt = np.unique(track_id, return_inverse=True, return_counts=True)
-    return cnt[inv] > int(theta_l)
+    return cnt[inv] > n_min
 
 
 def filter_refs(detections: pd.DataFrame, track_id: np.ndarray, min_refs: int = 2) -> np.ndarray:
@@ -358,16 +399,17 @@ def fill_gaps(kept: pd.DataFrame, frames=None) -> pd.DataFrame:
 
 
 def select_tracklets(det: pd.DataFrame, track_id: np.ndarray, theta_l: int = 1, min_refs: int = 2,
-                     fill: bool = False, frames=None) -> pd.DataFrame:
+                     fill: bool = False, frames=None, max_gap: int = 0) -> pd.DataFrame:
     """The detections of the tracklets kept (``theta_l``, ``min_refs``), with ``track_id``, and
     the interpolated gaps if ``fill`` (:func:`fill_gaps`); sorted by frame.
 
-    ``theta_l = 0`` keeps every detection: the ``min_refs`` rule is part of the tracklet
-    filter and is off with it."""
+    ``max_gap`` is the one the tracklets were linked with (:func:`link_tracklets`); it sets
+    the length threshold with ``theta_l`` (:func:`length_threshold`).  ``theta_l = 0`` keeps
+    every detection: the ``min_refs`` rule is part of the tracklet filter and is off with it."""
     d = det.copy()
     d["track_id"] = np.asarray(track_id, np.int64)
     ids = d["track_id"].to_numpy()
-    keep = filter_tracklets(ids, theta_l)
+    keep = filter_tracklets(ids, theta_l, max_gap)
     if int(theta_l) > 0:
         keep &= filter_refs(d, ids, min_refs)
     kept = d[keep]
@@ -401,8 +443,9 @@ def track(detections: pd.DataFrame, params=None, frames=None, theta_d=None, thet
         (default 2; 1 keeps all).  Ignored without an ``n_refs`` column, and with
         ``theta_l = 0`` (which keeps every detection).
     max_gap : int, optional
-        Processed frames a tracklet may miss and still be extended (default 1, as
-        ``TrackingParams``; 0 is the paper).
+        Processed frames a tracklet may miss and still be extended (default 3, as
+        ``TrackingParams``; 0 is the paper); above 1 it also raises the length threshold to
+        ``theta_l + max_gap - 1`` (:func:`length_threshold`).
     fill : bool, optional
         Add the interpolated detections of the gaps (:func:`fill_gaps`; default True, which
         changes nothing when ``max_gap = 0``).
@@ -420,11 +463,11 @@ def track(detections: pd.DataFrame, params=None, frames=None, theta_d=None, thet
     td = _param(params, "theta_d", 0.20) if theta_d is None else theta_d
     th = _param(params, "theta_h", 0.15) if theta_h is None else theta_h
     tl = _param(params, "theta_l", 1) if theta_l is None else theta_l
-    mg = int(_param(params, "max_gap", 1) if max_gap is None else max_gap)
+    mg = int(_param(params, "max_gap", 3) if max_gap is None else max_gap)
     fl = bool(_param(params, "fill_gaps", True) if fill is None else fill)
     mr = int(_param(params, "min_refs", 2) if min_refs is None else min_refs)
     pw = int(_param(params, "predict_window", 5) if predict_window is None else predict_window)
     det = detections.sort_values("frame", kind="stable").reset_index(drop=True)
     ids = link_tracklets(det, td, th, frames, max_gap=mg, predict_window=pw)
-    kept = select_tracklets(det, ids, tl, mr, fill=fl and mg > 0, frames=frames)
+    kept = select_tracklets(det, ids, tl, mr, fill=fl and mg > 0, frames=frames, max_gap=mg)
     return kept, tracklets_table(kept)
