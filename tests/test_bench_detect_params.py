@@ -48,8 +48,11 @@ def test_replay_equals_detect_and_evaluate(scene, tmp_path, capsys):
     bench = _bench()
     cal = scene / "gt" / "cameras.json"
     dump = tmp_path / "dump"
+    # 3 frames: the paper's length rule (max_gap 1; the default 3 needs 4 detections per tracklet)
     args = [str(scene), "--calibration", str(cal), "--frames", "0:3", "--dump", str(dump),
-            "--variant", "{}", "--variant", json.dumps({"references": "reference"}), "--check"]
+            "--variant", json.dumps({"max_gap": 1}),
+            "--variant", json.dumps({"references": "reference", "max_gap": 1}),
+            "--save-stream", str(tmp_path / "stream"), "--check"]
     assert bench.main(args) == 0
     out = capsys.readouterr()
     assert "replay == FrameProcessor" in out.err
@@ -62,7 +65,7 @@ def test_replay_equals_detect_and_evaluate(scene, tmp_path, capsys):
     # the CLI on the same frames, defaults: the same counts
     run = tmp_path / "run"
     assert cli(["detect", str(scene / "scene.toml"), "--calibration", str(cal), "--frames", "0:3",
-                "-o", str(run), "--no-progress"]) == 0
+                "--max-gap", "1", "-o", str(run), "--no-progress"]) == 0
     assert cli(["evaluate", str(run / "detections.csv"), str(scene / "gt" / "heads.csv"),
                 "--scene", str(scene / "scene.toml"), "--calibration", str(cal), "--from-image",
                 "-o", str(tmp_path / "ev.csv")]) == 0
@@ -70,9 +73,17 @@ def test_replay_equals_detect_and_evaluate(scene, tmp_path, capsys):
     ev = pd.read_csv(tmp_path / "ev.csv")
     a = ev[ev["frame"].astype(str) == "all"].iloc[0]
     assert (t.loc[0, "tp"], t.loc[0, "fp"], t.loc[0, "fn"]) == (a["tp"], a["fp"], a["fn"])
+    # --save-stream wrote the first variant's per-frame detections: the CLI's frame files
+    stream = pd.read_csv(tmp_path / "stream" / "detections.csv.gz")
+    frames = pd.concat([pd.read_csv(f) for f in sorted((run / "frames").glob("*.csv"))])
+    assert len(stream) == len(frames) > 0
+    assert (stream["x"] - frames["x"].to_numpy()).abs().max() < 1e-4
+    meta = json.loads((tmp_path / "stream" / "region.json").read_text())
+    assert meta["frames"] == [0, 1, 2] and len(meta["region"]) >= 3
+    assert len(pd.read_csv(tmp_path / "stream" / "annotations.csv.gz")) > 0
 
     # a second run re-uses the dump (no frame recomputed) and prints the same table
-    assert bench.main(args[:-1]) == 0
+    assert bench.main(args[:-3]) == 0
     assert [f.stat().st_mtime_ns for f in files] == mtimes
     pd.testing.assert_frame_equal(_table(capsys.readouterr().out), t)
 

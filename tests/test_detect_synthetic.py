@@ -52,8 +52,8 @@ def test_tracklets_follow_people_and_theta_l_raises_precision(rendered):
     rig, gt, det = rendered
     region = visible_region(rig)
     prec = []
-    for tl in (0, 1, 2):
-        kept, _ = track(det, theta_l=tl, frames=range(N_FRAMES))
+    for tl in (0, 1, 2):  # 3 frames: the paper's length rule (max_gap 3 wants 4 detections)
+        kept, _ = track(det, theta_l=tl, frames=range(N_FRAMES), max_gap=1)
         prec.append(evaluate(kept, gt, radius=0.3, region=region).overall["precision"])
     assert prec[0] <= prec[1] <= prec[2] and prec[1] >= 0.95
     kept, _ = track(det, theta_l=0, frames=range(N_FRAMES))

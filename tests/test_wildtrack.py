@@ -7,6 +7,7 @@ projection), so the parser and the importer are tested independently of the expo
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.util
 import json
 import tomllib
@@ -747,11 +748,13 @@ class TestRenderedRoundTrip:
 
         base, exp, imp = rendered
         orig = load_scene(base / "synth" / "scene.toml")
+        # 2 frames: the paper's length rule (the default max_gap 3 wants 4 detections)
+        tracking = dataclasses.replace(orig.tracking, max_gap=1)
         run_detect(orig, tmp_path / "o", frames="0:2", calibration=base / "synth" / "gt" / "cameras.json",
-                   heightmap=orig.heightmap, tracking=orig.tracking, progress=False)
+                   heightmap=orig.heightmap, tracking=tracking, progress=False)
         # the imported scene's own calibration.json: no calibrate step
         run_detect(imp.scene_path, tmp_path / "i", frames="0:2", heightmap=orig.heightmap,
-                   tracking=orig.tracking, progress=False)
+                   tracking=tracking, progress=False)
         a = pd.read_csv(tmp_path / "o" / "detections.csv")
         b = pd.read_csv(tmp_path / "i" / "detections.csv")
         assert len(a) > 0 and abs(len(a) - len(b)) <= 2 + 0.005 * len(a)
