@@ -208,10 +208,15 @@ class TestSweepCommand:
         assert "| lambda | theta_l | Recall | Precision" in md and md.count("\n| 0.") == 6
         png = (out / "sweep_pr.png").read_bytes()
         assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
-        # a rerun reuses the per-frame detections (no new cost volume)
+        # a rerun reuses the per-frame detections (no new cost volume); with the scene's
+        # max_gap (3) 2 frames are too few for a tracklet, which the command says
         calls.clear()
-        assert main(argv) == 0
+        capsys.readouterr()
+        assert main(argv[:-2]) == 0
         assert len(calls) == 0
+        err = capsys.readouterr().err
+        assert "crowdheads sweep: warning:" in err and "2 frame(s) selected" in err
+        assert "more than 3 detections" in err and "--max-gap 1" in err
 
     def test_bad_lists(self, main, sparse, capsys):
         assert main(["sweep", str(sparse / "scene.toml"), "--lam", "0.1,abc"]) == 2

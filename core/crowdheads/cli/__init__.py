@@ -9,8 +9,10 @@ errors below) and end with a one-line message and exit code 2, never a traceback
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import sys
+import warnings
 
 from .. import __version__
 from ..errors import UserError
@@ -42,6 +44,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _show_warning(command, message, category, filename, lineno, file=None, line=None):
+    """Warnings of a command as ``crowdheads CMD: warning: ...`` on stderr (no source line)."""
+    print(f"crowdheads {command}: warning: {message}", file=sys.stderr if file is None else file)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -49,7 +56,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 1
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():
+            warnings.showwarning = functools.partial(_show_warning, args.command)
+            return int(args.func(args) or 0)
     except _user_errors() as e:
         print(f"crowdheads {args.command}: error: {e}", file=sys.stderr)
         return 2

@@ -64,8 +64,15 @@ def run(args) -> int:
     from . import main
 
     out = Path(args.out)
-    if args.frames < 2:
-        raise UserError(f"--frames {args.frames}: the demo needs at least 2 frames (tracklets)")
+    from ..config import TrackingParams
+    from ..detect.tracklets import length_threshold
+
+    tp = TrackingParams()
+    need = length_threshold(tp.theta_l, tp.max_gap) + 1
+    if args.frames < need:
+        raise UserError(f"--frames {args.frames}: the demo needs at least {need} frames (a kept "
+                        f"tracklet has more than {need - 1} detections with theta_l = {tp.theta_l}, "
+                        f"max_gap = {tp.max_gap})")
     t0 = time.perf_counter()
     for cmd in demo_commands(out, args.preset, args.frames, args.size, args.seed, args.overwrite):
         print(f"\n$ crowdheads {shlex.join(cmd)}", flush=True)
