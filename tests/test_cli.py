@@ -65,3 +65,26 @@ def test_core_has_no_gui_imports():
             if s.startswith(("import ", "from ")) and any(k in s for k in ("napari", "qtpy", "PyQt", "PySide", "magicgui")):
                 bad.append(f"{f}:{i}: {s}")
     assert not bad, bad
+
+
+def test_crowdheads_warnings_are_formatted_for_the_command_line():
+    """``crowdheads CMD: warning: ...`` for the package's UserWarnings, the usual format for
+    any other warning (numpy's, a deprecation); recording is untouched."""
+    import warnings
+    from pathlib import Path
+
+    import crowdheads.pipeline
+    from crowdheads.cli import _format_warning
+
+    ours = str(Path(crowdheads.pipeline.__file__))
+    assert _format_warning("detect", warnings.formatwarning, "few frames", UserWarning, ours, 3) \
+        == "crowdheads detect: warning: few frames\n"
+    theirs = _format_warning("detect", warnings.formatwarning, "Mean of empty slice",
+                             RuntimeWarning, "/usr/lib/numpy/core.py", 7, "x = 1")
+    assert theirs.startswith("/usr/lib/numpy/core.py:7: RuntimeWarning: Mean of empty slice")
+    other = _format_warning("detect", warnings.formatwarning, "old", UserWarning, "/elsewhere/x.py", 1, "")
+    assert "crowdheads detect" not in other and "UserWarning" in other
+    # main() restores the formatter, also after an error
+    before = warnings.formatwarning
+    assert main(["detect", "/nonexistent/scene.toml", "-o", "/tmp/unused-out"]) == 2
+    assert warnings.formatwarning is before

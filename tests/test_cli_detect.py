@@ -130,7 +130,7 @@ class TestDetectCommand:
         raw = sum(len(pd.read_csv(p)) for p in (out / "frames").glob("*.csv"))
         det = pd.read_csv(out / "detections.csv")
         # every detection, plus the interpolated ones (support 0) of the gaps that max_gap
-        # (default 1) bridged
+        # (the scene's) bridged
         assert (det["support"] > 0).sum() == raw
         filled = det[det["support"] == 0]
         for _, r in filled.iterrows():   # each one between two detections of its tracklet
@@ -211,12 +211,10 @@ class TestSweepCommand:
         # a rerun reuses the per-frame detections (no new cost volume); with the scene's
         # max_gap (3) 2 frames are too few for a tracklet, which the command says
         calls.clear()
-        capsys.readouterr()
-        assert main(argv[:-2]) == 0
+        with pytest.warns(UserWarning, match=r"2 frame\(s\) selected.*more than 3, 4 detections "
+                                             r"\(theta_l = 1, 2, max_gap = 3\).*--max-gap 1"):
+            assert main(argv[:-2]) == 0
         assert len(calls) == 0
-        err = capsys.readouterr().err
-        assert "crowdheads sweep: warning:" in err and "2 frame(s) selected" in err
-        assert "more than 3 detections" in err and "--max-gap 1" in err
 
     def test_bad_lists(self, main, sparse, capsys):
         assert main(["sweep", str(sparse / "scene.toml"), "--lam", "0.1,abc"]) == 2

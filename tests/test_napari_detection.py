@@ -79,9 +79,15 @@ def test_multi_frame_run_gives_tracks(make_napari_viewer, scene_file, qtbot):
     assert set(tracks[:, 1]) <= set(range(N_FRAMES))
     det = viewer.layers["detections"]
     assert len(det.data) == len(w.session.tracked) and "track_id" in det.features
-    # a stricter tracklet filter relinks without recomputing: never more tracks
+    # a stricter tracklet filter relinks without recomputing: never more tracks (max gap 1:
+    # with the default 3, theta_l 2 needs 5 detections, more than the 4 frames)
     n0 = len(ids)
+    w.max_gap.value = 1
+    w.theta_l.value = 1
+    n1 = len(w.session.tracked)
+    assert n1 > 0
     w.theta_l.value = 2
+    assert 0 < len(w.session.tracked) <= n1
     ids2 = np.unique(viewer.layers["tracklets"].data[:, 0]) if "tracklets" in viewer.layers else []
     assert len(ids2) <= n0 and not w.busy
     # the gap bridging relinks too: the tracked table is the core's track() with the widgets'
@@ -104,12 +110,13 @@ def test_multi_frame_run_gives_tracks(make_napari_viewer, scene_file, qtbot):
         exp, _ = track(w.session.all_detections(), w.tracking(), frames=list(range(N_FRAMES)))
         assert w.session.tracked["track_id"].tolist() == exp["track_id"].tolist()
     # a length threshold the computed frames cannot pass (max gap 5, theta_l 1: more than 5
-    # detections of 4 frames): every detection is shown, as for a single frame
+    # detections of 4 frames): nothing kept, and the status line says why
     w.theta_l.value, w.max_gap.value = 1, 5
-    assert w.session.tracked is None and not w.busy
-    assert len(viewer.layers["detections"].data) == len(w.session.all_detections()) > 0
-    w.max_gap.value = 3
-    assert w.session.tracked is not None
+    assert len(w.session.tracked) == 0 and not w.busy
+    assert len(viewer.layers["detections"].data) == 0
+    assert "more than 5 detections" in w.status.value
+    w.max_gap.value = 3   # the default: more than 3 detections, the 4 frames pass
+    assert len(w.session.tracked) > 0 and len(viewer.layers["detections"].data) == len(w.session.tracked)
     # the height map layer follows the frame slider
     viewer.dims.set_point(0, 2)
     np.testing.assert_array_equal(viewer.layers["height map"].data, w.session.heightmaps[2])

@@ -173,8 +173,13 @@ class TestRunDetect:
         from crowdheads.config import TrackingParams
 
         # max_gap 3, theta_l 1: a kept tracklet needs 4 detections; 3 frames keep nothing
-        with pytest.warns(UserWarning, match=r"3 frame\(s\) selected.*more than 3 detections"):
+        with pytest.warns(UserWarning, match=r"3 frame\(s\) selected.*more than 3 detections"
+                                             r".*--theta-l 0\) or .*--max-gap 1"):
             s = _run(tiny_scene, tmp_path / "short", frames="0:3")
+        # one frame: max_gap 1 would not help either, so it is not suggested
+        with pytest.warns(UserWarning, match="1 frame") as rec:
+            _run(tiny_scene, tmp_path / "one", frames="0:1")
+        assert "--max-gap" not in str(rec[0].message)
         assert s.n_detections > 0 and s.n_kept == 0
         with warnings.catch_warnings():
             warnings.simplefilter("error")

@@ -75,6 +75,7 @@ def test_length_rule_with_gaps_raises_precision(stream):
     # bridging 3 frames with the paper's length rule (> theta_l) admits the phantoms
     d = det.sort_values("frame", kind="stable").reset_index(drop=True)
     ids = link_tracklets(d, 0.2, 0.15, frames, max_gap=3, predict_window=5)
+    # max_gap=0 in the filter on purpose: the paper's length rule on tracklets bridged over 3
     paper = _score(select_tracklets(d, ids, 1, 2, fill=True, frames=frames, max_gap=0), stream)
     print(f"max_gap 3, length > 1: {paper['precision']:.4f} / {paper['recall']:.4f}")
     assert paper["precision"] < old["precision"] < new["precision"]

@@ -435,7 +435,8 @@ class TrackingParams:
     theta_h : float
         Max difference to the tracklet's mean height, metres, ``>= 0``.
     theta_l : int
-        Tracklets of length ``<= theta_l`` are dropped (0 keeps all), ``>= 0``.
+        Tracklets of length ``<= theta_l`` are dropped (0 keeps all), ``>= 0``; with
+        ``max_gap > 1`` (the default 3) of length ``<= theta_l + max_gap - 1`` (see ``max_gap``).
     min_refs : int
         With multi-reference detection only (``crowdheads detect --references all``, the
         default, an extension, :mod:`crowdheads.detect.fuse`): a tracklet is kept only if at least one

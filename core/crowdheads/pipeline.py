@@ -687,16 +687,24 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
     return summary
 
 
-def _warn_short_range(scene, idx: list, trk) -> None:
-    """Warn when no tracklet of ``len(idx)`` frames can pass the length threshold."""
+def _warn_short_range(scene, idx: list, trk, theta_ls=None) -> None:
+    """Warn when no tracklet of ``len(idx)`` frames can pass the length threshold, for the
+    scene's ``theta_l`` or for each of ``theta_ls`` (a sweep)."""
     from .detect.tracklets import length_threshold
 
-    n_min = length_threshold(trk.theta_l, trk.max_gap)
-    if n_min and len(idx) <= n_min:
-        warnings.warn(f"{scene.path}: {len(idx)} frame(s) selected, but a tracklet is kept only "
-                      f"with more than {n_min} detections (theta_l = {trk.theta_l}, max_gap = "
-                      f"{trk.max_gap}): no detection will be kept; process more frames, or use "
-                      f"--theta-l 0 (keep every detection) or --max-gap 1", stacklevel=3)
+    n, g = len(idx), int(trk.max_gap)
+    tls = [int(t) for t in (theta_ls if theta_ls is not None else [trk.theta_l])]
+    bad = [t for t in tls if t > 0 and n <= length_threshold(t, g)]
+    if not bad:
+        return
+    need = ", ".join(str(length_threshold(t, g)) for t in bad)
+    msg = (f"{scene.path}: {n} frame(s) selected, but a tracklet is kept only with more than "
+           f"{need} detections (theta_l = {', '.join(map(str, bad))}, max_gap = {g}): no "
+           f"detection will be kept; process more frames, or keep every detection with "
+           f"theta_l = 0 (--theta-l 0)")
+    if g > 1 and any(n > t for t in bad):
+        msg += " or use the paper's length rule (more than theta_l detections) with max_gap = 1 (--max-gap 1)"
+    warnings.warn(msg, stacklevel=3)
 
 
 def _frames_record(idx: list) -> dict:
@@ -799,9 +807,8 @@ def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotat
     det_params = detect or DetectParams()
     trk = tracking or scene.tracking
     idx = frame_indices(scene, frames)
-    positive = [tl for tl in theta_ls if tl > 0]
-    if positive and idx:
-        _warn_short_range(scene, idx, dataclasses.replace(trk, theta_l=min(positive)))
+    if idx:
+        _warn_short_range(scene, idx, trk, theta_ls)
     base = scene.heightmap
     hm = {lam: dataclasses.replace(base, lam=lam) for lam in lams}
     spec = FrameSpec(str(scene.path), str(cal_path), base, det_params, False, estimator)

@@ -23,8 +23,9 @@ Layers (all on the reference view):
 
 * ``height map`` -- the current frame's height map (metres, NaN = unknown is transparent),
   colour map and opacity from napari's layer controls;
-* ``detections`` -- heads of every computed frame (after a run over several frames: the
-  heads kept by the tracklet filter);
+* ``detections`` -- heads of every computed frame (once two frames or more are computed: the
+  heads kept by the tracklet filter, none while the frames are too few for a tracklet to be
+  longer than ``theta_l + max gap - 1``, which the status line says);
 * ``tracklets`` -- napari Tracks over the frames (after a run over two frames or more).
 
 With an ``annotations`` layer, the current frame's precision and recall are shown.
@@ -117,8 +118,7 @@ class DetectionWidget(ViewerRef, Container):
         tp0 = _core.tracking_params()
         self.theta_l = SpinBox(value=tp0.theta_l, min=0, max=100, label="theta_l")
         self.theta_l.tooltip = ("drop tracklets of length <= theta_l, or <= theta_l + max gap - 1 "
-                                "when max gap > 1 (0 keeps every detection); until enough frames "
-                                "are computed for a tracklet to pass, every detection is shown")
+                                "when max gap > 1 (0 keeps every detection)")
         self.references = ComboBox(choices=["reference", "all"], value="reference",
                                    label="references")
         self.references.tooltip = ("all: every camera as the reference, detections fused, as "
@@ -321,13 +321,8 @@ class DetectionWidget(ViewerRef, Container):
         else:
             self._show_tracks()
         s = self.session
-        note = ""
-        if s.tracked is None and len(s.detections) >= 2:
-            tp = self.tracking()
-            note = (f" (no tracklet filter: a kept tracklet needs more than "
-                    f"{_core.length_threshold(tp.theta_l, tp.max_gap)} frames; all detections shown)")
         self.status.value = (f"done: {len(frames)} frame(s) run; {len(s.shown_detections())} heads "
-                             f"over the {len(s.detections)} computed frame(s){note}")
+                             f"over the {len(s.detections)} computed frame(s){self._short_note()}")
         self._show_scores()
         self.session.results_changed.emit(-1)
 
@@ -343,11 +338,19 @@ class DetectionWidget(ViewerRef, Container):
         self._show_tracks()
 
     def _can_track(self) -> bool:
-        """Enough frames computed for a tracklet to pass the length threshold (and two at
-        least): before that the widget shows every detection, as for a single frame."""
+        """Two frames computed at least (one frame shows every detection)."""
+        return len(self.session.detections) >= 2
+
+    def _short_note(self) -> str:
+        """A status note when the computed frames are too few for any tracklet to pass the
+        length threshold (so nothing is kept), else ''."""
         tp = self.tracking()
+        n_min = _core.length_threshold(tp.theta_l, tp.max_gap)
         n = len(self.session.detections)
-        return n >= 2 and n > _core.length_threshold(tp.theta_l, tp.max_gap)
+        if n >= 2 and n_min and n <= n_min:
+            return (f" (a kept tracklet needs more than {n_min} detections, theta_l {tp.theta_l}, "
+                    f"max gap {tp.max_gap}: compute more frames, or theta_l 0 keeps all)")
+        return ""
 
     def _on_tracking_param(self, *args):
         try:
@@ -355,6 +358,9 @@ class DetectionWidget(ViewerRef, Container):
         except (_core.UserError, ValueError) as e:
             notify_error(e, self.status)
             return
+        note = self._short_note()
+        if note:
+            self.status.value = f"no tracklet kept{note}"
         self._show_scores()
 
     def _on_frame(self, event=None):

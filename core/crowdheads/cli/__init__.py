@@ -13,6 +13,7 @@ import functools
 import importlib
 import sys
 import warnings
+from pathlib import Path
 
 from .. import __version__
 from ..errors import UserError
@@ -44,9 +45,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _show_warning(command, message, category, filename, lineno, file=None, line=None):
-    """Warnings of a command as ``crowdheads CMD: warning: ...`` on stderr (no source line)."""
-    print(f"crowdheads {command}: warning: {message}", file=sys.stderr if file is None else file)
+_PACKAGE = str(Path(__file__).resolve().parents[1])
+
+
+def _format_warning(command, previous, message, category, filename, lineno, line=None):
+    """A crowdheads ``UserWarning`` as ``crowdheads CMD: warning: ...`` (no source line);
+    every other warning (numpy's, pandas', a deprecation) as ``previous`` formats it.  Only the
+    formatting changes: filters, ``-W error`` and recording (``pytest.warns``) are untouched."""
+    if issubclass(category, UserWarning) and str(Path(filename).resolve()).startswith(_PACKAGE):
+        return f"crowdheads {command}: warning: {message}\n"
+    return previous(message, category, filename, lineno, line)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,16 +63,18 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 1
+    previous = warnings.formatwarning
+    warnings.formatwarning = functools.partial(_format_warning, args.command, previous)
     try:
-        with warnings.catch_warnings():
-            warnings.showwarning = functools.partial(_show_warning, args.command)
-            return int(args.func(args) or 0)
+        return int(args.func(args) or 0)
     except _user_errors() as e:
         print(f"crowdheads {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    finally:
+        warnings.formatwarning = previous
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -292,7 +292,9 @@ def length_threshold(theta_l: int = 1, max_gap: int = 0) -> int:
 def filter_tracklets(track_id: np.ndarray, theta_l: int = 1, max_gap: int = 0) -> np.ndarray:
     """Boolean mask (N,) of the detections whose tracklet is longer than
     :func:`length_threshold` ``(theta_l, max_gap)``: ``theta_l`` detections for
-    ``max_gap <= 1`` (the paper), ``theta_l + max_gap - 1`` for longer gaps.
+    ``max_gap <= 1`` (the paper), ``theta_l + max_gap - 1`` for longer gaps.  Pass the
+    ``max_gap`` the tracklets were linked with (:func:`link_tracklets`); the default 0 is the
+    paper's rule, not ``TrackingParams``' default.
 
     Examples
     --------
