@@ -34,7 +34,8 @@ def add_parser(subparsers) -> None:
                                                           "(default: ./crowdheads-demo)")
     p.add_argument("--preset", choices=("sparse", "dense"), default="dense",
                    help="dense (default: 276 people, the regime the method is for) or sparse")
-    p.add_argument("--frames", type=int, default=8, help="number of frames (default 8)")
+    p.add_argument("--frames", type=int, default=12,
+                   help="number of frames (default 12; at least 4, a kept tracklet has 4 detections)")
     p.add_argument("--size", default="960x540", help="WIDTHxHEIGHT (default 960x540)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--overwrite", action="store_true", help="replace an existing demo folder")
