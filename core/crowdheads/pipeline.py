@@ -63,7 +63,7 @@ import pandas as pd
 
 from . import __version__
 from .detect import (FUSED_COLUMNS, DetectParams, crowd_density, density_region, detect_heads,
-                     empty_detections, empty_fused, frame_detections, track)
+                     empty_detections, empty_fused, frame_detections, length_threshold, track)
 from .detect.maxima import DETECTION_COLUMNS
 from .detect.tracklets import TRACKLET_COLUMNS
 from .errors import UserError
@@ -690,8 +690,6 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
 def _warn_short_range(scene, idx: list, trk, theta_ls=None) -> None:
     """Warn when no tracklet of ``len(idx)`` frames can pass the length threshold, for the
     scene's ``theta_l`` or for each of ``theta_ls`` (a sweep)."""
-    from .detect.tracklets import length_threshold
-
     n, g = len(idx), int(trk.max_gap)
     tls = [int(t) for t in (theta_ls if theta_ls is not None else [trk.theta_l])]
     bad = [t for t in tls if t > 0 and n <= length_threshold(t, g)]

@@ -316,7 +316,7 @@ class DetectionWidget(ViewerRef, Container):
         s.results_changed.emit(int(f))
 
     def _on_done(self, frames):
-        if len(self.session.detections) >= 2:
+        if self._can_track():
             self.retrack()
         else:
             self._show_tracks()
@@ -346,8 +346,7 @@ class DetectionWidget(ViewerRef, Container):
         length threshold (so nothing is kept), else ''."""
         tp = self.tracking()
         n_min = _core.length_threshold(tp.theta_l, tp.max_gap)
-        n = len(self.session.detections)
-        if n >= 2 and n_min and n <= n_min:
+        if self._can_track() and n_min and len(self.session.detections) <= n_min:
             return (f" (a kept tracklet needs more than {n_min} detections, theta_l {tp.theta_l}, "
                     f"max gap {tp.max_gap}: compute more frames, or theta_l 0 keeps all)")
         return ""

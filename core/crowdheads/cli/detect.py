@@ -13,7 +13,17 @@ import dataclasses
 
 from ..errors import UserError
 
-__all__ = ["add_parser", "run", "add_parameter_arguments", "parameters_from_args", "command_record"]
+__all__ = ["add_parser", "run", "add_parameter_arguments", "add_max_gap_argument", "parameters_from_args",
+           "command_record"]
+
+
+def add_max_gap_argument(p) -> None:
+    """``--max-gap N`` (``detect`` and ``sweep``)."""
+    p.add_argument("--max-gap", type=int, metavar="N",
+                   help="a tracklet may miss N processed frames and still be extended "
+                        "(default: the scene's [tracking] max_gap, 3; 0 = the paper: a tracklet "
+                        "not extended ends; above 1 a kept tracklet needs more than theta_l + "
+                        "N - 1 detections)")
 
 
 def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
@@ -100,11 +110,7 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
         g.add_argument("--min-refs", type=int, metavar="N",
                        help="with --references all and --theta-l > 0: keep a tracklet only if one of "
                             "its detections was seen by N references (default 2; 1 keeps all)")
-        g.add_argument("--max-gap", type=int, metavar="N",
-                       help="a tracklet may miss N processed frames and still be extended "
-                            "(default: the scene's [tracking] max_gap, 3; 0 = the paper: a tracklet "
-                            "not extended ends; above 1 a kept tracklet needs more than theta_l + "
-                            "N - 1 detections)")
+        add_max_gap_argument(g)
         g.add_argument("--predict-window", type=int, metavar="N",
                        help="the predicted tracklet position is the least-squares line through its "
                             "last N detections (default: the scene's [tracking] predict_window, 5; "

@@ -24,7 +24,7 @@ def parse_list(text: str, kind, name: str) -> list:
 
 
 def add_parser(subparsers) -> None:
-    from .detect import add_parameter_arguments
+    from .detect import add_max_gap_argument, add_parameter_arguments
 
     p = subparsers.add_parser(
         "sweep", help="precision / recall over a grid of lam and theta_l, with a plot",
@@ -46,10 +46,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--min-refs", type=int, metavar="N",
                    help="with --references all (the default) and theta_l > 0: keep a tracklet only "
                         "if one of its detections was seen by N references (default 2; 1 keeps all)")
-    p.add_argument("--max-gap", type=int, metavar="N",
-                   help="a tracklet may miss N processed frames and still be extended (default: the "
-                        "scene's [tracking] max_gap, 3; 0 = the paper; above 1 a kept tracklet needs "
-                        "more than theta_l + N - 1 detections)")
+    add_max_gap_argument(p)
     p.add_argument("--no-plot", action="store_true", help="do not write sweep_pr.png")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_parameter_arguments(p, tracking=False, lam=False)
