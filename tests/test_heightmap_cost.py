@@ -3,9 +3,11 @@
 import cv2
 import numpy as np
 import pytest
+from numba import njit
 
 from crowdheads import camera as cm
-from crowdheads.heightmap.cost import (INVALID_COST, cost_volume, cost_volume_reference, label_heights,
+from crowdheads.heightmap._jit import STRICT_FASTMATH
+from crowdheads.heightmap.cost import (INVALID_COST, _hist_dists, hist_sq, cost_volume, cost_volume_reference, label_heights,
                                        label_homographies, visibility_factors)
 from crowdheads.heightmap.daisy import DaisyParams, daisy_maps, expand, prefix_histograms
 from crowdheads.heightmap.support import support_colour, support_weights
@@ -366,3 +368,50 @@ class TestCompileVectorized:
         np.testing.assert_allclose(run_vectorized(_message_py, *args, loop=False),
                                    message_reference(h, *args[1:]), atol=1e-6)
         assert (numba.config.SLP_VECTORIZE, numba.config.LOOP_VECTORIZE) == before
+
+
+@njit(cache=False, fastmath=STRICT_FASTMATH)
+def _hist_dists_of(rbuf, nb, base, row_off):
+    sq = np.empty(row_off.shape[0], np.float32)
+    _hist_dists(rbuf, nb, base, row_off, sq)
+    return sq
+
+
+@njit(cache=False, fastmath=STRICT_FASTMATH)
+def _hist_dists_scalar(rbuf, nb, base, row_off):
+    """One histogram at a time with the scalar tree of hist_sq (the code before _dist8)."""
+    sq = np.empty(row_off.shape[0], np.float32)
+    for s in range(row_off.shape[0]):
+        sq[s] = np.sqrt(hist_sq(rbuf[s], nb[base + row_off[s]]))
+    return sq
+
+
+class TestHistDists:
+    """The eight-at-a-time DAISY distances (``_dist8``) against numpy and the scalar tree."""
+
+    @pytest.mark.parametrize("S", [1, 8, 9, 17, 25])
+    def test_against_numpy(self, S):
+        rng = np.random.default_rng(S)
+        rbuf = rng.random((S, 8), dtype=np.float32)
+        nb = rng.random((400, 8), dtype=np.float32)
+        row_off = rng.permutation(300)[:S].astype(np.int64)   # scattered rows, as in the layers
+        base = 57
+        got = _hist_dists_of(rbuf, nb, base, row_off)
+        want = np.linalg.norm(rbuf.astype(np.float64) - nb[base + row_off].astype(np.float64), axis=1)
+        np.testing.assert_allclose(got, want, rtol=2e-6, atol=1e-7)
+        # each histogram's distance is its own: changing one neighbour row moves one entry
+        nb2 = nb.copy()
+        nb2[base + row_off[S - 1]] += 0.5
+        moved = _hist_dists_of(rbuf, nb2, base, row_off) != got
+        assert moved.tolist() == [False] * (S - 1) + [True]
+
+    def test_same_tree_as_scalar(self):
+        """Same sums in the same order as one histogram at a time with hist_sq: identical bits
+        (both compiled with the kernels' fastmath flags on this machine)."""
+        rng = np.random.default_rng(3)
+        rbuf = rng.random((17, 8), dtype=np.float32)
+        nb = rng.random((2000, 8), dtype=np.float32)
+        off = np.sort(rng.permutation(1000)[:17]).astype(np.int64)
+        for base in range(0, 900, 37):
+            np.testing.assert_array_equal(_hist_dists_of(rbuf, nb, base, off),
+                                          _hist_dists_scalar(rbuf, nb, base, off))

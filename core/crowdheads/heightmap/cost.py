@@ -52,7 +52,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from llvmlite import ir
 from numba import njit, prange
+from numba.core import cgutils, types
+from numba.extending import intrinsic
 
 from ._jit import STRICT_FASTMATH, run_vectorized
 from .daisy import DaisyMaps
@@ -112,35 +115,95 @@ def hist_sq(a, b):
     return ((d0 * d0 + d4 * d4) + (d2 * d2 + d6 * d6)) + ((d1 * d1 + d5 * d5) + (d3 * d3 + d7 * d7))
 
 
+@intrinsic
+def _dist8(typingctx, rbuf, nb, base, row_off, s0, sq):
+    """``sq[s0 + i] = ||rbuf[s0 + i] - nb[base + row_off[s0 + i]]||`` for ``i = 0 .. 7``: eight
+    8-bin histogram distances in 256-bit vector code (LLVM IR; any target).
+
+    The squared distance of each histogram is summed in the tree of :func:`hist_sq`,
+    ``((q0 + q4) + (q2 + q6)) + ((q1 + q5) + (q3 + q7))``, but for eight histograms at once:
+    the first level as ``fmuladd(d_i, d_i, d_{i+4}^2)`` (fused on targets with FMA, the
+    contraction the kernels' ``contract`` flag allows in :func:`hist_sq`), then two levels of
+    vector shuffles and adds, one vector square root and one vector store.  A histogram summed
+    alone needs a horizontal reduction of its own (three shuffles and three adds for one
+    number); here 7 shuffle-add steps give all eight (no ``reassoc``: the order is fixed, so
+    the result is the same compiled fresh or loaded from numba's cache).  On the dense scene
+    at 960x540 the cost volume equals the one of the scalar tree bit for bit and takes
+    0.80 s instead of 1.03 s (session 17, ``benchmarks/bench_cost_kernel.py``).
+
+    ``rbuf`` (S, 8) and ``nb`` (rows, 8) C-contiguous float32, ``row_off`` (S,) int64,
+    ``sq`` (>= s0 + 8,) contiguous float32; no bounds checks.
+    """
+    for a, nd in ((rbuf, 2), (nb, 2), (sq, 1)):
+        if not (isinstance(a, types.Array) and a.dtype == types.float32 and a.ndim == nd
+                and a.layout == "C"):
+            return None
+    if not (isinstance(row_off, types.Array) and row_off.ndim == 1
+            and isinstance(row_off.dtype, types.Integer)):
+        return None
+    if not (isinstance(base, types.Integer) and isinstance(s0, types.Integer)):
+        return None
+    sig = types.void(rbuf, nb, base, row_off, s0, sq)
+
+    def codegen(context, builder, signature, args):
+        rbuf_v, nb_v, base_v, off_v, s0_v, sq_v = args
+        rt, nt, bt, ot, st, qt = signature.args
+        ra = context.make_array(rt)(context, builder, rbuf_v)
+        na = context.make_array(nt)(context, builder, nb_v)
+        oa = context.make_array(ot)(context, builder, off_v)
+        qa = context.make_array(qt)(context, builder, sq_v)
+        i64 = ir.IntType(64)
+        v8 = ir.VectorType(ir.FloatType(), 8)
+        base_i = context.cast(builder, base_v, bt, types.int64)
+        s0_i = context.cast(builder, s0_v, st, types.int64)
+        eight = ir.Constant(i64, 8)
+        d = []
+        for i in range(8):
+            s = builder.add(s0_i, ir.Constant(i64, i))
+            rp = builder.gep(ra.data, [builder.mul(s, eight)])
+            off = context.cast(builder, builder.load(builder.gep(oa.data, [s])), ot.dtype, types.int64)
+            npt = builder.gep(na.data, [builder.mul(builder.add(base_i, off), eight)])
+            d.append(builder.fsub(builder.load(builder.bitcast(rp, v8.as_pointer()), align=4),
+                                  builder.load(builder.bitcast(npt, v8.as_pointer()), align=4)))
+
+        def shuffle(a, b, idx):
+            return builder.shuffle_vector(a, b, ir.Constant(ir.VectorType(ir.IntType(32), 8), idx))
+
+        fmuladd = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(v8, [v8, v8, v8]), "llvm.fmuladd.v8f32")
+        vsqrt = cgutils.get_or_insert_function(builder.module, ir.FunctionType(v8, [v8]),
+                                               "llvm.sqrt.v8f32")
+        # level 1, histograms (2i, 2i + 1): [q0 + q4, q1 + q5, q2 + q6, q3 + q7] of each
+        a = []
+        for i in range(4):
+            lo = shuffle(d[2 * i], d[2 * i + 1], [0, 1, 2, 3, 8, 9, 10, 11])
+            hi = shuffle(d[2 * i], d[2 * i + 1], [4, 5, 6, 7, 12, 13, 14, 15])
+            a.append(builder.call(fmuladd, [lo, lo, builder.fmul(hi, hi)]))
+        # level 2, four histograms: [(q0 + q4) + (q2 + q6), (q1 + q5) + (q3 + q7)] of each
+        c = [builder.fadd(shuffle(a[2 * i], a[2 * i + 1], [0, 1, 4, 5, 8, 9, 12, 13]),
+                          shuffle(a[2 * i], a[2 * i + 1], [2, 3, 6, 7, 10, 11, 14, 15]))
+             for i in range(2)]
+        # level 3: the eight sums, in histogram order
+        r = builder.fadd(shuffle(c[0], c[1], [0, 2, 4, 6, 8, 10, 12, 14]),
+                         shuffle(c[0], c[1], [1, 3, 5, 7, 9, 11, 13, 15]))
+        qp = builder.gep(qa.data, [s0_i])
+        builder.store(builder.call(vsqrt, [r]), builder.bitcast(qp, v8.as_pointer()), align=4)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
 @njit(cache=True, inline="always", fastmath=STRICT_FASTMATH)
 def _hist_dists(rbuf, nb, base, row_off, sq):
-    """``sq[s] = ||ref_s - nb_s||`` for the ``S`` histograms: the squared distances first,
-    then the square roots eight at a time in straight-line code (SLP turns them into one
-    vector square root)."""
+    """``sq[s] = ||ref_s - nb_s||`` for the ``S`` histograms: eight at a time in vector code
+    (:func:`_dist8`), the last ``S mod 8`` one by one (:func:`hist_sq`, the same tree)."""
     S = row_off.shape[0]
-    for s in range(S):
-        sq[s] = hist_sq(rbuf[s], nb[np.uint64(base + row_off[s])])
     s = 0
     while s + 8 <= S:
-        a0 = math.sqrt(sq[s])
-        a1 = math.sqrt(sq[s + 1])
-        a2 = math.sqrt(sq[s + 2])
-        a3 = math.sqrt(sq[s + 3])
-        a4 = math.sqrt(sq[s + 4])
-        a5 = math.sqrt(sq[s + 5])
-        a6 = math.sqrt(sq[s + 6])
-        a7 = math.sqrt(sq[s + 7])
-        sq[s] = a0
-        sq[s + 1] = a1
-        sq[s + 2] = a2
-        sq[s + 3] = a3
-        sq[s + 4] = a4
-        sq[s + 5] = a5
-        sq[s + 6] = a6
-        sq[s + 7] = a7
+        _dist8(rbuf, nb, base, row_off, s, sq)
         s += 8
     while s < S:
-        sq[s] = math.sqrt(sq[s])
+        sq[s] = math.sqrt(hist_sq(rbuf[s], nb[np.uint64(base + row_off[s])]))
         s += 1
 
 
