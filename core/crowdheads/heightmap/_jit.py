@@ -39,7 +39,9 @@ the serial / 2-worker Dask test passes on a cold cache.  Cost volume of the dens
 descriptor was read from the main one, no SLP 1.78 s, SLP without ``reassoc`` 1.42 s (SLP with
 ``reassoc``, not deterministic, measured 1.02-1.27 s in a separate run); after, 1.08 s and 0.90 s;
 session 9 (square roots eight at a time, one level for the centre and ring 1): 1.02 s and
-0.76-0.78 s, same MD5.
+0.76-0.78 s, same MD5; session 17 (eight histogram distances at a time in explicit vector code,
+:func:`crowdheads.heightmap.cost._dist8`, which SLP does not touch): 0.72 s without SLP and
+0.69 s with, against 1.16 s and 0.89 s before, same MD5 for all eight processes.
 """
 
 from __future__ import annotations
