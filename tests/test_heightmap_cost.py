@@ -389,7 +389,7 @@ def _hist_dists_scalar(rbuf, nb, base, row_off):
 class TestHistDists:
     """The eight-at-a-time DAISY distances (``_dist8``) against numpy and the scalar tree."""
 
-    @pytest.mark.parametrize("S", [1, 8, 9, 17, 25])
+    @pytest.mark.parametrize("S", [1, 7, 8, 9, 15, 17, 23, 25])
     def test_against_numpy(self, S):
         rng = np.random.default_rng(S)
         rbuf = rng.random((S, 8), dtype=np.float32)
@@ -399,11 +399,22 @@ class TestHistDists:
         got = _hist_dists_of(rbuf, nb, base, row_off)
         want = np.linalg.norm(rbuf.astype(np.float64) - nb[base + row_off].astype(np.float64), axis=1)
         np.testing.assert_allclose(got, want, rtol=2e-6, atol=1e-7)
-        # each histogram's distance is its own: changing one neighbour row moves one entry
-        nb2 = nb.copy()
-        nb2[base + row_off[S - 1]] += 0.5
-        moved = _hist_dists_of(rbuf, nb2, base, row_off) != got
-        assert moved.tolist() == [False] * (S - 1) + [True]
+        # each histogram's distance is its own: changing one neighbour row moves one entry,
+        # in every lane of the vector blocks and in the scalar tail
+        for t in range(S):
+            nb2 = nb.copy()
+            nb2[base + row_off[t]] += 0.5
+            moved = _hist_dists_of(rbuf, nb2, base, row_off) != got
+            assert np.flatnonzero(moved).tolist() == [t]
+
+    def test_wider_rows_read_their_first_eight_bins(self):
+        rng = np.random.default_rng(5)
+        rbuf = rng.random((9, 12), dtype=np.float32)
+        nb = rng.random((100, 16), dtype=np.float32)
+        off = np.arange(0, 90, 10, dtype=np.int64)
+        got = _hist_dists_of(rbuf, nb, 3, off)
+        np.testing.assert_array_equal(got, _hist_dists_of(np.ascontiguousarray(rbuf[:, :8]),
+                                                          np.ascontiguousarray(nb[:, :8]), 3, off))
 
     def test_same_tree_as_scalar(self):
         """Same sums in the same order as one histogram at a time with hist_sq: identical bits

@@ -118,7 +118,8 @@ def hist_sq(a, b):
 @intrinsic
 def _dist8(typingctx, rbuf, nb, base, row_off, s0, sq):
     """``sq[s0 + i] = ||rbuf[s0 + i] - nb[base + row_off[s0 + i]]||`` for ``i = 0 .. 7``: eight
-    8-bin histogram distances in 256-bit vector code (LLVM IR; any target).
+    8-bin histogram distances in 8-lane vector code (LLVM IR, any target: one 256-bit register
+    with AVX, two 128-bit halves with SSE2 or NEON).
 
     The squared distance of each histogram is summed in the tree of :func:`hist_sq`,
     ``((q0 + q4) + (q2 + q6)) + ((q1 + q5) + (q3 + q7))``, but for eight histograms at once:
@@ -134,14 +135,15 @@ def _dist8(typingctx, rbuf, nb, base, row_off, s0, sq):
     It lives in this module on purpose: numba's cache of a kernel is invalidated by edits
     to the kernel's own source file only.
 
-    ``rbuf`` (S, 8) and ``nb`` (rows, 8) C-contiguous float32, ``row_off`` (S,) int64,
-    ``sq`` (>= s0 + 8,) contiguous float32; no bounds checks.
+    ``rbuf`` (S, >= 8) and ``nb`` (rows, >= 8) C-contiguous float32 (the first 8 columns are
+    the bins), ``row_off`` (S,) contiguous, any integer dtype, ``sq`` (>= s0 + 8,) contiguous
+    float32; no bounds checks (other layouts or dtypes do not type: use :func:`hist_sq`).
     """
     for a, nd in ((rbuf, 2), (nb, 2), (sq, 1)):
         if not (isinstance(a, types.Array) and a.dtype == types.float32 and a.ndim == nd
                 and a.layout == "C"):
             return None
-    if not (isinstance(row_off, types.Array) and row_off.ndim == 1
+    if not (isinstance(row_off, types.Array) and row_off.ndim == 1 and row_off.layout == "C"
             and isinstance(row_off.dtype, types.Integer)):
         return None
     if not (isinstance(base, types.Integer) and isinstance(s0, types.Integer)):
@@ -159,13 +161,16 @@ def _dist8(typingctx, rbuf, nb, base, row_off, s0, sq):
         v8 = ir.VectorType(ir.FloatType(), 8)
         base_i = context.cast(builder, base_v, bt, types.int64)
         s0_i = context.cast(builder, s0_v, st, types.int64)
-        eight = ir.Constant(i64, 8)
+        four = ir.Constant(i64, 4)
+        # row strides in elements (8 for the layers, but any row length >= 8 reads its first 8)
+        r_row = builder.sdiv(cgutils.unpack_tuple(builder, ra.strides, 2)[0], four)
+        n_row = builder.sdiv(cgutils.unpack_tuple(builder, na.strides, 2)[0], four)
         d = []
         for i in range(8):
             s = builder.add(s0_i, ir.Constant(i64, i))
-            rp = builder.gep(ra.data, [builder.mul(s, eight)])
+            rp = builder.gep(ra.data, [builder.mul(s, r_row)])
             off = context.cast(builder, builder.load(builder.gep(oa.data, [s])), ot.dtype, types.int64)
-            npt = builder.gep(na.data, [builder.mul(builder.add(base_i, off), eight)])
+            npt = builder.gep(na.data, [builder.mul(builder.add(base_i, off), n_row)])
             d.append(builder.fsub(builder.load(builder.bitcast(rp, v8.as_pointer()), align=4),
                                   builder.load(builder.bitcast(npt, v8.as_pointer()), align=4)))
 
