@@ -304,7 +304,10 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, 
     Per pixel the four outgoing messages are computed together: the one-sided passes are
     written as a prefix minimum of ``h(a) - lam a`` and a suffix minimum of ``h(a) + lam a``
     (a chain of ``min`` only), and the eight chains run in one loop so that the CPU
-    overlaps them; every other pass is a contiguous vector loop over the labels.
+    overlaps them; every other pass is a contiguous vector loop over the labels.  The four
+    "belief minus message" vectors are stored label-major, ``hh[k, direction]``, so that a step
+    of the four prefix (or suffix) chains reads four adjacent floats (session 17: the same
+    labels, 17 iterations on the dense 960x540 frame 0.68-0.72 -> 0.63-0.64 s).
     Direction order: 0 to the right, 1 to the left, 2 down, 3 up.
     """
     H, W, L1 = D.shape
@@ -312,7 +315,7 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, 
     inf = np.float32(np.inf)
     for y in prange(H):
         bel = np.empty(L1, np.float32)
-        hh = np.empty((4, L), np.float32)
+        hh = np.empty((L, 4), np.float32)
         P = np.full((4, L + 2 * PAD), inf, np.float32)
         S = np.full((4, L + 2 * PAD), inf, np.float32)
         lamk = np.empty(L, np.float32)
@@ -347,10 +350,10 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, 
                 n1 = h1 if h1 < n1 else n1
                 n2 = h2 if h2 < n2 else n2
                 n3 = h3 if h3 < n3 else n3
-                hh[0, k] = h0
-                hh[1, k] = h1
-                hh[2, k] = h2
-                hh[3, k] = h3
+                hh[k, 0] = h0
+                hh[k, 1] = h1
+                hh[k, 2] = h2
+                hh[k, 3] = h3
             bel[L] = Kdu + ((msg[0, y, x, L] + msg[1, y, x, L]) + (msg[2, y, x, L] + msg[3, y, x, L]))
             # argmin, unknown on ties, lowest label among equal heights: the minimum above,
             # then a search for its first position (no data-dependent branch per label)
@@ -366,13 +369,13 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, 
             hu3 = bel[L] - msg[FROM_UP, y, x, L]
             lL = lamk[L - 1]
             p0 = hh[0, 0]
-            p1 = hh[1, 0]
-            p2 = hh[2, 0]
-            p3 = hh[3, 0]
-            s0 = hh[0, L - 1] + lL
-            s1 = hh[1, L - 1] + lL
-            s2 = hh[2, L - 1] + lL
-            s3 = hh[3, L - 1] + lL
+            p1 = hh[0, 1]
+            p2 = hh[0, 2]
+            p3 = hh[0, 3]
+            s0 = hh[L - 1, 0] + lL
+            s1 = hh[L - 1, 1] + lL
+            s2 = hh[L - 1, 2] + lL
+            s3 = hh[L - 1, 3] + lL
             P[0, PAD] = p0
             P[1, PAD] = p1
             P[2, PAD] = p2
@@ -385,14 +388,14 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, 
                 j = L - 1 - i
                 li = lamk[i]
                 lj = lamk[j]
-                p0 = min(p0, hh[0, i] - li)
-                p1 = min(p1, hh[1, i] - li)
-                p2 = min(p2, hh[2, i] - li)
-                p3 = min(p3, hh[3, i] - li)
-                s0 = min(s0, hh[0, j] + lj)
-                s1 = min(s1, hh[1, j] + lj)
-                s2 = min(s2, hh[2, j] + lj)
-                s3 = min(s3, hh[3, j] + lj)
+                p0 = min(p0, hh[i, 0] - li)
+                p1 = min(p1, hh[i, 1] - li)
+                p2 = min(p2, hh[i, 2] - li)
+                p3 = min(p3, hh[i, 3] - li)
+                s0 = min(s0, hh[j, 0] + lj)
+                s1 = min(s1, hh[j, 1] + lj)
+                s2 = min(s2, hh[j, 2] + lj)
+                s3 = min(s3, hh[j, 3] + lj)
                 P[0, PAD + i] = p0
                 P[1, PAD + i] = p1
                 P[2, PAD + i] = p2
