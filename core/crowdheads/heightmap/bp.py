@@ -307,7 +307,8 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, 
     overlaps them; every other pass is a contiguous vector loop over the labels.  The four
     "belief minus message" vectors are stored label-major, ``hh[k, direction]``, so that a step
     of the four prefix (or suffix) chains reads four adjacent floats (session 17: the same
-    labels, 17 iterations on the dense 960x540 frame 0.68-0.72 -> 0.63-0.64 s).
+    labels and energies; ``benchmarks/bench_heightmap.py`` at 960x540, 26 labels, 2.04-2.08 ->
+    1.79-1.83 ms per Mpx x label x iteration with the active set, 4.96-5.14 -> 4.50-4.55 full).
     Direction order: 0 to the right, 1 to the left, 2 down, 3 up.
     """
     H, W, L1 = D.shape
