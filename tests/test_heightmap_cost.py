@@ -7,8 +7,8 @@ from numba import njit
 
 from crowdheads import camera as cm
 from crowdheads.heightmap._jit import STRICT_FASTMATH
-from crowdheads.heightmap.cost import (INVALID_COST, _hist_dists, hist_sq, cost_volume, cost_volume_reference, label_heights,
-                                       label_homographies, visibility_factors)
+from crowdheads.heightmap.cost import (INVALID_COST, _hist_dists, cost_volume, cost_volume_reference,
+                                       hist_sq, label_heights, label_homographies, visibility_factors)
 from crowdheads.heightmap.daisy import DaisyParams, daisy_maps, expand, prefix_histograms
 from crowdheads.heightmap.support import support_colour, support_weights
 from crowdheads.rig import rig_from_cameras
