@@ -39,9 +39,9 @@ import time
 from pathlib import Path
 
 
-#: data-term options of the benchmark (``--fine-weight``, ``--occlusion-margin``,
-#: ``--support-gamma``); None = the library default
-DATA_TERM = ("fine_weight", "occlusion_margin", "support_gamma")
+#: data-term and pairwise options of the benchmark (``--fine-weight``, ``--occlusion-margin``,
+#: ``--support-gamma``, ``--contrast-sigma``); None = the library default
+DATA_TERM = ("fine_weight", "occlusion_margin", "support_gamma", "contrast_sigma")
 
 
 def _child(scene: str, iterations: int, guard: float, body: float, data_term=None) -> dict:
@@ -86,13 +86,15 @@ def _child(scene: str, iterations: int, guard: float, body: float, data_term=Non
     D = hm.cost_volume(1).copy()
     D[..., :-1] += unknown_shift(hm.ground_cost(1), params.K_du, params.ground_margin)[..., None]
     pw = hm.pairwise(D.shape[:2])
+    kt = hm.edge_truncation(1, imgs)      # per-edge K (contrast-sensitive truncation) or None
+    edges = pw.edges if kt is None else tuple(pw.edges) + tuple(kt)
     H, W, L1 = D.shape
     del res
     hm.clear()  # the cached cost volume (D above is the shifted copy BP gets)
     bp = {}
     for name, active in (("full", False), ("active", True)):
         tb, cb = time.perf_counter(), time.process_time()
-        lab, E, conv, msg = bp_solve(D, pw.edges, params.lam, params.K, params.K_vu, params.K_du,
+        lab, E, conv, msg = bp_solve(D, edges, params.lam, params.K, params.K_vu, params.K_du,
                                      iterations, change_tol=-1, energy_tol=-1, active_set=active)
         te, ce = time.perf_counter(), time.process_time()
         bp[name] = {"s": te - tb, "cpu_s": ce - cb, "it": len(E),
@@ -102,7 +104,7 @@ def _child(scene: str, iterations: int, guard: float, body: float, data_term=Non
     same = float(np.mean(bp["full"]["labels"] == bp["active"]["labels"]))
     return {"size": f"{W}x{H}", "labels": L1, "fine_weight": params.fine_weight,
             "occlusion_margin": params.occlusion_margin, "support_gamma": params.support_gamma,
-            "descriptors_s": tm["descriptors"], "cost_s": tm["cost"],
+            "contrast_sigma": params.contrast_sigma, "descriptors_s": tm["descriptors"], "cost_s": tm["cost"],
             "ground_s": tm.get("ground", 0.0), "frame_bp_s": tm["bp"], "frame_bp_it": frame_it,
             "frame_s": t1 - t0, "frame_cpu_s": c1 - c0, "first_frame_s": first_s,
             "bp_full_ms_it": bp["full"]["ms_it"], "bp_full_ms_mpx": bp["full"]["ms_mpx"],
@@ -136,6 +138,9 @@ def main(argv=None) -> int:
     ap.add_argument("--support-gamma", type=float, default=None,
                     help="adaptive support weights (default: the library default, 3; 0 = the "
                          "paper's plain mean over the histograms)")
+    ap.add_argument("--contrast-sigma", type=float, default=None,
+                    help="contrast-sensitive truncation (default: the library default, 6; 0 = "
+                         "the paper's K on every edge)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
@@ -161,7 +166,7 @@ def main(argv=None) -> int:
             print(out.stderr, file=sys.stderr)
             return 1
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    hdr = ("size", "labels", "fine w", "occ", "gamma", "desc 3 views s", "cost vol s", "ground s", "BP s (stop rule, it)",
+    hdr = ("size", "labels", "fine w", "occ", "gamma", "contrast", "desc 3 views s", "cost vol s", "ground s", "BP s (stop rule, it)",
            "frame s (first frame s)", "BP full ms/it", "full ms/(Mpx*lab*it)", "BP active-set ms/it",
            "active ms/(Mpx*lab*it)", "peak RSS MB")
     print(" | ".join(hdr))
@@ -170,6 +175,7 @@ def main(argv=None) -> int:
         print(" | ".join([r["size"], str(r["labels"]), f"{r['fine_weight']:g}",
                           "off" if r["occlusion_margin"] is None else f"{r['occlusion_margin']:g}",
                           "off" if r["support_gamma"] is None else f"{r['support_gamma']:g}",
+                          "off" if r["contrast_sigma"] is None else f"{r['contrast_sigma']:g}",
                           f"{r['descriptors_s']:.2f}", f"{r['cost_s']:.2f}",
                           f"{r['ground_s']:.2f}", f"{r['frame_bp_s']:.2f} ({r['frame_bp_it']})",
                           f"{r['frame_s']:.2f} ({r['first_frame_s']:.2f})", f"{r['bp_full_ms_it']:.1f}", f"{r['bp_full_ms_mpx']:.2f}",

@@ -368,3 +368,20 @@ class TestDetectorOptions:
         assert parameters_from_args(argparse.Namespace(), scene)[0].support_gamma == 3.0
         assert parameters_from_args(argparse.Namespace(support_gamma=5.0), scene)[0].support_gamma == 5.0
         assert parameters_from_args(argparse.Namespace(support_gamma=0.0), scene)[0].support_gamma is None
+
+    def test_contrast_options(self):
+        import argparse
+
+        from crowdheads.cli import main
+        from crowdheads.cli.detect import parameters_from_args
+        from crowdheads.config import HeightmapParams, ParameterError, TrackingParams
+
+        scene = argparse.Namespace(heightmap=HeightmapParams(), tracking=TrackingParams())
+        assert parameters_from_args(argparse.Namespace(), scene)[0].contrast_sigma is None
+        hp = parameters_from_args(argparse.Namespace(contrast_sigma=6.0, K_min=0.25), scene)[0]
+        assert (hp.contrast_sigma, hp.K_min) == (6.0, 0.25)
+        assert parameters_from_args(argparse.Namespace(contrast_sigma=0.0), scene)[0].contrast_sigma is None
+        with pytest.raises(ParameterError, match="heightmap.K_min"):
+            parameters_from_args(argparse.Namespace(K_min=-1.0), scene)
+        with pytest.raises(SystemExit):
+            main(["detect", "scene.toml", "-o", "out", "--contrast-sigma", "x"])

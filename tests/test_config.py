@@ -556,6 +556,17 @@ class TestHeightmapParams:
         with pytest.raises(ParameterError, match=r"heightmap\.support_gamma"):
             HeightmapParams(support_gamma="wide")
 
+    def test_contrast_sigma_zero_or_negative_is_off(self):
+        p = HeightmapParams()
+        assert (p.contrast_sigma, p.K_min) == (None, 0.5)   # extension of the paper: off by default
+        assert HeightmapParams(contrast_sigma=3).contrast_sigma == 3.0
+        assert HeightmapParams(contrast_sigma=0).contrast_sigma is None
+        assert HeightmapParams(contrast_sigma=-2).contrast_sigma is None
+        with pytest.raises(ParameterError, match=r"heightmap\.contrast_sigma"):
+            HeightmapParams(contrast_sigma="sharp")
+        with pytest.raises(ParameterError, match=r"heightmap\.K_min"):
+            HeightmapParams(K_min=-0.1)
+
     def test_K_vu_none_means_K(self):
         assert HeightmapParams(K=3.0, K_vu=None).K_vu_effective == 3.0
         assert HeightmapParams(K=3.0, K_vu=1.0).K_vu_effective == 1.0

@@ -16,6 +16,9 @@ from crowdheads.heightmap.solve import DEFAULTS
 
 #: the tuned parameters (crowdheads.heightmap.solve.DEFAULTS) as scene parameters
 TUNED = HeightmapParams(**DEFAULTS)
+#: the contrast-sensitive truncation of session 18 (crowdheads.heightmap.contrast; not the
+#: default: it costs the detector precision), chosen on dense seed 0
+CONTRAST = {"contrast_sigma": 6.0, "K_min": 0.5, "K_vu": 0.8}
 from crowdheads.rig import load_cameras_json, rig_from_cameras
 from crowdheads.synth.truth import ground_unknown, head_top_accuracy, head_top_estimates, truth_masks
 
@@ -40,13 +43,25 @@ def _masks(out, cams, ref, frame=0):
 
 
 @pytest.fixture(scope="module")
-def dense(tmp_path_factory):
+def dense_mapper(tmp_path_factory):
     # seed 1: the parameters were tuned on seed 0 (held-out scene)
     out, cams, ref, imgs = _render(tmp_path_factory, "dense", (960, 540), seed=1)
     rig = rig_from_cameras(cams, ref)
     hm = HeightMapper(rig, TUNED)
     res = hm.solve(0, imgs)
-    return res, _masks(out, cams, ref)
+    return hm, imgs, res, _masks(out, cams, ref)
+
+
+@pytest.fixture(scope="module")
+def dense(dense_mapper):
+    return dense_mapper[2], dense_mapper[3]
+
+
+@pytest.fixture(scope="module")
+def dense_contrast(dense_mapper):
+    """The same frame and cost volume, BP with the contrast-sensitive truncation."""
+    hm, imgs, _, masks = dense_mapper
+    return hm.solve(0, imgs, **CONTRAST), masks
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +85,9 @@ def test_masks_are_meaningful(dense):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured 72.5 % of head-top pixels within 5 cm at 96.0 % of the visible ground unknown "
+    "with the defaults; met with the contrast-sensitive truncation (next test: 80.7 %), which is "
+    "not the default because it costs the detector precision (session 18, issue note).  "
+    "Measured 72.5 % of head-top pixels within 5 cm at 96.0 % of the visible ground unknown "
     "(seed 1, 960x540, session-9 defaults; 70.8 % at 96.0 % without the adaptive support weights "
     "of session 9, support_gamma 3; session-6 defaults: lam 0.45, fine_weight 0.5, occlusion_margin 0.1, K 5, "
     "K_vu 0.5, K_du 0.70, ground_margin 0.2, h_guard 0.2, h_body 0.7, DAISY radius 4 / 2 rings + "
@@ -118,6 +135,31 @@ def test_head_tops_within_5cm(dense):
     acc = _head_accuracy(res, masks)
     print(f"head-top pixels within 5 cm: {100 * acc:.1f}%")
     assert acc >= 0.80
+
+
+def test_head_tops_within_5cm_with_contrast_truncation(dense_contrast, dense):
+    """The issue's strict criterion with ``contrast_sigma = 6, K_min = 0.5, K_vu = 0.8``
+    (:mod:`crowdheads.heightmap.contrast`, an extension of the paper; tuned on seed 0, this is
+    seed 1), the visible ground still >= 95 % unknown.
+
+    Measured (session 18): 80.7 % within 5 cm (defaults: 72.5 %), 4.2 % of the head-top pixels
+    unknown (defaults 15.6 %), visible ground unknown 95.8 % (96.0 %).  With one ``K`` a jump
+    between two surfaces costs ``lam K``, more than an unknown pixel between them
+    (``K_du + 2 lam K_vu``), so BP leaves a one-pixel unknown moat between a head and whatever
+    it touches; a cheap jump across a colour edge removes it.  Seed 0 (tuning) 74.3 -> 81.3 %,
+    seed 2 73.4 -> 78.1 %.
+    """
+    res, masks = dense_contrast
+    acc, unk = _head_accuracy(res, masks), _ground_unknown(res, masks)
+    u = float(np.mean(np.isnan(res.heights[masks[1]])))
+    u0 = float(np.mean(np.isnan(dense[0].heights[masks[1]])))
+    print(f"contrast-sensitive truncation: head-top pixels within 5 cm {100 * acc:.1f}% "
+          f"(defaults {100 * _head_accuracy(*dense):.1f}%), head tops unknown {100 * u:.1f}% "
+          f"({100 * u0:.1f}%), visible ground unknown {100 * unk:.1f}%")
+    assert res.params["contrast_sigma"] == 6.0 and dense[0].params["contrast_sigma"] is None
+    assert acc >= 0.80
+    assert unk >= 0.95
+    assert u <= 0.5 * u0
 
 
 def test_head_top_estimates_within_5cm(dense):

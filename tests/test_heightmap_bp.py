@@ -50,7 +50,7 @@ def _grid_message(h, m, g, lam, K, Kvu):
     return r - r[-1]
 
 
-def _ref_half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu, labels):
+def _ref_half_step(D, msg, mr, gr, md, gd, kr, kd, c, lam, Kvu, Kdu, labels):
     H, W, _ = D.shape
     new = msg.copy()
     for y in range(H):
@@ -62,17 +62,19 @@ def _ref_half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu, labels):
             bel = bel + msg[:, y, x].sum(0)
             labels[y, x] = int(np.argmin(bel))
             if x + 1 < W:
-                new[0, y, x + 1] = _grid_message(bel - msg[1, y, x], mr[y, x], gr[y, x], lam, K, Kvu)
+                new[0, y, x + 1] = _grid_message(bel - msg[1, y, x], mr[y, x], gr[y, x], lam, kr[y, x], Kvu)
             if x > 0:
-                new[1, y, x - 1] = _grid_message(bel - msg[0, y, x], -mr[y, x - 1], gr[y, x - 1], lam, K, Kvu)
+                new[1, y, x - 1] = _grid_message(bel - msg[0, y, x], -mr[y, x - 1], gr[y, x - 1], lam, kr[y, x - 1], Kvu)
             if y + 1 < H:
-                new[2, y + 1, x] = _grid_message(bel - msg[3, y, x], md[y, x], gd[y, x], lam, K, Kvu)
+                new[2, y + 1, x] = _grid_message(bel - msg[3, y, x], md[y, x], gd[y, x], lam, kd[y, x], Kvu)
             if y > 0:
-                new[3, y - 1, x] = _grid_message(bel - msg[2, y, x], -md[y - 1, x], gd[y - 1, x], lam, K, Kvu)
+                new[3, y - 1, x] = _grid_message(bel - msg[2, y, x], -md[y - 1, x], gd[y - 1, x], lam, kd[y - 1, x], Kvu)
     return new
 
 
 def test_grid_half_step_equals_reference():
+    """The grid kernel against the brute-force messages, with one truncation ``K_pq`` per
+    edge (the contrast-sensitive term) and with the same ``K`` everywhere."""
     rng = np.random.default_rng(0)
     worst = 0.0
     for _ in range(10):
@@ -87,12 +89,17 @@ def test_grid_half_step_equals_reference():
         msg = (rng.random((4, H, W, L + 1)) * 0.5).astype(np.float32)
         lam, K, Kvu, Kdu = (np.float32(v) for v in (rng.random() * 0.5, rng.random() * 8 + 0.1,
                                                     rng.random() * 8, rng.random()))
+        if _ % 2:
+            kr = (rng.random((H, W)) * 8 + 0.1).astype(np.float32)
+            kd = (rng.random((H, W)) * 8 + 0.1).astype(np.float32)
+        else:
+            kr = kd = np.full((H, W), K, np.float32)
         lab = np.full((H, W), -1, np.int32)
         lab_ref = lab.copy()
         for c in (0, 1):
-            exp = _ref_half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu, lab_ref)
+            exp = _ref_half_step(D, msg, mr, gr, md, gd, kr, kd, c, lam, Kvu, Kdu, lab_ref)
             with slp_vectorized():
-                _half_step(D, msg, mr, gr, md, gd, c, lam, K, Kvu, Kdu, lab,
+                _half_step(D, msg, mr, gr, md, gd, kr, kd, c, lam, Kvu, Kdu, lab,
                            np.ones((H, W), np.uint8), True, np.float32(0.0))
             worst = max(worst, float(np.abs(exp - msg).max()))
         np.testing.assert_array_equal(lab, lab_ref)
@@ -100,8 +107,9 @@ def test_grid_half_step_equals_reference():
 
 
 def _brute_energy(D, lab, edges, lam, K, Kvu, Kdu):
-    mr, gr, md, gd = edges
+    mr, gr, md, gd = edges[:4]
     H, W, L1 = D.shape
+    kr, kd = edges[4:] if len(edges) == 6 else (np.full((H, W), K), np.full((H, W), K))
     L = L1 - 1
     e = 0.0
     for y in range(H):
@@ -109,21 +117,25 @@ def _brute_energy(D, lab, edges, lam, K, Kvu, Kdu):
             a = lab[y, x]
             e += Kdu if a == L else D[y, x, a]
             if x + 1 < W:
-                e += lam * pairwise_matrix(L, mr[y, x], gr[y, x], K, Kvu)[a, lab[y, x + 1]]
+                e += lam * pairwise_matrix(L, mr[y, x], gr[y, x], kr[y, x], Kvu)[a, lab[y, x + 1]]
             if y + 1 < H:
-                e += lam * pairwise_matrix(L, md[y, x], gd[y, x], K, Kvu)[a, lab[y + 1, x]]
+                e += lam * pairwise_matrix(L, md[y, x], gd[y, x], kd[y, x], Kvu)[a, lab[y + 1, x]]
     return e
 
 
 @pytest.mark.parametrize("shape", [(1, 3), (3, 1)])
-def test_chain_of_three_is_exact(shape):
-    """BP on a tree is exact: the MAP of a 3-pixel chain equals brute-force enumeration."""
+@pytest.mark.parametrize("per_edge", [False, True])
+def test_chain_of_three_is_exact(shape, per_edge):
+    """BP on a tree is exact: the MAP of a 3-pixel chain equals brute-force enumeration
+    (with the scalar ``K`` and with one truncation per edge)."""
     rng = np.random.default_rng(7)
     L = 6
     for trial in range(20):
         D = rng.random(shape + (L + 1,)).astype(np.float32)
         edges = tuple(a.astype(np.float32) for a in (rng.normal(0, 1.5, shape), rng.random(shape) * 0.2,
                                                       rng.normal(0, 1.5, shape), rng.random(shape) * 0.2))
+        if per_edge:
+            edges += tuple((rng.random(shape) * 3 + 0.2).astype(np.float32) for _ in range(2))
         lam, K, Kvu, Kdu = 0.3, 3.0, 2.0, float(rng.random())
         lab, E, conv, _ = bp_solve(D, edges, lam, K, Kvu, Kdu, iterations=6)
         best, best_e = None, np.inf
@@ -144,6 +156,11 @@ def test_energy_matches_brute_force():
     lab = rng.integers(0, 8, (4, 5))
     assert energy(D, lab, edges, 0.2, 3.0, 1.5, 0.4) == pytest.approx(
         _brute_energy(D, lab, edges, 0.2, 3.0, 1.5, 0.4), rel=1e-5)
+    # one truncation per edge: K is then unused
+    ks = tuple((rng.random((4, 5)) * 2 + 0.1).astype(np.float32) for _ in range(2))
+    e6 = energy(D, lab, edges + ks, 0.2, 99.0, 1.5, 0.4)
+    assert e6 == pytest.approx(_brute_energy(D, lab, edges + ks, 0.2, None, 1.5, 0.4), rel=1e-5)
+    assert e6 < energy(D, lab, edges, 0.2, 3.0, 1.5, 0.4)   # every K_pq < 3 and some jumps truncate
 
 
 def test_energy_delta_equals_difference_of_energies():
@@ -156,7 +173,9 @@ def test_energy_delta_equals_difference_of_energies():
     D = rng.random((H, W, L + 1)).astype(np.float32)
     edges = tuple(a.astype(np.float32) for a in (rng.normal(0, 1, (H, W)), rng.random((H, W)) * 0.2,
                                                   rng.normal(0, 1, (H, W)), rng.random((H, W)) * 0.2))
-    args = tuple(np.float32(v) for v in (0.4, 3.0, 1.5, 0.6))
+    ks = tuple((rng.random((H, W)) * 3 + 0.1).astype(np.float32) for _ in range(2))
+    edges = edges + ks
+    args = tuple(np.float32(v) for v in (0.4, 1.5, 0.6))   # lam, K_vu, K_du
     for frac in (0.05, 0.5, 1.0):
         b = rng.integers(0, L + 1, (H, W)).astype(np.int32)
         a = b.copy()
@@ -164,7 +183,8 @@ def test_energy_delta_equals_difference_of_energies():
         a[ch] = rng.integers(0, L + 1, int(ch.sum()))
         de, n = _energy_delta_kernel(D, a, b, *edges, *args)
         assert n == int((a != b).sum())
-        assert de == pytest.approx(energy(D, a, edges, *args) - energy(D, b, edges, *args), abs=1e-9)
+        full = [energy(D, t, edges, 0.4, None, 1.5, 0.6) for t in (a, b)]
+        assert de == pytest.approx(full[0] - full[1], abs=1e-9)
 
 
 class TestBpSolve:
@@ -278,7 +298,7 @@ class TestBpSolve:
         for _ in range(30):   # a uniform problem reaches its fixed point exactly
             for c in (0, 1):
                 with slp_vectorized():
-                    _half_step(D, msg, z, z, z, z, c, np.float32(0.3), np.float32(3.0),
+                    _half_step(D, msg, z, z, z, z, z + 3, z + 3, c, np.float32(0.3),
                                np.float32(1.0), np.float32(0.5), lab, dirty, True, np.float32(0.0))
         assert dirty.sum() == 0 and np.all(lab == L)
 

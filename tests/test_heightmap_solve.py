@@ -71,6 +71,36 @@ class TestHeightMapper:
         with pytest.raises(KeyError):
             hm.solve(8)                                             # not cached, no images
 
+    def test_contrast_sensitive_truncation(self, small_scene):
+        """Per-edge K_pq from the cached colour edges: scaled by the K of the call, the
+        paper's K everywhere when turned off (solve override or parameter), same labels as
+        bp_solve given the same edges."""
+        from crowdheads.heightmap.bp import bp_solve
+        from crowdheads.heightmap.ground import unknown_shift
+
+        rig, imgs, _ = small_scene
+        p = HeightmapParams(bp_iterations=6, contrast_sigma=6.0)
+        hm = HeightMapper(rig, p)
+        on = hm.solve(2, imgs)
+        kr, kd = hm.edge_truncation(2)                  # no images: cached with the cost volume
+        assert kr.shape == kd.shape == (180, 320) and kr.dtype == np.float32
+        assert kr.max() <= p.K and kr.min() >= p.K_min and np.mean(kr < 1.0) > 0.01
+        kr3, _ = hm.edge_truncation(2, K=3.0)
+        np.testing.assert_allclose(kr3, np.clip(kr * np.float32(3.0 / p.K), p.K_min, 3.0), rtol=1e-5)
+        assert hm.edge_truncation(2, contrast_sigma=None) is None
+        # the same BP by hand with the per-edge K
+        D = hm.cost_volume(2) + unknown_shift(hm.ground_cost(2), p.K_du, p.ground_margin)[..., None]
+        lab = bp_solve(D, tuple(hm.pairwise().edges) + (kr, kd), p.lam, p.K, p.K_vu, p.K_du, 6)[0]
+        np.testing.assert_array_equal(on.labels, lab)
+        off = hm.solve(2, contrast_sigma=0)
+        assert off.params["contrast_sigma"] is None and on.params["contrast_sigma"] == 6.0
+        off2 = HeightMapper(rig, dataclasses.replace(p, contrast_sigma=None)).solve(2, imgs)
+        assert HeightMapper(rig, dataclasses.replace(p, contrast_sigma=None)).edge_truncation(2, imgs) is None
+        np.testing.assert_array_equal(off.labels, off2.labels)
+        assert not np.array_equal(on.labels, off.labels)
+        # the default (off) turned on for one solve
+        assert HeightMapper(rig).solve(2, imgs, contrast_sigma=6.0).params["contrast_sigma"] == 6.0
+
     def test_lru_cache_size(self, small_scene):
         rig, imgs, _ = small_scene
         hm = HeightMapper(rig, HeightmapParams(bp_iterations=1), cache_frames=2)

@@ -30,6 +30,6 @@ def test_template_documents_every_parameter():
     """The template names each parameter with its default, so users can find them."""
     text = (Path(__file__).parents[1] / "sample_configs" / "real_rig_template.toml").read_text()
     for name in ("h_min", "h_max", "dh", "lam", "K", "K_du", "K_vu", "head_length", "bp_iterations", "ground_margin",
-                 "theta_d", "theta_h", "theta_l", "baseline", "distortion", "intrinsics", "region",
+                 "contrast_sigma", "K_min", "theta_d", "theta_h", "theta_l", "baseline", "distortion", "intrinsics", "region",
                  "radius"):
         assert name in text, name

@@ -303,6 +303,24 @@ class HeightmapParams:
         (:mod:`crowdheads.heightmap.support`).  Measured in session 9 (issue note): labelled
         head-top pixels within 5 cm on the dense seed-1 frame 83.1 -> 85.9 %; detection
         (seeds 0 and 1, 20 frames, pooled) precision / recall 0.823 / 0.758 -> 0.794 / 0.792.
+    contrast_sigma : float or None
+        Contrast-sensitive truncation (an extension of the paper, Lab units; default None or
+        any number <= 0: off, the paper's ``K`` on every edge): the edge ``(p, q)`` truncates at
+        ``K_pq = min(K, max(K_min, K exp(-||c_p - c_q|| / contrast_sigma)))`` with ``c`` the
+        reference image's CIE Lab colour, so a jump between two surfaces is cheap where the
+        image has an edge (:mod:`crowdheads.heightmap.contrast`).  A height-map setting, off by
+        default because it costs the detector precision.  Measured in session 18 with
+        ``contrast_sigma = 6``, ``K_min = 0.5``, ``K_vu = 0.8`` (chosen on the dense tuning seed
+        0), head-top pixels within 5 cm (unknown counted as wrong) at the visible ground
+        unknown: seed 0 74.3 % at 96.5 % -> 81.3 % at 95.9 %, held-out seeds 1 and 2 72.5 ->
+        80.7 % (96.0 -> 95.8 %) and 73.4 -> 78.1 % (96.6 -> 96.2 %); but detection (dense seed 3,
+        frames 0-19, true cameras, every reference) precision / recall 0.925 / 0.861 -> 0.821 /
+        0.898, and no ``min_score`` brings it back to the old curve: body pixels take the
+        height of a neighbouring head where a colour edge makes the jump cheap (pixels
+        labelled 5 cm or more above their own person's top double), which the detector
+        projects to the ground as extra heads.
+    K_min : float
+        Floor of the contrast-sensitive truncation, labels (default 0.5, ``>= 0``).
     """
 
     h_min: float = 1.40
@@ -320,6 +338,8 @@ class HeightmapParams:
     fine_weight: float = 0.5
     occlusion_margin: float | None = 0.1
     support_gamma: float | None = 3.0
+    contrast_sigma: float | None = None
+    K_min: float = 0.5
 
     def __post_init__(self):
         f = "heightmap."
@@ -355,6 +375,10 @@ class HeightmapParams:
         if self.support_gamma is not None:
             g = _number(f + "support_gamma", self.support_gamma)
             _set(self, "support_gamma", None if g <= 0 else g)    # <= 0: off (the mean)
+        if self.contrast_sigma is not None:
+            c = _number(f + "contrast_sigma", self.contrast_sigma)
+            _set(self, "contrast_sigma", None if c <= 0 else c)   # <= 0: off (the paper's K)
+        _set(self, "K_min", _number(f + "K_min", self.K_min, ge=0))
         if self.h_body is None:     # the default: 0.7 m, on the label grid and above the ground
             nb = int(math.floor(min(0.7, self.h_min) / self.dh + 1e-9))
             _set(self, "h_body", round(nb * self.dh, 10))

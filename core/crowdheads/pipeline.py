@@ -451,8 +451,8 @@ def _detect_key(p) -> dict:
 
 def _heightmap_key(p) -> dict:
     """Height-map parameters of the key: ``fine_weight`` only when the two-scale data term is
-    on, ``occlusion_margin`` and ``support_gamma`` only when set (a run without them keeps the
-    key it had before they existed)."""
+    on, ``occlusion_margin``, ``support_gamma`` and ``contrast_sigma`` (with ``K_min``) only
+    when set (a run without them keeps the key it had before they existed)."""
     d = _params_dict(p)
     if not d.get("fine_weight"):
         d.pop("fine_weight", None)
@@ -460,6 +460,9 @@ def _heightmap_key(p) -> dict:
         d.pop("occlusion_margin", None)
     if d.get("support_gamma") is None:
         d.pop("support_gamma", None)
+    if d.get("contrast_sigma") is None:          # the paper's K on every edge: K_min unused
+        d.pop("contrast_sigma", None)
+        d.pop("K_min", None)
     return d
 
 

@@ -62,6 +62,12 @@ def add_parser(subparsers) -> None:
     p.add_argument("--support-gamma", dest="support_gamma", type=float, metavar="G",
                    help="adaptive support weights: each DAISY histogram weighs exp(-colour "
                         "difference to the centre / G) (default 3); 0: the plain mean, the paper's")
+    p.add_argument("--contrast-sigma", dest="contrast_sigma", type=float, metavar="S",
+                   help="contrast-sensitive truncation: an edge truncates at max(K_min, "
+                        "K exp(-Lab colour difference / S)); default 0: K on every edge, the "
+                        "paper's (6 with --K-vu 0.8: more complete height maps, more false heads)")
+    p.add_argument("--K-min", dest="K_min", type=float, metavar="K",
+                   help="floor of the contrast-sensitive truncation, labels (default 0.5)")
     p.set_defaults(func=run)
 
 
@@ -121,7 +127,7 @@ def run(args) -> int:
         raise UserError(f"--frame {args.frame}: expected 0 <= N < {n} (frames of {scene.path})")
     over = {k: getattr(args, k) for k in ("lam", "K", "K_du", "K_vu", "iterations", "ground_margin",
                                           "h_guard", "h_body", "fine_weight", "occlusion_margin",
-                                          "support_gamma")
+                                          "support_gamma", "contrast_sigma", "K_min")
             if getattr(args, k) is not None}
     if "iterations" in over:
         over["bp_iterations"] = over.pop("iterations")

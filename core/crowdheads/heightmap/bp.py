@@ -8,11 +8,14 @@ with labels ``0 .. L-1`` (heights ``h_floor + k dh``, body band included) and ``
 (``q`` the right or lower neighbour of ``p``) the pairwise term of Eqs. (5)-(7) is, in label
 units (see :mod:`.pairwise`),
 
-    V(a, b) = min(|a - b - m_pq| + g_pq, K)     a, b known
+    V(a, b) = min(|a - b - m_pq| + g_pq, K_pq)     a, b known
     V(a, u) = V(u, b) = K_vu,   V(u, u) = 0
 
 where ``m_pq`` (real, not an integer) and ``g_pq >= 0`` come from the two shifted distances
-``D_pq`` and ``D_qp``: ``max(|d - u|, |d + w|) = |d - (u - w)/2| + |u + w|/2``.
+``D_pq`` and ``D_qp``: ``max(|d - u|, |d + w|) = |d - (u - w)/2| + |u + w|/2``.  The
+truncation ``K_pq`` is the paper's ``K`` on every edge, or one per edge (the
+contrast-sensitive truncation of :mod:`.contrast`: cheaper jumps across colour edges); the
+kernels always read it per edge (a constant array for the paper's term).
 
 O(L) message update
     A message ``p -> q`` is ``M(b) = min_a h(a) + lam V(a, b)`` with ``h`` the belief of
@@ -289,7 +292,7 @@ def _combine_store(P, S, d, L, lamk, hu, minh, m, g, lam, K, Kvu, msg, dirn, y, 
 
 
 @njit(cache=True, parallel=True, fastmath=True, nogil=True)
-def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, skip, tol):
+def _half_step(D, msg, mr, gr, md, gd, kr, kd, colour, lam, Kvu, Kdu, labels, dirty, skip, tol):
     """Update the messages sent by the pixels of one colour (``(x + y) % 2 == colour``).
 
     With ``skip``, a pixel whose ``dirty`` flag is 0 (none of its incoming messages changed
@@ -415,16 +418,16 @@ def _half_step(D, msg, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, labels, dirty, 
                 S[2, j] = s2
                 S[3, j] = s3
             if x + 1 < W:   # to the right neighbour: V(a_p, a_q) with m = mr[y, x]
-                _combine_store(P, S, 0, L, lamk, hu0, n0, mr[y, x], gr[y, x], lam, K, Kvu,
+                _combine_store(P, S, 0, L, lamk, hu0, n0, mr[y, x], gr[y, x], lam, kr[y, x], Kvu,
                                msg, FROM_LEFT, y, x + 1, dirty, tol)
             if x > 0:       # to the left neighbour q: edge (q, p) has V(a_q, a_p), offset -m
-                _combine_store(P, S, 1, L, lamk, hu1, n1, -mr[y, x - 1], gr[y, x - 1], lam, K, Kvu,
+                _combine_store(P, S, 1, L, lamk, hu1, n1, -mr[y, x - 1], gr[y, x - 1], lam, kr[y, x - 1], Kvu,
                                msg, FROM_RIGHT, y, x - 1, dirty, tol)
             if y + 1 < H:   # down
-                _combine_store(P, S, 2, L, lamk, hu2, n2, md[y, x], gd[y, x], lam, K, Kvu,
+                _combine_store(P, S, 2, L, lamk, hu2, n2, md[y, x], gd[y, x], lam, kd[y, x], Kvu,
                                msg, FROM_UP, y + 1, x, dirty, tol)
             if y > 0:       # up
-                _combine_store(P, S, 3, L, lamk, hu3, n3, -md[y - 1, x], gd[y - 1, x], lam, K, Kvu,
+                _combine_store(P, S, 3, L, lamk, hu3, n3, -md[y - 1, x], gd[y - 1, x], lam, kd[y - 1, x], Kvu,
                                msg, FROM_DOWN, y - 1, x, dirty, tol)
 
 
@@ -439,7 +442,7 @@ def _pair(a, b, L, m, g, K, Kvu):
 
 
 @njit(cache=True, parallel=True, nogil=True)
-def _energy_kernel(D, labels, mr, gr, md, gd, lam, K, Kvu, Kdu):
+def _energy_kernel(D, labels, mr, gr, md, gd, kr, kd, lam, Kvu, Kdu):
     H, W, L1 = D.shape
     L = L1 - 1
     rows = np.zeros(H, np.float64)
@@ -449,15 +452,15 @@ def _energy_kernel(D, labels, mr, gr, md, gd, lam, K, Kvu, Kdu):
             a = labels[y, x]
             e += Kdu if a == L else D[y, x, a]
             if x + 1 < W:
-                e += lam * _pair(a, labels[y, x + 1], L, mr[y, x], gr[y, x], K, Kvu)
+                e += lam * _pair(a, labels[y, x + 1], L, mr[y, x], gr[y, x], kr[y, x], Kvu)
             if y + 1 < H:
-                e += lam * _pair(a, labels[y + 1, x], L, md[y, x], gd[y, x], K, Kvu)
+                e += lam * _pair(a, labels[y + 1, x], L, md[y, x], gd[y, x], kd[y, x], Kvu)
         rows[y] = e
     return rows.sum()
 
 
 @njit(cache=True, parallel=True, nogil=True)
-def _energy_delta_kernel(D, labels, prev, mr, gr, md, gd, lam, K, Kvu, Kdu):
+def _energy_delta_kernel(D, labels, prev, mr, gr, md, gd, kr, kd, lam, Kvu, Kdu):
     """``(E(labels) - E(prev), number of pixels whose label differs)`` (Eq. 2).
 
     Only the pixels that changed and their four edges are visited: an edge is counted by
@@ -481,19 +484,19 @@ def _energy_delta_kernel(D, labels, prev, mr, gr, md, gd, lam, K, Kvu, Kdu):
             e += Kdu if a == L else D[y, x, a]
             e -= Kdu if b == L else D[y, x, b]
             if x + 1 < W:
-                e += lam * _pair(a, labels[y, x + 1], L, mr[y, x], gr[y, x], K, Kvu)
-                e -= lam * _pair(b, prev[y, x + 1], L, mr[y, x], gr[y, x], K, Kvu)
+                e += lam * _pair(a, labels[y, x + 1], L, mr[y, x], gr[y, x], kr[y, x], Kvu)
+                e -= lam * _pair(b, prev[y, x + 1], L, mr[y, x], gr[y, x], kr[y, x], Kvu)
             if y + 1 < H:
-                e += lam * _pair(a, labels[y + 1, x], L, md[y, x], gd[y, x], K, Kvu)
-                e -= lam * _pair(b, prev[y + 1, x], L, md[y, x], gd[y, x], K, Kvu)
+                e += lam * _pair(a, labels[y + 1, x], L, md[y, x], gd[y, x], kd[y, x], Kvu)
+                e -= lam * _pair(b, prev[y + 1, x], L, md[y, x], gd[y, x], kd[y, x], Kvu)
             if x > 0 and labels[y, x - 1] == prev[y, x - 1]:
                 q = labels[y, x - 1]
-                e += lam * _pair(q, a, L, mr[y, x - 1], gr[y, x - 1], K, Kvu)
-                e -= lam * _pair(q, b, L, mr[y, x - 1], gr[y, x - 1], K, Kvu)
+                e += lam * _pair(q, a, L, mr[y, x - 1], gr[y, x - 1], kr[y, x - 1], Kvu)
+                e -= lam * _pair(q, b, L, mr[y, x - 1], gr[y, x - 1], kr[y, x - 1], Kvu)
             if y > 0 and labels[y - 1, x] == prev[y - 1, x]:
                 q = labels[y - 1, x]
-                e += lam * _pair(q, a, L, md[y - 1, x], gd[y - 1, x], K, Kvu)
-                e -= lam * _pair(q, b, L, md[y - 1, x], gd[y - 1, x], K, Kvu)
+                e += lam * _pair(q, a, L, md[y - 1, x], gd[y - 1, x], kd[y - 1, x], Kvu)
+                e -= lam * _pair(q, b, L, md[y - 1, x], gd[y - 1, x], kd[y - 1, x], Kvu)
         rows[y] = e
         counts[y] = c
     return rows.sum(), counts.sum()
@@ -503,15 +506,25 @@ def _f32(a):
     return np.ascontiguousarray(a, dtype=np.float32)
 
 
-def _grid_inputs(D, edges):
-    """``(D, m_right, g_right, m_down, g_down)`` as contiguous float32, edge shapes checked."""
+def _grid_inputs(D, edges, K):
+    """``(D, (m_right, g_right, m_down, g_down, K_right, K_down))`` as contiguous float32.
+
+    ``edges`` has 4 arrays (the truncation is the scalar ``K`` on every edge) or 6, the
+    last two the per-edge truncations (labels, :mod:`.contrast`); ``K`` is then unused.
+    """
     D = _f32(D)
     H, W = D.shape[:2]
-    mr, gr, md, gd = (_f32(e) for e in edges)
-    for e in (mr, gr, md, gd):
-        if e.shape != (H, W):
-            raise ValueError(f"edge arrays must have shape {(H, W)}, got {e.shape}")
-    return D, mr, gr, md, gd
+    if len(edges) not in (4, 6):
+        raise ValueError(f"edges must be (m_right, g_right, m_down, g_down[, K_right, K_down]), "
+                         f"got {len(edges)} arrays")
+    e = [_f32(a) for a in edges]
+    if len(e) == 4:
+        k = np.full((H, W), np.float32(K), np.float32)
+        e += [k, k]
+    for a in e:
+        if a.shape != (H, W):
+            raise ValueError(f"edge arrays must have shape {(H, W)}, got {a.shape}")
+    return D, tuple(e)
 
 
 def energy(D, labels, edges, lam, K, K_vu, K_du) -> float:
@@ -522,13 +535,14 @@ def energy(D, labels, edges, lam, K, K_vu, K_du) -> float:
     D : (H, W, L + 1) float32
         Data costs (column ``L`` is ignored: the unknown label costs ``K_du``).
     labels : (H, W) int
-    edges : tuple ``(m_right, g_right, m_down, g_down)`` of (H, W) float32, label units
+    edges : tuple of 4 or 6 (H, W) float32 arrays, label units
+        ``(m_right, g_right, m_down, g_down[, K_right, K_down])`` (:func:`bp_solve`).
     lam, K, K_vu, K_du : float
+        ``K`` is the truncation of every edge when ``edges`` has no per-edge one.
     """
-    D, mr, gr, md, gd = _grid_inputs(D, edges)
+    D, g = _grid_inputs(D, edges, K)
     return float(run_vectorized(_energy_kernel, D, np.ascontiguousarray(labels, dtype=np.int32),
-                                mr, gr, md, gd, np.float32(lam), np.float32(K), np.float32(K_vu),
-                                np.float32(K_du)))
+                                *g, np.float32(lam), np.float32(K_vu), np.float32(K_du)))
 
 
 def beliefs(D, msg, K_du) -> np.ndarray:
@@ -551,12 +565,14 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
     ----------
     D : (H, W, L + 1) float32
         Data costs; the unknown column is replaced by ``K_du``.
-    edges : tuple ``(m_right, g_right, m_down, g_down)`` of (H, W) float32
+    edges : tuple ``(m_right, g_right, m_down, g_down[, K_right, K_down])`` of (H, W) float32
         Pairwise offsets and half-gaps in label units (:func:`.pairwise.edge_terms`);
         ``m_right[y, x]`` belongs to the edge ``(y, x) - (y, x + 1)``, ``m_down[y, x]`` to
-        ``(y, x) - (y + 1, x)``.
+        ``(y, x) - (y + 1, x)``.  The optional last two are per-edge truncations ``K_pq``
+        (labels; the contrast-sensitive truncation of :mod:`.contrast`), in place of ``K``.
     lam, K, K_vu, K_du : float
-        Eq. (2) weight, truncation (labels), unknown pairwise cost, unknown data cost.
+        Eq. (2) weight, truncation (labels; every edge, unless ``edges`` has its own),
+        unknown pairwise cost, unknown data cost.
     iterations : int
         Maximum number of iterations (each: both colours once).
     change_tol, energy_tol : float
@@ -581,7 +597,7 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
     converged : bool
     messages : (4, H, W, L + 1) float32
     """
-    D, mr, gr, md, gd = _grid_inputs(D, edges)
+    D, g = _grid_inputs(D, edges, K)
     H, W, L1 = D.shape
     if messages is None:
         msg = np.zeros((4, H, W, L1), np.float32)
@@ -589,7 +605,7 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
         msg = messages
         if msg.shape != (4, H, W, L1) or msg.dtype != np.float32 or not msg.flags.c_contiguous:
             raise ValueError(f"messages must be C-contiguous float32 {(4, H, W, L1)}")
-    lam32, K32, Kvu32, Kdu32 = (np.float32(v) for v in (lam, K, K_vu, K_du))
+    lam32, Kvu32, Kdu32 = (np.float32(v) for v in (lam, K_vu, K_du))
     labels = np.full((H, W), L1 - 1, np.int32)
     prev = np.full((H, W), -1, np.int32)
     dirty = np.ones((H, W), np.uint8)
@@ -601,19 +617,17 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
     converged = False
     n = H * W
     # compiled (or loaded) once with SLP vectorisation; the loop runs without the global flags
-    compile_vectorized(_half_step, D, msg, mr, gr, md, gd, 0, lam32, K32, Kvu32, Kdu32, labels, dirty,
-                       skip, tol32)
-    compile_vectorized(_energy_kernel, D, labels, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32)
-    compile_vectorized(_energy_delta_kernel, D, labels, prev, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32)
+    compile_vectorized(_half_step, D, msg, *g, 0, lam32, Kvu32, Kdu32, labels, dirty, skip, tol32)
+    compile_vectorized(_energy_kernel, D, labels, *g, lam32, Kvu32, Kdu32)
+    compile_vectorized(_energy_delta_kernel, D, labels, prev, *g, lam32, Kvu32, Kdu32)
     for it in range(int(iterations)):
-        _half_step(D, msg, mr, gr, md, gd, 0, lam32, K32, Kvu32, Kdu32, labels, dirty, skip, tol32)
-        _half_step(D, msg, mr, gr, md, gd, 1, lam32, K32, Kvu32, Kdu32, labels, dirty, skip, tol32)
+        _half_step(D, msg, *g, 0, lam32, Kvu32, Kdu32, labels, dirty, skip, tol32)
+        _half_step(D, msg, *g, 1, lam32, Kvu32, Kdu32, labels, dirty, skip, tol32)
         if it == 0:
-            e = float(_energy_kernel(D, labels, mr, gr, md, gd, lam32, K32, Kvu32, Kdu32))
+            e = float(_energy_kernel(D, labels, *g, lam32, Kvu32, Kdu32))
             changed = n
         else:   # only the pixels that changed label (few after the first iterations)
-            de, changed = _energy_delta_kernel(D, labels, prev, mr, gr, md, gd, lam32, K32, Kvu32,
-                                               Kdu32)
+            de, changed = _energy_delta_kernel(D, labels, prev, *g, lam32, Kvu32, Kdu32)
             e = energies[-1] + float(de)
         energies.append(e)
         if callback is not None:

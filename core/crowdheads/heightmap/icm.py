@@ -25,7 +25,7 @@ __all__ = ["icm_solve", "winner_take_all"]
 
 
 @njit(cache=True, parallel=True, nogil=True)
-def _icm_half_step(D, labels, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, changed):
+def _icm_half_step(D, labels, mr, gr, md, gd, kr, kd, colour, lam, Kvu, Kdu, changed):
     H, W, L1 = D.shape
     L = L1 - 1
     for y in prange(H):
@@ -40,13 +40,13 @@ def _icm_half_step(D, labels, mr, gr, md, gd, colour, lam, K, Kvu, Kdu, changed)
                     continue
                 e = Kdu if a == L else D[y, x, a]
                 if x + 1 < W:
-                    e += lam * _pair(a, labels[y, x + 1], L, mr[y, x], gr[y, x], K, Kvu)
+                    e += lam * _pair(a, labels[y, x + 1], L, mr[y, x], gr[y, x], kr[y, x], Kvu)
                 if x > 0:
-                    e += lam * _pair(labels[y, x - 1], a, L, mr[y, x - 1], gr[y, x - 1], K, Kvu)
+                    e += lam * _pair(labels[y, x - 1], a, L, mr[y, x - 1], gr[y, x - 1], kr[y, x - 1], Kvu)
                 if y + 1 < H:
-                    e += lam * _pair(a, labels[y + 1, x], L, md[y, x], gd[y, x], K, Kvu)
+                    e += lam * _pair(a, labels[y + 1, x], L, md[y, x], gd[y, x], kd[y, x], Kvu)
                 if y > 0:
-                    e += lam * _pair(labels[y - 1, x], a, L, md[y - 1, x], gd[y - 1, x], K, Kvu)
+                    e += lam * _pair(labels[y - 1, x], a, L, md[y - 1, x], gd[y - 1, x], kd[y - 1, x], Kvu)
                 if e < best:
                     best = e
                     bk = a
@@ -73,7 +73,7 @@ def icm_solve(D, edges, lam, K, K_vu, K_du, iterations=30, init=None):
     ----------
     D : (H, W, L + 1) float32
         Data costs (the unknown column is replaced by ``K_du``).
-    edges : tuple ``(m_right, g_right, m_down, g_down)`` of (H, W) float32
+    edges : tuple ``(m_right, g_right, m_down, g_down[, K_right, K_down])`` of (H, W) float32
     lam, K, K_vu, K_du : float
     iterations : int
         Maximum number of iterations (each: both colours once).
@@ -88,22 +88,22 @@ def icm_solve(D, edges, lam, K, K_vu, K_du, iterations=30, init=None):
     converged : bool
         No label changed in the last iteration.
     """
-    D, mr, gr, md, gd = _grid_inputs(D, edges)
+    D, g = _grid_inputs(D, edges, K)
     H, W, L1 = D.shape
     lab = winner_take_all(D, K_du) if init is None else np.array(init, dtype=np.int32, copy=True)
     if lab.shape != (H, W) or lab.min(initial=0) < 0 or lab.max(initial=0) > L1 - 1:
         raise ValueError(f"init must be an (H, W) = {(H, W)} labelling in 0..{L1 - 1}")
-    a = tuple(np.float32(v) for v in (lam, K, K_vu, K_du))
-    compile_vectorized(_energy_kernel, D, lab, mr, gr, md, gd, *a)   # built as bp_solve builds it
-    energies = [float(_energy_kernel(D, lab, mr, gr, md, gd, *a))]
+    a = tuple(np.float32(v) for v in (lam, K_vu, K_du))
+    compile_vectorized(_energy_kernel, D, lab, *g, *a)   # built as bp_solve builds it
+    energies = [float(_energy_kernel(D, lab, *g, *a))]
     changed = np.zeros(H, np.int64)
     converged = False
     for _ in range(int(iterations)):
         n = 0
         for colour in (0, 1):
-            _icm_half_step(D, lab, mr, gr, md, gd, colour, *a, changed)
+            _icm_half_step(D, lab, *g, colour, *a, changed)
             n += int(changed.sum())
-        energies.append(float(_energy_kernel(D, lab, mr, gr, md, gd, *a)))
+        energies.append(float(_energy_kernel(D, lab, *g, *a)))
         if n == 0:
             converged = True
             break

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..config import HeightmapParams
 from .bp import bp_solve
+from .contrast import colour_differences, edge_truncation
 from .cost import cost_volume, label_heights, label_homographies
 from .daisy import DaisyParams, daisy_maps, default_radius, prefix_histograms
 from .ground import check_reduce, ground_cost, reduced, unknown_shift
@@ -59,7 +60,8 @@ class HeightMapResult:
     converged : bool
         Whether the stopping rule fired before ``bp_iterations``.
     timings : dict
-        Seconds per stage of this call (``descriptors``, ``cost``, ``bp``; 0 when cached).
+        Seconds per stage of this call (``descriptors``, ``cost``, ``ground``,
+        ``colour_edges``, ``bp``; 0 or absent when cached).
     params : dict
         The parameters used (``lam, K, K_vu, K_du, ...``).
     """
@@ -90,7 +92,8 @@ def _get(params, name):
     v = getattr(params, name, None)
     if name in ("K_vu", "ground_margin"):
         return v      # None = K (the paper's K_vu = K) / no ground evidence when params are given
-    if name in ("occlusion_margin", "support_gamma"):   # None = off (the paper's); absent = the default
+    if name in ("occlusion_margin", "support_gamma", "contrast_sigma"):
+        # None = off (the paper's); absent = the default
         return v if hasattr(params, name) else DEFAULTS[name]
     return DEFAULTS[name] if v is None else v
 
@@ -150,7 +153,8 @@ class HeightMapper:
         Calibrated rig; only ``v, l, alpha`` of each camera and ``H0`` per neighbour are used.
     params : crowdheads.config.HeightmapParams or any object with its fields, optional
         ``h_min, h_max, dh, lam, K, K_du, K_vu (None = K), head_length, bp_iterations,
-        ground_margin, h_guard, h_body, fine_weight, occlusion_margin, support_gamma``
+        ground_margin, h_guard, h_body, fine_weight, occlusion_margin, support_gamma,
+        contrast_sigma, K_min``
         (labels run from ``h_min - h_body`` to ``h_max + h_guard``);
         without it, :data:`DEFAULTS` (the values tuned on the synthetic scenes).
     daisy : DaisyParams, optional
@@ -182,6 +186,9 @@ class HeightMapper:
         self.occlusion_margin = None if occ is None or occ < 0 else float(occ)
         g = _get(params, "support_gamma")
         self.support_gamma = None if g is None or g <= 0 else float(g)
+        c = _get(params, "contrast_sigma")
+        self.contrast_sigma = None if c is None or c <= 0 else float(c)
+        self.K_min = float(_get(params, "K_min"))
         # the body band from h_min - h_body, labels h_min .. h_max, then the guard band up to
         # h_max + h_guard: counted and checked by config.HeightmapParams (h_body None = its
         # default for this dh and h_min)
@@ -202,6 +209,7 @@ class HeightMapper:
         self._pairwise: PairwiseTerm | None = None
         self._costs: OrderedDict = OrderedDict()
         self._grounds: dict = {}
+        self._contrast: dict = {}
         self._descs: OrderedDict = OrderedDict()
         self._messages: dict = {}
         self._lock = threading.RLock()
@@ -289,16 +297,21 @@ class HeightMapper:
             if _get(self.params, "ground_margin") is not None and images is not None:
                 self._grounds[frame_index] = self._ground_cost(images, descs[self.rig.reference])
             t3 = time.perf_counter()
+            if self.contrast_sigma is not None and images is not None:    # ~20 ms
+                self._contrast[frame_index] = colour_differences(images[self.rig.reference])
+            t4 = time.perf_counter()
             if timings is not None:
                 timings["descriptors"] = t1 - t0
                 timings["cost"] = t2 - t1
                 timings["ground"] = t3 - t2
+                timings["colour_edges"] = t4 - t3
             del descs
             self._costs[frame_index] = D
             while len(self._costs) > self.cache_frames:
                 old, _ = self._costs.popitem(last=False)
                 self._messages.pop(old, None)
                 self._grounds.pop(old, None)
+                self._contrast.pop(old, None)
             return D
 
     def _support(self, images: dict | None, ref_maps):
@@ -350,6 +363,28 @@ class HeightMapper:
                     self._grounds[frame_index] = pair
             return reduced(pair, reduce)
 
+    def edge_truncation(self, frame_index, images: dict | None = None, K: float | None = None,
+                        contrast_sigma=_PARAMS, K_min: float | None = None):
+        """Per-edge truncations ``(K_right, K_down)`` (H, W) float32 of a frame
+        (:mod:`.contrast`; the colour edges are cached with the cost volume), or None when
+        ``contrast_sigma`` is off (the paper's ``K`` on every edge).  ``K``, ``contrast_sigma``
+        and ``K_min`` default to the mapper's."""
+        sigma = self.contrast_sigma if contrast_sigma is _PARAMS else contrast_sigma
+        if sigma is None or sigma <= 0:
+            return None
+        K = float(_get(self.params, "K") if K is None else K)
+        K_min = self.K_min if K_min is None else float(K_min)
+        with self._lock:
+            d = self._contrast.get(frame_index)
+            if d is None:
+                if images is None:
+                    raise KeyError(f"colour edges of frame {frame_index} are not cached: pass its images")
+                self._check_images(images)
+                d = colour_differences(images[self.rig.reference])
+                if frame_index in self._costs:
+                    self._contrast[frame_index] = d
+        return edge_truncation(d[0], d[1], K, K_min, float(sigma))
+
     def cached_frames(self) -> list:
         """Frame indices whose cost volume is cached."""
         return list(self._costs)
@@ -359,12 +394,14 @@ class HeightMapper:
         with self._lock:
             self._costs.clear()
             self._grounds.clear()
+            self._contrast.clear()
             self._descs.clear()
             self._messages.clear()
 
     def solve(self, frame_index, images: dict | None = None, *, lam=None, K=None, K_vu=None,
-              K_du=None, iterations=None, ground_margin=_PARAMS, warm_start: bool = False,
-              callback=None, solver: str = "bp") -> HeightMapResult:
+              K_du=None, iterations=None, ground_margin=_PARAMS, contrast_sigma=_PARAMS,
+              K_min=None, warm_start: bool = False, callback=None, solver: str = "bp"
+              ) -> HeightMapResult:
         """Height map of a frame; only BP runs when the frame's cost volume is cached.
 
         Parameters
@@ -379,6 +416,11 @@ class HeightMapper:
             Ground evidence (:mod:`.ground`): the unknown label costs
             ``min(K_du, G_p + ground_margin)``; None = the paper's constant ``K_du``; not
             given = ``params.ground_margin``.
+        contrast_sigma, K_min : optional
+            The contrast-sensitive truncation (:mod:`.contrast`): None (or ``<= 0``) = the
+            paper's ``K`` on every edge; not given = the mapper's.  Turning it on for a mapper
+            whose parameters have it off needs the frame's images (the colour edges are cached
+            only when it is on).
         warm_start : bool
             Start BP from the messages of the previous solve of this frame.
         callback : callable(iteration, labels, energy), optional
@@ -413,19 +455,28 @@ class HeightMapper:
             D = np.add(D, delta[..., None])
             shift = float(delta.sum(dtype=np.float64))
             del delta
+        edges = pw.edges
+        if contrast_sigma is _PARAMS:
+            contrast_sigma = self.contrast_sigma
+        elif contrast_sigma is not None:
+            contrast_sigma = float(contrast_sigma) if contrast_sigma > 0 else None
+        K_min = self.K_min if K_min is None else float(K_min)
+        kt = self.edge_truncation(frame_index, images, K, contrast_sigma, K_min)
+        if kt is not None:
+            edges = tuple(edges) + tuple(kt)
         msg = self._messages.get(frame_index) if warm_start else None
         t0 = time.perf_counter()
         if solver == "icm":
-            labels, energies, converged = icm_solve(D, pw.edges, lam, K, K_vu, K_du, iterations)
+            labels, energies, converged = icm_solve(D, edges, lam, K, K_vu, K_du, iterations)
             msg = None
             warm_start = False
         elif solver == "trws":
-            labels, energies, converged = trws_solve(D, pw.edges, lam, K, K_vu, K_du, iterations,
+            labels, energies, converged = trws_solve(D, edges, lam, K, K_vu, K_du, iterations,
                                                      callback=callback)
             msg = None
             warm_start = False
         else:
-            labels, energies, converged, msg = bp_solve(D, pw.edges, lam, K, K_vu, K_du, iterations,
+            labels, energies, converged, msg = bp_solve(D, edges, lam, K, K_vu, K_du, iterations,
                                                         messages=msg, callback=callback)
         energies = np.asarray(energies, np.float64) - shift
         timings["bp"] = time.perf_counter() - t0
@@ -444,6 +495,7 @@ class HeightMapper:
                                     fine_weight=self.fine_weight,
                                     occlusion_margin=self.occlusion_margin,
                                     support_gamma=self.support_gamma,
+                                    contrast_sigma=contrast_sigma, K_min=K_min,
                                     solver=solver))
 
     __call__ = solve

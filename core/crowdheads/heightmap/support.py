@@ -42,12 +42,14 @@ from .daisy import DaisyMaps, to_grey
 __all__ = ["SupportColour", "reference_colour", "support_colour", "pixel_weights", "support_weights"]
 
 
-def reference_colour(image: np.ndarray) -> np.ndarray:
-    """CIE Lab colour of an image smoothed with ``sigma = 1`` px, (H, W, C) float32.
+def reference_colour(image: np.ndarray, sigma: float = 1.0) -> np.ndarray:
+    """CIE Lab colour of an image smoothed with a Gaussian of ``sigma`` px, (H, W, C) float32.
 
     Parameters
     ----------
     image : (H, W, 3) uint8 RGB, or (H, W) grey (uint8, or float in [0, 1])
+    sigma : float
+        Smoothing, pixels (1 for the support weights); 0: none.
 
     Returns
     -------
@@ -61,7 +63,8 @@ def reference_colour(image: np.ndarray) -> np.ndarray:
         c = (np.float32(100.0) * to_grey(a))[..., None]
     else:
         raise ValueError(f"expected an (H, W, 3) RGB or (H, W) grey image, got shape {a.shape}")
-    c = cv2.GaussianBlur(c, (0, 0), 1.0, borderType=cv2.BORDER_REFLECT)
+    if sigma > 0:
+        c = cv2.GaussianBlur(c, (0, 0), float(sigma), borderType=cv2.BORDER_REFLECT)
     return np.ascontiguousarray(c.reshape(a.shape[0], a.shape[1], -1), dtype=np.float32)
 
 

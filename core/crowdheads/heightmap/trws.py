@@ -51,7 +51,7 @@ def _send(theta, gamma, incoming, L, m, g, lam, K, Kvu, h, F, B, out, dst):
 
 
 @njit(cache=True, nogil=True, fastmath=True)
-def _sweep(D, msg, mr, gr, md, gd, lam, K, Kvu, Kdu, labels, forward):
+def _sweep(D, msg, mr, gr, md, gd, kr, kd, lam, Kvu, Kdu, labels, forward):
     """One TRW-S pass over the grid (raster order if ``forward``, else reversed); the
     forward pass also writes ``labels`` (module docstring)."""
     H, W, L1 = D.shape
@@ -80,26 +80,26 @@ def _sweep(D, msg, mr, gr, md, gd, lam, K, Kvu, Kdu, labels, forward):
             for a in range(L1):
                 v = (D[y, x, a] if a < L else Kdu) + msg[FROM_RIGHT, y, x, a] + msg[FROM_DOWN, y, x, a]
                 if x > 0:
-                    v += lam * _pair(labels[y, x - 1], a, L, mr[y, x - 1], gr[y, x - 1], K, Kvu)
+                    v += lam * _pair(labels[y, x - 1], a, L, mr[y, x - 1], gr[y, x - 1], kr[y, x - 1], Kvu)
                 if y > 0:
-                    v += lam * _pair(labels[y - 1, x], a, L, md[y - 1, x], gd[y - 1, x], K, Kvu)
+                    v += lam * _pair(labels[y - 1, x], a, L, md[y - 1, x], gd[y - 1, x], kd[y - 1, x], Kvu)
                 if v < best or (v == best and a == L):
                     best = v
                     bk = a
             labels[y, x] = bk
             if x + 1 < W:
-                _send(theta, gamma, msg[FROM_RIGHT, y, x], L, mr[y, x], gr[y, x], lam, K, Kvu,
+                _send(theta, gamma, msg[FROM_RIGHT, y, x], L, mr[y, x], gr[y, x], lam, kr[y, x], Kvu,
                       h, F, B, out, msg[FROM_LEFT, y, x + 1])
             if y + 1 < H:
-                _send(theta, gamma, msg[FROM_DOWN, y, x], L, md[y, x], gd[y, x], lam, K, Kvu,
+                _send(theta, gamma, msg[FROM_DOWN, y, x], L, md[y, x], gd[y, x], lam, kd[y, x], Kvu,
                       h, F, B, out, msg[FROM_UP, y + 1, x])
         else:
             if x > 0:
-                _send(theta, gamma, msg[FROM_LEFT, y, x], L, -mr[y, x - 1], gr[y, x - 1], lam, K,
-                      Kvu, h, F, B, out, msg[FROM_RIGHT, y, x - 1])
+                _send(theta, gamma, msg[FROM_LEFT, y, x], L, -mr[y, x - 1], gr[y, x - 1], lam,
+                      kr[y, x - 1], Kvu, h, F, B, out, msg[FROM_RIGHT, y, x - 1])
             if y > 0:
-                _send(theta, gamma, msg[FROM_UP, y, x], L, -md[y - 1, x], gd[y - 1, x], lam, K,
-                      Kvu, h, F, B, out, msg[FROM_DOWN, y - 1, x])
+                _send(theta, gamma, msg[FROM_UP, y, x], L, -md[y - 1, x], gd[y - 1, x], lam,
+                      kd[y - 1, x], Kvu, h, F, B, out, msg[FROM_DOWN, y - 1, x])
 
 
 def trws_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energy_tol=2.5e-4,
@@ -110,7 +110,7 @@ def trws_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, ene
     ----------
     D : (H, W, L + 1) float32
         Data costs; the unknown column is replaced by ``K_du``.
-    edges : tuple ``(m_right, g_right, m_down, g_down)`` of (H, W) float32
+    edges : tuple ``(m_right, g_right, m_down, g_down[, K_right, K_down])`` of (H, W) float32
     lam, K, K_vu, K_du : float
     iterations : int
         Maximum number of iterations (each: a backward and a forward pass).
@@ -137,20 +137,20 @@ def trws_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, ene
     >>> lab.tolist(), round(float(E[0]), 3)
     ([[0, 1, 0]], 0.6)
     """
-    D, mr, gr, md, gd = _grid_inputs(D, edges)
+    D, ge = _grid_inputs(D, edges, K)
     H, W, L1 = D.shape
     msg = np.zeros((4, H, W, L1), np.float32)
-    a = tuple(np.float32(v) for v in (lam, K, K_vu, K_du))
+    a = tuple(np.float32(v) for v in (lam, K_vu, K_du))
     labels = np.full((H, W), L1 - 1, np.int32)
     prev = labels.copy()
-    compile_vectorized(_energy_kernel, D, labels, mr, gr, md, gd, *a)
+    compile_vectorized(_energy_kernel, D, labels, *ge, *a)
     best, best_e = labels.copy(), np.inf
     energies = []
     converged = False
     for it in range(int(iterations)):
-        _sweep(D, msg, mr, gr, md, gd, *a, labels, False)   # backward: messages to the left / up
-        _sweep(D, msg, mr, gr, md, gd, *a, labels, True)    # forward: labels, messages right / down
-        e = float(_energy_kernel(D, labels, mr, gr, md, gd, *a))
+        _sweep(D, msg, *ge, *a, labels, False)   # backward: messages to the left / up
+        _sweep(D, msg, *ge, *a, labels, True)    # forward: labels, messages right / down
+        e = float(_energy_kernel(D, labels, *ge, *a))
         energies.append(e)
         if callback is not None:
             callback(it, labels, e)
