@@ -88,3 +88,19 @@ def test_other_solvers(scene, tmp_path, capsys, solver, name):
     h = np.load(out)
     assert h.shape == (180, 320) and np.isfinite(h).any()
     assert f"{name} iterations" in capsys.readouterr().err
+
+
+def test_contrast_flags(scene, tmp_path, capsys):
+    """--contrast-sigma turns the contrast-sensitive truncation on (other pixels come out
+    unknown); a negative --K-min is a user error naming the field."""
+    base = ["heightmap", str(scene / "scene.toml"), "--frame", "0", "--calibration",
+            str(scene / "calibration.json"), "--iterations", "5"]
+    assert main(base + ["-o", str(tmp_path / "off.npy")]) == 0
+    assert main(base + ["-o", str(tmp_path / "on.npy"), "--contrast-sigma", "6", "--K-vu", "0.8",
+                        "--K-min", "0.5"]) == 0
+    off, on = np.load(tmp_path / "off.npy"), np.load(tmp_path / "on.npy")
+    assert not np.array_equal(np.isnan(off), np.isnan(on))
+    capsys.readouterr()
+    assert main(base + ["-o", str(tmp_path / "bad.npy"), "--contrast-sigma", "6", "--K-min", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert "K_min" in err and "Traceback" not in err

@@ -315,7 +315,8 @@ class HeightmapParams:
         unknown: seed 0 74.3 % at 96.5 % -> 81.3 % at 95.9 %, held-out seeds 1 and 2 72.5 ->
         80.7 % (96.0 -> 95.8 %) and 73.4 -> 78.1 % (96.6 -> 96.2 %); but detection (dense seed 3,
         frames 0-19, true cameras, every reference) precision / recall 0.925 / 0.861 -> 0.821 /
-        0.898, and no ``min_score`` brings it back to the old curve: body pixels take the
+        0.898 (sparse seed 4 0.990 / 0.990 -> 1.000 / 0.943), and no ``min_score`` (0.1-0.5)
+        brings it back to the old curve: body pixels take the
         height of a neighbouring head where a colour edge makes the jump cheap (pixels
         labelled 5 cm or more above their own person's top double), which the detector
         projects to the ground as extra heads.

@@ -12,6 +12,7 @@ import argparse
 import dataclasses
 
 from ..errors import UserError
+from .heightmap import add_contrast_options
 
 __all__ = ["add_parser", "run", "add_parameter_arguments", "add_max_gap_argument", "parameters_from_args",
            "command_record"]
@@ -53,12 +54,7 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
     g.add_argument("--support-gamma", dest="support_gamma", type=float, metavar="G",
                    help="adaptive support weights: each DAISY histogram weighs exp(-colour "
                         "difference to the centre / G) (default 3); 0: the plain mean, the paper's")
-    g.add_argument("--contrast-sigma", dest="contrast_sigma", type=float, metavar="S",
-                   help="contrast-sensitive truncation: an edge truncates at max(K_min, "
-                        "K exp(-Lab colour difference / S)); default 0: K on every edge, the "
-                        "paper's (6 with --K-vu 0.8: more complete height maps, more false heads)")
-    g.add_argument("--K-min", dest="K_min", type=float, metavar="K",
-                   help="floor of the contrast-sensitive truncation, labels (default 0.5)")
+    add_contrast_options(g)
     g = p.add_argument_group("detector")
     g.add_argument("--peak-radius", type=float, metavar="M",
                    help="a head is the highest point within this ground distance (default 0.25 m)")

@@ -62,13 +62,19 @@ def add_parser(subparsers) -> None:
     p.add_argument("--support-gamma", dest="support_gamma", type=float, metavar="G",
                    help="adaptive support weights: each DAISY histogram weighs exp(-colour "
                         "difference to the centre / G) (default 3); 0: the plain mean, the paper's")
+    add_contrast_options(p)
+    p.set_defaults(func=run)
+
+
+def add_contrast_options(p) -> None:
+    """``--contrast-sigma`` and ``--K-min`` (the contrast-sensitive truncation), for
+    ``crowdheads heightmap`` and ``crowdheads detect``."""
     p.add_argument("--contrast-sigma", dest="contrast_sigma", type=float, metavar="S",
                    help="contrast-sensitive truncation: an edge truncates at max(K_min, "
                         "K exp(-Lab colour difference / S)); default 0: K on every edge, the "
                         "paper's (6 with --K-vu 0.8: more complete height maps, more false heads)")
     p.add_argument("--K-min", dest="K_min", type=float, metavar="K",
                    help="floor of the contrast-sensitive truncation, labels (default 0.5)")
-    p.set_defaults(func=run)
 
 
 def preview(reference: np.ndarray, heights: np.ndarray, h_min: float, h_max: float,
