@@ -6,6 +6,7 @@ daisy     dense DAISY descriptors in compact exact form (:func:`daisy_maps`)
 cost      data cost volume of Eq. (3) along the epipolar segments (:func:`cost_volume`)
 pairwise  height-gradient term, Eqs. (4)-(7) (:func:`pairwise_term`)
 ground    ground evidence for the unknown label, an optional extension (:func:`ground_cost`)
+contrast  contrast-sensitive truncation K_pq of Eq. (6), an optional extension (:func:`edge_truncation`)
 bp        min-sum loopy BP with O(L) messages and an active set (:func:`bp_solve`)
 icm       iterated conditional modes, a baseline second solver (:func:`icm_solve`)
 trws      sequential tree-reweighted message passing, a third solver (:func:`trws_solve`)
@@ -17,6 +18,7 @@ are float32 metres with NaN for unknown.
 """
 
 from .bp import bp_solve, energy, message, message_reference
+from .contrast import colour_differences, edge_truncation
 from .cost import INVALID_COST, cost_volume, label_heights, label_homographies
 from .daisy import DaisyMaps, DaisyParams, daisy_maps, expand
 from .ground import ground_cost, unknown_shift
@@ -30,4 +32,4 @@ __all__ = ["HeightMapper", "DescriptorCache", "HeightMapResult", "compute_height
            "label_homographies", "INVALID_COST", "PairwiseTerm", "pairwise_term", "edge_terms",
            "gradient_magnitude", "vertical_directions", "bp_solve", "energy", "message",
            "message_reference", "ground_cost", "unknown_shift", "icm_solve", "winner_take_all",
-           "trws_solve"]
+           "trws_solve", "colour_differences", "edge_truncation"]
