@@ -139,8 +139,8 @@ def main(argv=None) -> int:
                     help="adaptive support weights (default: the library default, 3; 0 = the "
                          "paper's plain mean over the histograms)")
     ap.add_argument("--contrast-sigma", type=float, default=None,
-                    help="contrast-sensitive truncation (default: the library default, 6; 0 = "
-                         "the paper's K on every edge)")
+                    help="contrast-sensitive truncation (default: the library default, off; 6 = "
+                         "the session-18 setting, with K_vu as the library default)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
