@@ -85,9 +85,7 @@ def _child(scene: str, iterations: int, guard: float, body: float, data_term=Non
     frame_it = res.iterations
     D = hm.cost_volume(1).copy()
     D[..., :-1] += unknown_shift(hm.ground_cost(1), params.K_du, params.ground_margin)[..., None]
-    pw = hm.pairwise(D.shape[:2])
-    kt = hm.edge_truncation(1, imgs)      # per-edge K (contrast-sensitive truncation) or None
-    edges = pw.edges if kt is None else tuple(pw.edges) + tuple(kt)
+    edges = hm.edges(1, imgs)      # with the per-edge K when the contrast option is on
     H, W, L1 = D.shape
     del res
     hm.clear()  # the cached cost volume (D above is the shifted copy BP gets)

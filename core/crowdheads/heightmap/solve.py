@@ -369,11 +369,10 @@ class HeightMapper:
         (:mod:`.contrast`; the colour edges are cached with the cost volume), or None when
         ``contrast_sigma`` is off (the paper's ``K`` on every edge).  ``K``, ``contrast_sigma``
         and ``K_min`` default to the mapper's."""
-        sigma = self.contrast_sigma if contrast_sigma is _PARAMS else contrast_sigma
-        if sigma is None or sigma <= 0:
+        sigma, K_min = self._contrast_setting(contrast_sigma, K_min)
+        if sigma is None:
             return None
         K = float(_get(self.params, "K") if K is None else K)
-        K_min = self.K_min if K_min is None else float(K_min)
         with self._lock:
             d = self._contrast.get(frame_index)
             if d is None:
@@ -383,7 +382,22 @@ class HeightMapper:
                 d = colour_differences(images[self.rig.reference])
                 if frame_index in self._costs:
                     self._contrast[frame_index] = d
-        return edge_truncation(d[0], d[1], K, K_min, float(sigma))
+        return edge_truncation(d[0], d[1], K, K_min, sigma)
+
+    def _contrast_setting(self, contrast_sigma=_PARAMS, K_min=None) -> tuple:
+        """``(sigma or None, K_min)``: the overrides of a call, else the mapper's."""
+        sigma = self.contrast_sigma if contrast_sigma is _PARAMS else contrast_sigma
+        sigma = None if sigma is None or sigma <= 0 else float(sigma)
+        return sigma, self.K_min if K_min is None else float(K_min)
+
+    def edges(self, frame_index, images: dict | None = None, K: float | None = None,
+              contrast_sigma=_PARAMS, K_min: float | None = None) -> tuple:
+        """The pairwise term BP gets for a frame: :attr:`.PairwiseTerm.edges` ``(m_right,
+        g_right, m_down, g_down)``, followed by :meth:`edge_truncation` when the
+        contrast-sensitive truncation is on (:func:`.bp.bp_solve`)."""
+        pw = self.pairwise()
+        kt = self.edge_truncation(frame_index, images, K, contrast_sigma, K_min)
+        return tuple(pw.edges) if kt is None else tuple(pw.edges) + tuple(kt)
 
     def cached_frames(self) -> list:
         """Frame indices whose cost volume is cached."""
@@ -435,7 +449,7 @@ class HeightMapper:
         timings = {"descriptors": 0.0, "cost": 0.0}
         D = self.cost_volume(frame_index, images, timings)
         H, W = D.shape[:2]
-        pw = self.pairwise((H, W))
+        self.pairwise((H, W))          # the per-rig term on this grid (edges() reads it)
         lam = float(_get(self.params, "lam") if lam is None else lam)
         K = float(_get(self.params, "K") if K is None else K)
         if K_vu is None:
@@ -455,15 +469,8 @@ class HeightMapper:
             D = np.add(D, delta[..., None])
             shift = float(delta.sum(dtype=np.float64))
             del delta
-        edges = pw.edges
-        if contrast_sigma is _PARAMS:
-            contrast_sigma = self.contrast_sigma
-        elif contrast_sigma is not None:
-            contrast_sigma = float(contrast_sigma) if contrast_sigma > 0 else None
-        K_min = self.K_min if K_min is None else float(K_min)
-        kt = self.edge_truncation(frame_index, images, K, contrast_sigma, K_min)
-        if kt is not None:
-            edges = tuple(edges) + tuple(kt)
+        contrast_sigma, K_min = self._contrast_setting(contrast_sigma, K_min)
+        edges = self.edges(frame_index, images, K, contrast_sigma, K_min)
         msg = self._messages.get(frame_index) if warm_start else None
         t0 = time.perf_counter()
         if solver == "icm":
