@@ -18,6 +18,10 @@ Usage::
     NUMBA_CACHE_DIR=.numba_cache python benchmarks/bench_detect_params.py SC --frames 0:20 \\
         --dump /tmp/dump_SC --variant '{}' --variant '{"ground_G": 0.35}' [--check]
 
+``--map-filter fill:1`` (or ``speckle:20:2``) post-filters every dumped height map before the
+replay (``benchmarks/map_filters.py``; session 19: how the detector reacts to more complete
+maps).
+
 ``SC`` is a folder written by ``crowdheads synth`` with ``SC/calibration.json`` (from
 ``crowdheads calibrate``; ``--calibration`` for another).  ``--check`` also runs
 ``FrameProcessor.process`` on the first frame and asserts that the replay of the defaults
@@ -133,6 +137,11 @@ def main(argv=None) -> int:
                          "detections.csv.gz), the annotations on the ground (annotations.csv.gz) and "
                          "the evaluation region (region.json) to DIR: the test data of "
                          "tests/test_tracking_stream.py")
+    ap.add_argument("--map-filter", default="none", metavar="SPEC",
+                    help="post-filter every dumped height map before the replay (benchmarks/map_filters.py): "
+                         "none (default), fill:N (N one-pixel foreground fills of the unknown label) or "
+                         "speckle:S:D (regions under S px, labels within D steps, set unknown); the dump "
+                         "itself is not changed")
     ap.add_argument("--check", action="store_true",
                     help="assert the replay of the defaults equals FrameProcessor on the first frame")
     a = ap.parse_args(argv)
@@ -153,8 +162,24 @@ def main(argv=None) -> int:
             raise SystemExit(f"--variant {v!r}: expected a JSON object")
         split_variant(v, scene.tracking)            # fail early on a wrong field
 
+    if a.map_filter != "none":
+        if a.check:
+            raise SystemExit("--check compares the replay with FrameProcessor: not with --map-filter")
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from map_filters import parse_filter
+
+        try:
+            parse_filter(a.map_filter)
+        except ValueError as e:
+            raise SystemExit(str(e))
     dump_frames(scene, rig, cal_path, idx, a.dump)
     data = [(i, dict(np.load(a.dump / f"{i:06d}.npz"))) for i in idx]
+    if a.map_filter != "none":
+        from map_filters import apply_filter
+
+        for _, arr in data:
+            for k in [k for k in arr if k.startswith("h_")]:
+                arr[k] = apply_filter(arr[k], a.map_filter, float(scene.heightmap.dh))
 
     if a.check:
         det0, _ = split_variant({}, scene.tracking)
@@ -183,7 +208,8 @@ def main(argv=None) -> int:
                      "seconds": time.perf_counter() - t0})
     pd.set_option("display.width", 200)
     pd.set_option("display.max_colwidth", 80)
-    print(f"{a.scene} frames {a.frames} ({len(idx)}), calibration {cal_path}")
+    print(f"{a.scene} frames {a.frames} ({len(idx)}), calibration {cal_path}"
+          + (f", height maps filtered: {a.map_filter}" if a.map_filter != "none" else ""))
     print(pd.DataFrame(rows).to_string(index=False, float_format=lambda x: f"{x:.4f}"))
     return 0
 

@@ -87,6 +87,18 @@ def test_replay_equals_detect_and_evaluate(scene, tmp_path, capsys):
     assert [f.stat().st_mtime_ns for f in files] == mtimes
     pd.testing.assert_frame_equal(_table(capsys.readouterr().out), t)
 
+    # --map-filter post-filters the dumped maps for the replay only: the same annotations are
+    # scored, the dump is left as it was, and filling the unknown label changes the detections
+    assert bench.main(args[:-3] + ["--map-filter", "fill:2"]) == 0
+    out = capsys.readouterr().out
+    assert "height maps filtered: fill:2" in out
+    tf = _table(out)
+    assert ((tf["tp"] + tf["fn"]) == (t["tp"] + t["fn"])).all()
+    assert not tf[["tp", "fp"]].equals(t[["tp", "fp"]])
+    assert [f.stat().st_mtime_ns for f in files] == mtimes
+    with pytest.raises(SystemExit, match="not with --map-filter"):
+        bench.main(args + ["--map-filter", "fill:1"])
+
 
 def test_unknown_parameter_is_named(scene, tmp_path):
     bench = _bench()
@@ -94,3 +106,41 @@ def test_unknown_parameter_is_named(scene, tmp_path):
         bench.main([str(scene), "--calibration", str(scene / "gt" / "cameras.json"), "--frames", "0:1",
                     "--dump", str(tmp_path / "d"), "--variant", json.dumps({"ground_g": 0.3})])
     assert not (tmp_path / "d").exists()      # nothing computed before the check
+
+
+def test_map_filters(tmp_path):
+    """``benchmarks/map_filters.py`` (session 19's post-filters), by hand and its doctests."""
+    import doctest
+    import sys
+
+    import numpy as np
+
+    sys.path.insert(0, str(BENCH.parent))
+    try:
+        import map_filters as mf
+    finally:
+        sys.path.remove(str(BENCH.parent))
+    assert doctest.testmod(mf).failed == 0
+    nan = np.nan
+    h = np.array([[nan, nan, nan, nan],
+                  [nan, 1.5, 1.7, nan],
+                  [nan, nan, nan, nan]], np.float32)
+    f = mf.fill_unknown(h, 1)
+    # every unknown 4-neighbour of a label takes the highest neighbouring height; corners stay
+    want = np.array([[nan, 1.5, 1.7, nan],
+                     [1.5, 1.5, 1.7, 1.7],
+                     [nan, 1.5, 1.7, nan]], np.float32)
+    np.testing.assert_array_equal(f, want)
+    assert np.isnan(h[0, 1])                              # the input is not changed
+    assert not np.isnan(mf.fill_unknown(h, 2)).any()
+    # speckle: a 2-pixel island two steps away from a 10-pixel plateau goes, the plateau stays
+    g = np.full((3, 4), nan, np.float32)
+    g[:, :3] = 1.6
+    g[1, 3] = 1.65
+    g[0, 3] = 1.65
+    g[2, 0] = nan
+    r = mf.speckle(g, 0.025, 3, 1)
+    assert np.isnan(r[:2, 3]).all() and np.isfinite(r[:, 1]).all()
+    np.testing.assert_array_equal(mf.speckle(g, 0.025, 3, 2), g)   # within 2 steps: one region
+    with pytest.raises(ValueError, match="fill:N"):
+        mf.parse_filter("fill")

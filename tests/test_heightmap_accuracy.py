@@ -85,8 +85,14 @@ def test_masks_are_meaningful(dense):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "with the defaults; met with the contrast-sensitive truncation (next test: 80.7 %), which is "
-    "not the default because it costs the detector precision (session 18, issue note).  "
+    "the strict reading (an unknown label counted as wrong) with the defaults; the issue's "
+    "criterion, 80 % of the *estimates*, is test_head_top_estimates_within_5cm (85.9 % at a "
+    "coverage of 84.4 %).  The strict reading is met with the contrast-sensitive truncation (next "
+    "test: 80.7 %), which is not the default because it costs the detector precision (session 18, "
+    "issue note).  Session 19: a one-pixel foreground fill of the unknown label after BP gives "
+    "79.6 % at 93.7 % ground (two passes 80.4 % at 91.7 %) and the detector's precision falls "
+    "0.925 -> 0.600 on dense seed 3 (benchmarks/bench_map_filters.py, bench_detect_params.py "
+    "--map-filter fill:1).  "
     "Measured 72.5 % of head-top pixels within 5 cm at 96.0 % of the visible ground unknown "
     "(seed 1, 960x540, session-9 defaults; 70.8 % at 96.0 % without the adaptive support weights "
     "of session 9, support_gamma 3; session-6 defaults: lam 0.45, fine_weight 0.5, occlusion_margin 0.1, K 5, "
@@ -163,7 +169,8 @@ def test_head_tops_within_5cm_with_contrast_truncation(dense_contrast, dense):
 
 
 def test_head_top_estimates_within_5cm(dense):
-    """The issue's criterion read literally: "at least 80 % of the *estimates* are within 5 cm".
+    """The issue's criterion: "at least 80 % of the *estimates* are within 5 cm" (README, *Method
+    notes*, "Height-map accuracy").
 
     An unknown label is no estimate of the height, so here the fraction is taken over the
     head-top pixels that have a height label; so that labelling only the easiest pixels cannot
