@@ -36,7 +36,7 @@ def fill_unknown(heights: np.ndarray, passes: int = 1) -> np.ndarray:
     Returns
     -------
     (H, W) float32 array
-        A new map.
+        The filled copy (the input is not changed).
 
     Examples
     --------
@@ -71,7 +71,7 @@ def speckle(heights: np.ndarray, dh: float, size: int, diff: int = 1) -> np.ndar
     Returns
     -------
     (H, W) float32 array
-        A new map.
+        A copy with the speckles unknown (NaN).
 
     Examples
     --------
