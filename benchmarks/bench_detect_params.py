@@ -165,7 +165,9 @@ def main(argv=None) -> int:
     if a.map_filter != "none":
         if a.check:
             raise SystemExit("--check compares the replay with FrameProcessor: not with --map-filter")
-        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        here = str(Path(__file__).resolve().parent)
+        if here not in sys.path:
+            sys.path.insert(0, here)
         from map_filters import parse_filter
 
         try:
