@@ -303,3 +303,28 @@ def test_frame_processor_describes_each_view_once_for_every_reference(small_scen
                                    DetectParams(references="reference")), scene, rig)
     np.testing.assert_array_equal(one.detect_frame(0, imgs)[1], h)   # same main height map
     assert one.shared_descriptors is None
+
+
+def test_frame_processor_passes_the_contrast_setting_of_its_params(small_scene):
+    """Height-map overrides given to ``FrameProcessor.heights`` reach BP, the contrast-sensitive
+    truncation included (it re-runs only BP, like ``lam``): the same map as the mapper's own
+    solve with that setting, and not the map without it."""
+    import dataclasses
+
+    from crowdheads.config import load_scene
+    from crowdheads.detect import DetectParams
+    from crowdheads.pipeline import FrameProcessor, FrameSpec
+
+    rig, imgs, out = small_scene
+    scene = load_scene(out / "scene.toml", check_frames=False)
+    hp = HeightmapParams(bp_iterations=3)
+    on = dataclasses.replace(hp, contrast_sigma=6.0, K_min=0.5)
+    proc = FrameProcessor(FrameSpec(str(out / "scene.toml"), "unused.json", hp,
+                                    DetectParams(references="reference")), scene, rig)
+    h_off = proc.heights(0, imgs)
+    h_on = proc.heights(0, imgs, on)
+    want = HeightMapper(rig, on).solve(0, imgs).heights
+    np.testing.assert_array_equal(h_on, want)
+    assert not np.array_equal(np.isnan(h_on), np.isnan(h_off)) or not np.allclose(
+        np.nan_to_num(h_on), np.nan_to_num(h_off))
+    np.testing.assert_array_equal(proc.heights(0, imgs), h_off)     # the scene's setting again

@@ -149,7 +149,8 @@ class HeightmapEstimator:
     ``solve(key, images, params)`` returns the height map (H, W) float32 metres, NaN =
     unknown.  The descriptors and cost volume of the last ``cache_size`` frames are kept by
     the underlying mapper, so solving the same ``key`` again with another ``lam`` / ``K`` /
-    ``K_vu`` / ``bp_iterations`` re-runs only BP (what the sweep relies on).
+    ``K_vu`` / ``bp_iterations`` / ``contrast_sigma`` / ``K_min`` re-runs only BP (what the
+    sweep relies on).
     """
 
     def __init__(self, rig, params, cache_size: int = 1, shared=None):
@@ -162,7 +163,9 @@ class HeightmapEstimator:
         p = params or self.params
         res = self._mapper.solve(key, images, lam=p.lam, K=p.K, K_vu=p.K_vu, K_du=p.K_du,
                                  iterations=p.bp_iterations,
-                                 ground_margin=getattr(p, "ground_margin", None))
+                                 ground_margin=getattr(p, "ground_margin", None),
+                                 contrast_sigma=getattr(p, "contrast_sigma", None),
+                                 K_min=getattr(p, "K_min", None))
         return np.asarray(res.heights, dtype=np.float32)
 
     def ground_evidence(self, key, images: dict | None = None, reduce: str = "mean") -> np.ndarray:
