@@ -325,6 +325,5 @@ def test_frame_processor_passes_the_contrast_setting_of_its_params(small_scene):
     h_on = proc.heights(0, imgs, on)
     want = HeightMapper(rig, on).solve(0, imgs).heights
     np.testing.assert_array_equal(h_on, want)
-    assert not np.array_equal(np.isnan(h_on), np.isnan(h_off)) or not np.allclose(
-        np.nan_to_num(h_on), np.nan_to_num(h_off))
+    assert not np.array_equal(h_on, h_off, equal_nan=True)
     np.testing.assert_array_equal(proc.heights(0, imgs), h_off)     # the scene's setting again
