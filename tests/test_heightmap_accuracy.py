@@ -1,8 +1,9 @@
-"""Accuracy of the height map on rendered scenes with the true cameras (issue 4).
+"""Accuracy of the height map on rendered scenes with the true cameras.
 
-The scenes are rendered once per session (``crowdheads.synth``); the height map uses only
-the rig built from the true cameras (``v, l, alpha, H0``) and the images; ground truth is
-read only here, to score the result.
+The criterion: at least 80 % of the head-top height estimates within 5 cm, with at least
+95 % of the visible ground left unknown.  The scenes are rendered once per test run
+(``tests/conftest.py``); the height map uses only the rig built from the true cameras
+(``v, l, alpha, H0``) and the images; ground truth is read only here, to score the result.
 """
 
 
@@ -16,8 +17,8 @@ from crowdheads.heightmap.solve import DEFAULTS
 
 #: the tuned parameters (crowdheads.heightmap.solve.DEFAULTS) as scene parameters
 TUNED = HeightmapParams(**DEFAULTS)
-#: the contrast-sensitive truncation of session 18 (crowdheads.heightmap.contrast; not the
-#: default: it costs the detector precision), chosen on dense seed 0
+#: the contrast-sensitive truncation (crowdheads.heightmap.contrast; not the default: it costs
+#: the detector precision), chosen on dense seed 0
 CONTRAST = {"contrast_sigma": 6.0, "K_min": 0.5, "K_vu": 0.8}
 from crowdheads.rig import load_cameras_json, rig_from_cameras
 from crowdheads.synth.truth import ground_unknown, head_top_accuracy, head_top_estimates, truth_masks
@@ -25,11 +26,8 @@ from crowdheads.synth.truth import ground_unknown, head_top_accuracy, head_top_e
 pytestmark = pytest.mark.slow
 
 
-def _render(tmp_path_factory, preset, size, seed=0):
-    from crowdheads.synth import render_scene
-
-    out = tmp_path_factory.mktemp(f"hm_{preset}") / "scene"
-    render_scene(preset, 1, seed=seed, size=size, out=out, progress=False)
+def _frame0(out):
+    """Cameras, reference and frame 0 of the rendered scene in ``out``."""
     cams, ref = load_cameras_json(out / "gt" / "cameras.json")
     ref = ref or "center"
     imgs = {c: cv2.cvtColor(cv2.imread(str(out / "frames" / c / "000000.png")), cv2.COLOR_BGR2RGB)
@@ -43,9 +41,9 @@ def _masks(out, cams, ref, frame=0):
 
 
 @pytest.fixture(scope="module")
-def dense_mapper(tmp_path_factory):
-    # seed 1: the parameters were tuned on seed 0 (held-out scene)
-    out, cams, ref, imgs = _render(tmp_path_factory, "dense", (960, 540), seed=1)
+def dense_mapper(dense_960):
+    # frame 0 of dense seed 1 at 960x540: the parameters were tuned on seed 0 (held-out scene)
+    out, cams, ref, imgs = _frame0(dense_960)
     rig = rig_from_cameras(cams, ref)
     hm = HeightMapper(rig, TUNED)
     res = hm.solve(0, imgs)
@@ -65,8 +63,8 @@ def dense_contrast(dense_mapper):
 
 
 @pytest.fixture(scope="module")
-def sparse(tmp_path_factory):
-    out, cams, ref, imgs = _render(tmp_path_factory, "sparse", (480, 270), seed=1)
+def sparse(rendered_scene):
+    out, cams, ref, imgs = _frame0(rendered_scene("sparse", 1, 1, (480, 270)))
     hm = HeightMapper(rig_from_cameras(cams, ref), TUNED)
     return hm, imgs, _masks(out, cams, ref)
 
@@ -84,58 +82,19 @@ def test_masks_are_meaningful(dense):
     assert head.sum() > 5000 and ground.sum() > 100000
 
 
+# Why the defaults miss the strict reading on this frame (measured at 960x540): with one
+# truncation K a jump between two surfaces costs ``lam K``, more than an unknown pixel between
+# them (``K_du + 2 lam K_vu``), so BP leaves a one-pixel unknown moat around each head (15.6 %
+# of the head-top pixels unknown); far heads (20-25 m, about 8 px wide) are matched worse by
+# DAISY than near ones.  Raising the coverage (a lower K, a foreground fill of the unknown
+# label after BP) labels the ground too and costs the detector precision.
 @pytest.mark.xfail(strict=True, reason=(
-    "the strict reading (an unknown label counted as wrong) with the defaults; the issue's "
-    "criterion, 80 % of the *estimates*, is test_head_top_estimates_within_5cm (85.9 % at a "
-    "coverage of 84.4 %).  The strict reading is met with the contrast-sensitive truncation (next "
-    "test: 80.7 %), which is not the default because it costs the detector precision (session 18, "
-    "issue note).  Session 19: a one-pixel foreground fill of the unknown label after BP gives "
-    "79.6 % at 93.7 % ground (two passes 80.4 % at 91.7 %) and the detector's precision falls "
-    "0.925 -> 0.600 on dense seed 3 (benchmarks/bench_map_filters.py, bench_detect_params.py "
-    "--map-filter fill:1).  "
-    "Measured 72.5 % of head-top pixels within 5 cm at 96.0 % of the visible ground unknown "
-    "(seed 1, 960x540, session-9 defaults; 70.8 % at 96.0 % without the adaptive support weights "
-    "of session 9, support_gamma 3; session-6 defaults: lam 0.45, fine_weight 0.5, occlusion_margin 0.1, K 5, "
-    "K_vu 0.5, K_du 0.70, ground_margin 0.2, h_guard 0.2, h_body 0.7, DAISY radius 4 / 2 rings + "
-    "radius 2 / 1 ring); 69.8 % / 96.3 % without the occlusion margin, 59.6 % with the "
-    "session-5 defaults (lam 0.6, one descriptor); session 6: a pairwise term free between the "
-    "horizontal and the vertical slope (0 <= a - b <= m) leaves the oracle's pairwise cost of "
-    "the true heads unchanged (+48 instead of +50 per missed person), and the data cost of the "
-    "true heights is still higher than BP's labels there (+0.8); "
-    "60.8 % without the body band (h_body 0), 62.3 % with that and ground_margin 0.3; "
-    "session 3: at 20-25 m from the reference camera (most of the dense crowd, heads ~8 px "
-    "wide) winner-take-all is right on 60-72 % of head-top pixels, under 18 m on 84-91 %; a "
-    "DAISY radius chosen per depth (3-6 px) gains about 1 point).  Session 1: 77 % of them "
-    "labelled; winner-take-all before BP reaches 75 %.  With the ground >= 95 % unknown the best setting found in the "
-    "sweep (lam 0.03-0.9, K_vu 0.1-5, K_du, K, radius 4-15, rings 1-3, colour DAISY) gave "
-    "64 %: DAISY on this rig (about 50 deg between views) matches ground phantoms about as "
-    "well as true heads.  Session 2: the data term alone (winner-take-all) is right on "
-    "74.7 % of these pixels (94.6 % on sparse seed 1); mean of the two neighbours beats min, "
-    "max and geometric mean; with the ground evidence, lam 0.1-0.25 keeps 74-76 % on dense "
-    "seed 0 but labels 8-22 % of the ground (test below needs <= 5 %).  BP loses heads "
-    "because integer labels cannot follow the fractional slope m_pq of Eq. (5) (a quantisation "
-    "cost of ~0.3 label per vertical edge), which lam 0.6 makes dearer than a head's data gain.  "
-    "Session 4: by distance, 57 % of the head-top pixels at 10-15 m are labelled (96 % of those "
-    "within 5 cm), 83 % at 15-20 m (90 %), 81 % at 20-25 m (68 %); a pairwise dead zone of "
-    "0.25-0.5 label (no cost for |a - b - m| <= dz) gives 68.7-68.9 % but labels 17-25 % of the "
-    "ground, 61.4 % once lam keeps the ground >= 95 % unknown; a coarse-to-fine BP start reaches a "
-    "lower energy with fewer heads.  Session 5: the model, not BP, loses them: for each of the 53 "
-    "persons whose head tops BP misses, the true heights on those pixels raise E (median +60: data "
-    "-0.9, pairwise +62; +306 on the whole person), and TRW-S (solver='trws') reaches a lower "
-    "energy than BP (279403 vs 279931) with 47.1 % of them; lam 0.5 gives 67.2 % at 95.9 % "
-    "ground, with a radius-2 one-ring DAISY cost averaged in 67.6 % at 97.8 %; "
-    "DAISY at the missed heads costs 0.46 at the true height (found heads 0.38), both neighbours "
-    "worse, not a one-view occlusion; ground evidence as the min over the neighbours 63 % at 97 % "
-    "ground; a 3x3 colour SAD added to DAISY lifts winner-take-all 68.7 -> 73.7 % but not BP; a "
-    "per-edge dead zone equal to the quantisation error dist(m_pq, Z) 68 % at 76 % ground; "
-    "session 8: of the 85.2 % labelled, 83.1 % are within 5 cm (the literal reading, tested "
-    "below); the same scene rendered at 1920x1080 (DAISY radius 8 / 4, parameters tuned at "
-    "960x540) 75.4 % at 85.7 % ground unknown; session 9: every truncation K >= 2 K_vu gives the same "
-    "accuracy (K 2.5, 3.5, 5, 7: 70.8 % without the support weights; a jump between two heights costs more than two unknown edges, "
-    "so BP puts an unknown 'moat' between a head and any other surface); K 0.9 labels 95.6 % of "
-    "the head tops, 73.0 % (75.5 % with the support weights) within 5 cm, but 94.4 % ground and "
-    "detection precision falls (with the support weights and ground_margin 0.15, seed 0, 20 "
-    "frames: 0.806 -> 0.678 at recall 0.809 -> 0.859)"))
+    "the strict reading (an unknown label counts as wrong) is not met with the defaults: "
+    "measured 72.5 % of the head-top pixels within 5 cm at 96.0 % of the visible ground "
+    "unknown.  The criterion on the estimates is test_head_top_estimates_within_5cm (85.9 % at a "
+    "coverage of 84.4 %); the strict reading is met with the contrast-sensitive truncation "
+    "(test_head_tops_within_5cm_with_contrast_truncation, 80.7 %), which is not the default "
+    "because it costs the detector precision"))
 def test_head_tops_within_5cm(dense):
     res, masks = dense
     acc = _head_accuracy(res, masks)
@@ -144,11 +103,11 @@ def test_head_tops_within_5cm(dense):
 
 
 def test_head_tops_within_5cm_with_contrast_truncation(dense_contrast, dense):
-    """The issue's strict criterion with ``contrast_sigma = 6, K_min = 0.5, K_vu = 0.8``
+    """The strict criterion (unknown counts as wrong) with ``contrast_sigma = 6, K_min = 0.5, K_vu = 0.8``
     (:mod:`crowdheads.heightmap.contrast`, an extension of the paper; tuned on seed 0, this is
     seed 1), the visible ground still >= 95 % unknown.
 
-    Measured (session 18): 80.7 % within 5 cm (defaults: 72.5 %), 4.2 % of the head-top pixels
+    Measured: 80.7 % within 5 cm (defaults: 72.5 %), 4.2 % of the head-top pixels
     unknown (defaults 15.6 %), visible ground unknown 95.8 % (96.0 %).  With one ``K`` a jump
     between two surfaces costs ``lam K``, more than an unknown pixel between them
     (``K_du + 2 lam K_vu``), so BP leaves a one-pixel unknown moat between a head and whatever
@@ -169,15 +128,14 @@ def test_head_tops_within_5cm_with_contrast_truncation(dense_contrast, dense):
 
 
 def test_head_top_estimates_within_5cm(dense):
-    """The issue's criterion: "at least 80 % of the *estimates* are within 5 cm" (README, *Method
-    notes*, "Height-map accuracy").
+    """The criterion: "at least 80 % of the *estimates* are within 5 cm".
 
     An unknown label is no estimate of the height, so here the fraction is taken over the
     head-top pixels that have a height label; so that labelling only the easiest pixels cannot
-    pass, at least 80 % of the head-top pixels must have one.  Measured (session 9, seed 1,
-    960x540, defaults): 85.9 % of the estimates within 5 cm at a coverage of 84.4 %
-    (0.859 x 0.844 = the 72.5 % of the strict reading above, where unknown counts as wrong);
-    session 8, without the adaptive support weights: 83.1 % at 85.2 %.
+    pass, at least 80 % of the head-top pixels must have one.  Measured (seed 1, 960x540,
+    defaults): 85.9 % of the estimates within 5 cm at a coverage of 84.4 % (0.859 x 0.844 =
+    the 72.5 % of the strict reading above, where unknown counts as wrong); without the
+    adaptive support weights (``support_gamma``) 83.1 % at 85.2 %.
     """
     res, masks = dense
     acc, cov = head_top_estimates(res.heights, masks)
