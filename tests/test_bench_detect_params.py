@@ -26,12 +26,10 @@ def _bench():
 
 
 @pytest.fixture(scope="module")
-def scene(tmp_path_factory):
-    from crowdheads.synth import render_scene
-
-    d = tmp_path_factory.mktemp("bdp") / "sc"
-    render_scene("sparse", 3, seed=2, size=(480, 270), out=d, progress=False)
-    return d
+def scene(rendered_scene):
+    """A small sparse scene: 3 frames at 480x270 (at 320x180 the detector finds no head of
+    this scene, and equal counts would prove little)."""
+    return rendered_scene("sparse", 3, 2, (480, 270))
 
 
 def _table(out: str) -> pd.DataFrame:
@@ -109,7 +107,8 @@ def test_unknown_parameter_is_named(scene, tmp_path):
 
 
 def test_map_filters(tmp_path):
-    """``benchmarks/map_filters.py`` (session 19's post-filters), by hand and its doctests."""
+    """``benchmarks/map_filters.py`` (post-filters of dumped height maps), by hand and its
+    doctests."""
     import doctest
     import sys
 

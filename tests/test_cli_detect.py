@@ -80,13 +80,10 @@ class TestEvaluateCommand:
 
 
 @pytest.fixture(scope="module")
-def sparse(tmp_path_factory):
-    """A tiny rendered sparse scene (320x180, 3 frames) with its true cameras."""
-    from crowdheads.synth import render_scene
-
-    d = tmp_path_factory.mktemp("sparse")
-    render_scene("sparse", 3, seed=2, size=(320, 180), out=d, progress=False)
-    return d
+def sparse(sparse_320):
+    """A tiny rendered sparse scene (320x180, 3 frames) with its true cameras (shared,
+    ``tests/conftest.py``)."""
+    return sparse_320
 
 
 @pytest.fixture(scope="module")
@@ -273,7 +270,7 @@ class TestDetectorOptions:
                                                              min_refs=3), scene)
         assert det.references == "all" and det.fuse_radius == 0.4 and tr.min_refs == 3
         _, det, tr = parameters_from_args(argparse.Namespace(), scene)
-        assert det.references == "all" and tr.min_refs == 2          # the default (session 11)
+        assert det.references == "all" and tr.min_refs == 2          # the default
         _, det, _ = parameters_from_args(argparse.Namespace(references="reference"), scene)
         assert det.references == "reference"
         with pytest.raises(UserError, match="fuse_radius"):
