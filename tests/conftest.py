@@ -1,4 +1,4 @@
-"""Shared test fixtures: rendered synthetic scenes (one render per pytest session), and the
+"""Shared test fixtures: rendered synthetic scenes (one render per test run), and the
 rule that skips the GUI tests where no display can be had.
 
 Rendered scenes
@@ -77,7 +77,7 @@ def pytest_collection_modifyitems(config, items):
 @pytest.fixture(scope="session")
 def rendered_scene(tmp_path_factory):
     """``rendered_scene(preset, frames, seed, size) -> Path``: the folder of a rendered scene,
-    rendered once per session per key (read-only for the tests)."""
+    rendered once per test run and key (read-only for the tests)."""
     from crowdheads.synth import render_scene
 
     cache: dict = {}

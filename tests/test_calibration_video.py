@@ -1,8 +1,8 @@
 """Calibration from video, end to end (crowdheads.calibration.calibrate_from_video).
 
-Accuracy of issue 3 on rendered scenes: the sparse and the dense presets at 960x540.  To keep
-the suite fast the scenes have N_FRAMES = 8 frames (the issue's 60-frame numbers are printed
-by ``benchmarks/bench_calibration.py``), rendered once per module.  The ground truth folder
+The calibration accuracy targets on rendered scenes: the sparse and the dense presets at
+960x540.  To keep the suite fast the scenes have N_FRAMES = 8 frames (the 60-frame numbers are
+printed by ``benchmarks/bench_calibration.py``), rendered once per module.  The ground truth folder
 is moved away before calibrating, so the calibration provably reads only what a user has.
 """
 
@@ -42,7 +42,7 @@ def calibrated(request, tmp_path_factory):
 
 
 class TestAccuracy:
-    """Thresholds of issue 3 (not to be loosened)."""
+    """The calibration accuracy targets (not to be loosened)."""
 
     def test_relative_rotation(self, calibrated):
         for j, e in calibrated["err"]["pairs"].items():

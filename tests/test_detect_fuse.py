@@ -90,7 +90,6 @@ class TestMinRefs:
         kept1, _ = track(det, theta_l=1, min_refs=1)
         assert len(kept1) == 6
         # theta_l = 0 keeps every detection: the min_refs rule is off with the length rule
-        # (session 11; before, theta_l = 0 alone still applied it)
         assert len(track(det, theta_l=0, min_refs=1)[0]) == 6
         assert len(track(det, theta_l=0)[0]) == 6
         assert len(track(det, theta_l=0, min_refs=3)[0]) == 6

@@ -211,7 +211,7 @@ class TestMaxGap:
 
 
 class TestPredictWindow:
-    """The linear prediction fitted to the last ``predict_window`` detections (session 12)."""
+    """The linear prediction fitted to the last ``predict_window`` detections."""
 
     def test_fitted_prediction_by_hand(self):
         from crowdheads.detect.tracklets import _fitted_prediction

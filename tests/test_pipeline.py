@@ -315,7 +315,7 @@ class TestMultiReference:
         # occlusion_margin joins it only when set
         assert "occlusion_margin" not in _heightmap_key(HeightmapParams(occlusion_margin=None))
         assert _heightmap_key(HeightmapParams(occlusion_margin=0.1))["occlusion_margin"] == 0.1
-        # support_gamma too (session 9): a run with it off keeps its session-8 key
+        # support_gamma too: a run with it off keeps the key it had before the option existed
         assert "support_gamma" not in _heightmap_key(HeightmapParams(support_gamma=0))
         assert _heightmap_key(HeightmapParams())["support_gamma"] == 3.0
 

@@ -1,19 +1,20 @@
-"""The tracklet stage on a recorded detection stream of 60 frames (issue 5, "Quality").
+"""The tracklet stage on a recorded detection stream of 60 frames.
 
 ``tests/data/stream_dense8`` holds what ``crowdheads detect`` computes before the tracklets
 on the held-out dense scene seed 8 (60 frames at 960x540, calibration from the videos,
 every reference, the crowd-density switch): the per-frame detection tables (the
 ``frames/NNNNNN.csv`` of a detect run), the annotations on the ground inside the evaluation
-region, and the region.  Written in session 16 by ``python benchmarks/bench_detect_params.py
-SC --frames 0:60 --dump DIR --save-stream tests/data/stream_dense8`` (positions rounded to
-0.1 mm).  It lets the suite check the tracklet rules on a sequence as long as the issue's
-(the rendered-scene tests of ``tests/test_quality.py`` have 6 frames, too few for the length
-rule of ``max_gap = 3``) in a second.  Seed 8 was rendered after the rule had been chosen.
+region, and the region.  Written by ``python benchmarks/bench_detect_params.py SC --frames
+0:60 --dump DIR --save-stream tests/data/stream_dense8`` (positions rounded to 0.1 mm).  It
+lets the suite check the tracklet rules on a sequence as long as the quality target's (60
+frames; the rendered-scene tests of ``tests/test_quality.py`` have 6 frames, too few for the
+length rule of ``max_gap = 3``) in a second.  Seed 8 is held out: it was rendered after the
+rule had been chosen.
 
-Measured on the stored stream (session 16): the defaults (``theta_l 1``, ``max_gap 3``:
-tracklets of more than 3 detections) 0.9002 / 0.8668 (0.8997 / 0.8670 before the rounding);
-``max_gap 1`` (the paper's length rule, sessions 1-15) 0.8786 / 0.8695; ``max_gap 3`` with
-the paper's length rule (``length > theta_l``) 0.8106 / 0.9021.
+Measured on the stored stream: the defaults (``theta_l 1``, ``max_gap 3``: tracklets of more
+than 3 detections) 0.9002 / 0.8668 (0.8997 / 0.8670 before the rounding); ``max_gap 1`` (the
+paper's length rule) 0.8786 / 0.8695; ``max_gap 3`` with the paper's length rule
+(``length > theta_l``) 0.8106 / 0.9021.
 """
 
 import json
@@ -29,7 +30,7 @@ from crowdheads.detect.tracklets import link_tracklets, select_tracklets
 from crowdheads.evaluate import evaluate
 
 DATA = Path(__file__).parent / "data" / "stream_dense8"
-#: the defaults, measured 0.9002 / 0.8668 (the issue's 85 % / 85 % with a margin of 1 point)
+#: the defaults, measured 0.9002 / 0.8668 (the 85 % / 85 % target with a margin of 1 point)
 DEFAULT_MIN = (0.89, 0.86)
 #: the length rule of max_gap 3 against max_gap 1: precision +2.1 points, recall -0.2
 PRECISION_GAIN = 0.01

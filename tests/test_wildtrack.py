@@ -764,7 +764,7 @@ class TestRenderedRoundTrip:
             pb = b.loc[b["frame"] == f, ["x", "y"]].to_numpy()
             ia, ib = match_points(pa, pb, 1e-6)[:2]
             same += len(ia)
-        # a flipped label moves a detection or two (measured: 87 of 88 equal, session 6)
+        # a flipped label moves a detection or two (measured: 87 of 88 equal)
         assert same >= 0.99 * len(a) - 2
         scores = []
         for det, ann, cal in ((a, base / "synth" / "gt" / "heads.csv", base / "synth" / "gt" / "cameras.json"),
