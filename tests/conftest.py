@@ -9,18 +9,21 @@ folder (``scene.toml``, ``frames/``, ``gt/``) to every later caller.  The folder
 tests read it and write their outputs elsewhere (``tmp_path``).  A test that must change
 the scene (edit ``scene.toml``, hide ``gt/``) renders its own.
 
-The named fixtures are the scenes that several modules read:
+The named fixtures are the scenes that several tests read:
 
 - ``dense_960``: dense preset, seed 1, 6 frames at 960x540 (the size the defaults are tuned
   at): ``test_quality.py``, ``test_heightmap_accuracy.py`` (frame 0).
-- ``sparse_320``: sparse preset, seed 2, 3 frames at 320x180: ``test_cli_detect.py``,
-  ``test_bench_detect_params.py``.
+- ``sparse_320``: sparse preset, seed 2, 3 frames at 320x180: the end-to-end CLI runs of
+  ``test_cli_detect.py``.
+
+Every test that reads a rendered scene through these fixtures is marked ``slow``: the fast
+lane ``python -m pytest -m "not slow"`` leaves them out (the default run keeps them).
 
 GUI tests
 ---------
 Tests marked ``gui`` (and any test using a Qt fixture: ``make_napari_viewer``, ``qtbot``,
-``qapp``) need a display: an X server
-(``DISPLAY``; pytest-xvfb starts Xvfb and sets it where Xvfb is installed) or Wayland.
+``qapp``) need a display: an X server (``DISPLAY``; pytest-xvfb starts Xvfb and sets it where
+Xvfb is installed) or Wayland.
 Without one Qt aborts the whole pytest process, so they are skipped instead, with the one
 reason :data:`NO_DISPLAY_REASON`.
 """
@@ -65,7 +68,12 @@ def is_gui_test(item) -> bool:
             or not _QT_FIXTURES.isdisjoint(getattr(item, "fixturenames", ())))
 
 
+@pytest.hookimpl(tryfirst=True)     # before ``-m`` deselects by marker
 def pytest_collection_modifyitems(config, items):
+    slow = pytest.mark.slow
+    for item in items:
+        if "rendered_scene" in getattr(item, "fixturenames", ()):
+            item.add_marker(slow)
     if display_available():
         return
     skip = pytest.mark.skip(reason=NO_DISPLAY_REASON)

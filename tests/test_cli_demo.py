@@ -1,6 +1,7 @@
 """`crowdheads demo`: the README's first command runs the whole pipeline on a rendered scene."""
 
 import pandas as pd
+import pytest
 
 from crowdheads.cli import main
 from crowdheads.cli.demo import demo_commands
@@ -13,6 +14,7 @@ def test_demo_commands_are_the_documented_pipeline(tmp_path):
     assert "--known" not in cmds[2]  # the demo infers the geometry from the videos
 
 
+@pytest.mark.slow
 def test_demo_runs_start_to_finish(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--frames", "4", "--size", "480x270"]) == 0

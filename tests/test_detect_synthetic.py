@@ -23,11 +23,8 @@ N_FRAMES = 3
 
 
 @pytest.fixture(scope="module")
-def rendered(tmp_path_factory):
-    from crowdheads.synth import render_scene
-
-    out = tmp_path_factory.mktemp("dense_gt")
-    render_scene("dense", N_FRAMES, seed=1, size=(480, 270), out=out, progress=False)
+def rendered(rendered_scene):
+    out = rendered_scene("dense", N_FRAMES, 1, (480, 270))
     rig = load_calibration(out / "gt" / "cameras.json")
     gt = pd.read_csv(out / "gt" / "heads.csv")
     det = pd.concat([detect_heads(np.load(out / "gt" / "height" / f"{i:06d}.npy"), rig.ref, frame=i)

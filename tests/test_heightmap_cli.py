@@ -6,6 +6,8 @@ import pytest
 
 from crowdheads.cli import main
 
+pytestmark = pytest.mark.slow    # renders a scene and runs the height map
+
 
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory):

@@ -13,11 +13,8 @@ from crowdheads.rig import load_cameras_json, rig_from_cameras
 
 
 @pytest.fixture(scope="module")
-def small_scene(tmp_path_factory):
-    from crowdheads.synth import render_scene
-
-    out = tmp_path_factory.mktemp("hm_solve") / "scene"
-    render_scene("dense", 1, seed=3, size=(320, 180), out=out, progress=False)
+def small_scene(rendered_scene):
+    out = rendered_scene("dense", 1, 3, (320, 180))
     cams, ref = load_cameras_json(out / "gt" / "cameras.json")
     rig = rig_from_cameras(cams, ref or "center")
     imgs = {c: cv2.cvtColor(cv2.imread(str(out / "frames" / c / "000000.png")), cv2.COLOR_BGR2RGB)

@@ -175,6 +175,7 @@ class TestWorld:
 
 # --------------------------------------------------------------------------- ground truth vs images
 
+@pytest.mark.slow
 class TestGroundTruthAgainstImages:
     def test_projected_head_lands_on_person(self, sparse, dense):
         for out, _s in (sparse, dense):
@@ -298,6 +299,7 @@ class TestGroundTruthAgainstImages:
 
 # --------------------------------------------------------------------------- files
 
+@pytest.mark.slow
 class TestSceneFolder:
     def test_layout_and_tables(self, sparse):
         out, s = sparse

@@ -706,27 +706,26 @@ class TestCompareCalibration:
 # --------------------------------------------------------------------------- rendered scenes
 
 @pytest.fixture(scope="module")
-def rendered(tmp_path_factory):
-    """A tiny rendered synthetic scene, exported to the WILDTRACK layout and imported back."""
-    from crowdheads.synth.write import render_scene
-
+def rendered(rendered_scene, tmp_path_factory):
+    """A tiny rendered synthetic scene (shared, ``tests/conftest.py``), exported to the
+    WILDTRACK layout and imported back."""
+    synth = rendered_scene("sparse", 3, 0, (W, H))
     base = tmp_path_factory.mktemp("wt_rendered")
-    render_scene("sparse", 3, seed=0, size=(W, H), out=base / "synth", progress=False)
-    exp = export_wildtrack(base / "synth", base / "wt")
+    exp = export_wildtrack(synth, base / "wt")
     imp = wt.import_wildtrack(base / "wt", base / "imp" / "scene.toml",
                               cameras="left,center,right", reference="center")
-    return base, exp, imp
+    return synth, exp, imp
 
 
 class TestRenderedRoundTrip:
     def test_cameras_and_positions(self, rendered):
         from crowdheads.rig import load_cameras_json
 
-        base, exp, imp = rendered
-        cams, ref = load_cameras_json(base / "synth" / "gt" / "cameras.json")
+        synth, exp, imp = rendered
+        cams, ref = load_cameras_json(synth / "gt" / "cameras.json")
         assert ref == "center" and imp.fix.is_identity
         assert_same_cameras(imp.cameras, {c: cams[c] for c in ("left", "center", "right")})
-        heads = pd.read_csv(base / "synth" / "gt" / "heads.csv")
+        heads = pd.read_csv(synth / "gt" / "heads.csv")
         got = imp.annotations.sort_values(["frame", "person_id"]).reset_index(drop=True)
         want = heads.sort_values(["frame", "person_id"]).reset_index(drop=True)
         assert exp.n_outside == 0 and len(got) == len(want)
@@ -746,11 +745,11 @@ class TestRenderedRoundTrip:
         from crowdheads.evaluate import match_points
         from crowdheads.pipeline import load_calibration, run_detect
 
-        base, exp, imp = rendered
-        orig = load_scene(base / "synth" / "scene.toml")
+        synth, exp, imp = rendered
+        orig = load_scene(synth / "scene.toml")
         # 2 frames: the paper's length rule (the default max_gap 3 wants 4 detections)
         tracking = dataclasses.replace(orig.tracking, max_gap=1)
-        run_detect(orig, tmp_path / "o", frames="0:2", calibration=base / "synth" / "gt" / "cameras.json",
+        run_detect(orig, tmp_path / "o", frames="0:2", calibration=synth / "gt" / "cameras.json",
                    heightmap=orig.heightmap, tracking=tracking, progress=False)
         # the imported scene's own calibration.json: no calibrate step
         run_detect(imp.scene_path, tmp_path / "i", frames="0:2", heightmap=orig.heightmap,
@@ -767,7 +766,7 @@ class TestRenderedRoundTrip:
         # a flipped label moves a detection or two (measured: 87 of 88 equal)
         assert same >= 0.99 * len(a) - 2
         scores = []
-        for det, ann, cal in ((a, base / "synth" / "gt" / "heads.csv", base / "synth" / "gt" / "cameras.json"),
+        for det, ann, cal in ((a, synth / "gt" / "heads.csv", synth / "gt" / "cameras.json"),
                               (b, imp.annotations_path, imp.calibration_path)):
             rig = load_calibration(cal, "center")
             region, _ = evaluation_region(None, rig, h_max=orig.heightmap.h_max)
