@@ -67,14 +67,13 @@ class TestGroundProjection:
             r_i = np.cross(np.append(xi[k], 1), vi)
             r_j = np.cross(np.append(xj[k], 1), vj)
             ys = np.linspace(xi[k, 1], xi[k, 1] + 400, 40001)
-
-            def cost(y):
-                p = np.array([-(r_i[1] * y + r_i[2]) / r_i[0], y, 1.0])
-                q = np.cross(F @ p, r_j)
-                a, b = H0 @ p, Hinv @ q
-                return (np.sum((a[:2] / a[2] - q[:2] / q[2]) ** 2) + np.sum((b[:2] / b[2] - p[:2]) ** 2))
-
-            y_best = ys[np.argmin([cost(y) for y in ys])]
+            # the cost at every y of the grid at once (rows are points)
+            p = np.column_stack([-(r_i[1] * ys + r_i[2]) / r_i[0], ys, np.ones_like(ys)])
+            q = np.cross(p @ F.T, r_j)
+            a, b = p @ H0.T, q @ Hinv.T
+            cost = (np.sum((a[:, :2] / a[:, 2:] - q[:, :2] / q[:, 2:]) ** 2, axis=1)
+                    + np.sum((b[:, :2] / b[:, 2:] - p[:, :2]) ** 2, axis=1))
+            y_best = ys[np.argmin(cost)]
             assert xi0[k, 1] == pytest.approx(y_best, abs=0.05)
 
 

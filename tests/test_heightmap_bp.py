@@ -1,6 +1,5 @@
 """Tests of crowdheads.heightmap.bp (min-sum loopy BP, O(L) messages)."""
 
-import itertools
 
 import numpy as np
 import pytest
@@ -138,12 +137,18 @@ def test_chain_of_three_is_exact(shape, per_edge):
             edges += tuple((rng.random(shape) * 3 + 0.2).astype(np.float32) for _ in range(2))
         lam, K, Kvu, Kdu = 0.3, 3.0, 2.0, float(rng.random())
         lab, E, conv, _ = bp_solve(D, edges, lam, K, Kvu, Kdu, iterations=6)
-        best, best_e = None, np.inf
-        for combo in itertools.product(range(L + 1), repeat=3):
-            cand = np.array(combo).reshape(shape)
-            e = _brute_energy(D, cand, edges, lam, K, Kvu, Kdu)
-            if e < best_e:
-                best, best_e = cand, e
+        # every labelling of the chain p0 - p1 - p2 at once: E[a, b, c] = the unary terms plus
+        # lam times the pairwise matrices of the edges p0-p1 and p1-p2 (_brute_energy's terms)
+        pix = [np.unravel_index(k, shape) for k in range(3)]
+        m, g = (edges[0], edges[1]) if shape == (1, 3) else (edges[2], edges[3])
+        k_e = edges[4 if shape == (1, 3) else 5] if per_edge else np.full(shape, K)
+        u = [np.append(D[p][:L], Kdu) for p in pix]
+        P = [lam * pairwise_matrix(L, m[p], g[p], k_e[p], Kvu) for p in pix[:2]]
+        Eall = (u[0][:, None, None] + u[1][None, :, None] + u[2][None, None, :]
+                + P[0][:, :, None] + P[1][None, :, :])
+        best = np.array(np.unravel_index(np.argmin(Eall), Eall.shape)).reshape(shape)
+        best_e = _brute_energy(D, best, edges, lam, K, Kvu, Kdu)
+        assert best_e == pytest.approx(Eall.min(), abs=1e-9)
         assert energy(D, lab, edges, lam, K, Kvu, Kdu) == pytest.approx(best_e, abs=1e-5)
         np.testing.assert_array_equal(lab, best)
 
