@@ -17,13 +17,17 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "synth",
         help="render a synthetic three-camera crowd scene with ground truth",
-        description=("Render a synthetic scene (cameras 'left', 'center' = reference, 'right') into DIR: "
-                     "DIR/scene.toml (the scene file a user writes), DIR/frames/<camera>/NNNNNN.png, and the "
-                     f"ground truth apart in DIR/gt/. Motion runs at {FPS:g} frames per second."),
+        description=("Render a synthetic scene into DIR: DIR/scene.toml (the scene file a user writes), "
+                     "DIR/frames/<camera>/NNNNNN.png (or .jpg), and the ground truth apart in DIR/gt/. The presets "
+                     f"have cameras 'left', 'center' = reference, 'right' and {FPS:g} frames per second; 'random' "
+                     "draws the whole scene from the seed (3-5 cameras, facades, ground, people, photometry, "
+                     "5-25 fps; every drawn value in DIR/gt/world.json). Seeds 0-99 are the tuning set, 1000 "
+                     "and up the validation set: never choose a default, threshold or design on a validation "
+                     "seed."),
     )
-    p.add_argument("--preset", choices=sorted(PRESETS), default="sparse",
-                   help="sparse: about 15 people; dense: 80+ people with a transit band of >= 2 people/m2 "
-                        "(default: sparse)")
+    p.add_argument("--preset", choices=sorted(PRESETS) + ["random"], default="sparse",
+                   help="sparse: about 15 people; dense: 80+ people with a transit band of >= 2 people/m2; "
+                        "random: rig, world, crowd and photometry drawn from --seed (default: sparse)")
     p.add_argument("--frames", type=int, default=50, metavar="N", help="number of frames (default 50)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed; same seed, same files (default 0)")
     p.add_argument("--size", default="960x540", metavar="WxH", help="image size WIDTHxHEIGHT (default 960x540)")
@@ -43,12 +47,13 @@ def run(args) -> int:
     print(f"wrote synthetic scene '{s['preset']}' (seed {s['seed']}) to {s['out']}")
     print(f"  scene file : {s['scene']}")
     for cid, d in s["frames_dirs"].items():
+        ext = s["frame_ext"][cid]
         ref = "  (reference)" if cid == s["reference"] else ""
-        print(f"  frames     : {d}/000000.png .. {s['frames'] - 1:06d}.png  ({s['frames']} x {W}x{H}){ref}")
+        print(f"  frames     : {d}/000000{ext} .. {s['frames'] - 1:06d}{ext}  ({s['frames']} x {W}x{H}){ref}")
     print(f"  ground truth: {s['gt']}/ (cameras.json, heads.csv, people.csv, world.json, "
           f"height/ and person_id/ for '{s['reference']}')")
     print(f"  people per frame: {ppf['min']}..{ppf['max']} (mean {ppf['mean']:.1f}); head rows {s['heads_rows']}, "
-          f"seen by all 3 cameras {s['heads_seen_by_all']}")
+          f"seen by all {len(s['cameras'])} cameras {s['heads_seen_by_all']}")
     bl = ", ".join(f"{c} {b:.3f} m" for c, b in s["baselines_scene_toml"].items())
     print(f"  baselines in scene.toml: {bl}; ground seen by all cameras: {s['overlap_area_m2']:.0f} m2")
     print(f"  time: {s['seconds']:.1f} s ({s['seconds_per_frame']:.2f} s/frame, rendering "

@@ -21,6 +21,7 @@ surface seen, the person id (-1 elsewhere) and the depth (camera z, metres; inf 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -34,6 +35,7 @@ from .world import (P_A, P_B, P_COS, P_NOISE, P_PART, P_PERSON, P_R, P_ROW0, P_R
                     P_SIN, P_SKIN, P_TEXEL, P_TYPE, PeopleState, World, body_primitives)
 
 __all__ = ["FrameGeometry", "frame_geometry", "render_view", "camera_response", "trace_points",
+           "distort_normalized", "undistort_pixels",
            "TILE", "SHADOW_TEXEL"]
 
 TILE = 16
@@ -334,9 +336,11 @@ def _shade(ox, oy, oz, dx, dy, dz, t, kind, idx, sp, walls, tdata, tmeta, tnlev,
     """Linear RGB of the surface hit by a ray (before the camera response).
 
     ``sp`` packs the scalars: inverse focal length, wall texel, ground texel, ground
-    origin (2), shadow raster origin (2) and texel, sun (3), first wall and person texture.
+    origin (2), shadow raster origin (2) and texel, sun (3), first wall and person texture,
+    ambient and sun light strength.
     """
     inv_f, wtexel, gtexel, gox, goy = sp[0], sp[1], sp[2], sp[3], sp[4]
+    amb, dif = sp[13], sp[14]
     sh_x0, sh_y0, sh_texel = sp[5], sp[6], sp[7]
     sun = sp[8:11]
     if kind == KIND_SKY:
@@ -356,7 +360,7 @@ def _shade(ox, oy, oz, dx, dy, dz, t, kind, idx, sp, walls, tdata, tmeta, tnlev,
         else:
             s = _bilinear1(shadow, (px - sh_x0) / sh_texel, (py - sh_y0) / sh_texel)
             direct *= 1.0 - s
-        light = AMBIENT + DIFFUSE * direct
+        light = amb + dif * direct
         return r * light, g * light, b * light
     if kind == KIND_WALL:
         w = idx
@@ -368,7 +372,7 @@ def _shade(ox, oy, oz, dx, dy, dz, t, kind, idx, sp, walls, tdata, tmeta, tnlev,
         direct = max(nx * sun[0] + ny * sun[1], 0.0)
         if direct > 0.0 and _sun_blocked_by_walls(px, py, pz, sun, walls, w):
             direct = 0.0
-        light = 0.8 * AMBIENT + DIFFUSE * direct
+        light = 0.8 * amb + dif * direct
         return r * light, g * light, b * light
     # a person
     pr = prims[idx]
@@ -443,7 +447,7 @@ def _shade(ox, oy, oz, dx, dy, dz, t, kind, idx, sp, walls, tdata, tmeta, tnlev,
     if direct > 0.0 and _sun_blocked_by_walls(px, py, pz, sun, walls, -1):
         direct = 0.0
     ao = 0.72 + 0.28 * min(pz / 0.7, 1.0)
-    light = ao * (AMBIENT + DIFFUSE * direct)
+    light = ao * (amb + dif * direct)
     return r * light, g * light, b * light
 
 
@@ -519,7 +523,7 @@ def _render_kernel(W, H, M, C, axis, sp, walls, tdata, tmeta, tnlev, shadow, pri
                     key[y, x] = KEY_WALL + idx
                 else:  # one key per person: edges between a person's own parts are not refined
                     key[y, x] = KEY_PRIM + int(prims[idx, P_PERSON])
-            if kind == KIND_PRIM:
+            if kind == KIND_PRIM and pgid[int(prims[idx, P_PERSON])] >= 0:
                 height[y, x] = oz + t * dz
                 pid[y, x] = pgid[int(prims[idx, P_PERSON])]
             else:
@@ -671,13 +675,19 @@ def _aabbs(prims: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray
 def frame_geometry(world: World, state: PeopleState) -> FrameGeometry:
     """Body primitives, person bounds and the people's shadow raster of one frame."""
     prims, start = body_primitives(world, state)
+    if world.static_prims is not None and len(world.static_prims):
+        # static objects follow the people: object j is "person" n + j
+        st = world.static_prims.copy()
+        st[:, P_PERSON] += len(state)
+        prims = np.vstack([prims, st])
+        start = np.concatenate([start, start[-1] + world.static_start[1:]])
     aabb, prim_aabb = _aabbs(prims, start)
-    x0, y0, x1, y1 = SHADOW_EXTENT
+    x0, y0, x1, y1 = world.shadow_extent
     cols = int(round((x1 - x0) / SHADOW_TEXEL))
     rows = int(round((y1 - y0) / SHADOW_TEXEL))
     sh = _shadow_kernel(prims, start, aabb, np.ascontiguousarray(world.sun, dtype=np.float64), x0, y0,
                         SHADOW_TEXEL, rows, cols)
-    sh = cv2.GaussianBlur(sh, (0, 0), 1.0) * np.float32(0.85)
+    sh = cv2.GaussianBlur(sh, (0, 0), world.shadow_blur) * np.float32(world.shadow_strength)
     return FrameGeometry(prims=prims, start=start, aabb=aabb, prim_aabb=prim_aabb, shadow=sh)
 
 
@@ -720,13 +730,14 @@ def _person_screen(cam: Camera, aabb: np.ndarray, W: int, H: int):
 
 
 def _scene_params(world: World, cam: Camera) -> np.ndarray:
-    sp = np.zeros(13)
+    sp = np.zeros(15)
     sp[0] = 1.0 / math.sqrt(cam.K[0, 0] * cam.K[1, 1])
     sp[1], sp[2] = world.wall_texel, world.ground_texel
     sp[3], sp[4] = world.ground_origin
-    sp[5], sp[6], sp[7] = SHADOW_EXTENT[0], SHADOW_EXTENT[1], SHADOW_TEXEL
+    sp[5], sp[6], sp[7] = world.shadow_extent[0], world.shadow_extent[1], SHADOW_TEXEL
     sp[8:11] = world.sun
     sp[11], sp[12] = world.tex_wall0, world.tex_person0
+    sp[13], sp[14] = world.ambient, world.diffuse
     return sp
 
 
@@ -742,8 +753,70 @@ def _view_setup(world, geo, cam):
     return W, H, box, qbox, dist, tstart, tlist, np.ascontiguousarray(M)
 
 
+def _ids_and_slots(world: World, state: PeopleState) -> tuple[np.ndarray, np.ndarray]:
+    """Texture slot and ground-truth id of every "person" of the frame geometry (statics: id -1)."""
+    pslot = np.asarray(state.slot, dtype=np.int64)
+    pgid = np.asarray(state.person_id, dtype=np.int64)
+    if world.static_start is not None and len(world.static_start) > 1:
+        m = len(world.static_start) - 1
+        pslot = np.concatenate([pslot, world.static_slot0 + np.arange(m, dtype=np.int64)])
+        pgid = np.concatenate([pgid, np.full(m, -1, np.int64)])
+    return np.ascontiguousarray(pslot), np.ascontiguousarray(pgid)
+
+
+def distort_normalized(xy: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """OpenCV's lens model ``k1 k2 p1 p2 k3`` on normalized coordinates ``(n, 2)``."""
+    k1, k2, p1, p2, k3 = (list(np.ravel(dist)) + [0.0] * 5)[:5]
+    x, y = xy[:, 0], xy[:, 1]
+    r2 = x * x + y * y
+    radial = 1 + k1 * r2 + k2 * r2 * r2 + k3 * r2 ** 3
+    return np.column_stack([x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
+                            y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y])
+
+
+def undistort_pixels(uv: np.ndarray, K: np.ndarray, dist: np.ndarray, iterations: int = 30) -> np.ndarray:
+    """Pinhole pixel positions ``(n, 2)`` of distorted pixels ``uv`` (the same ``K``).
+
+    Fixed-point iteration ``x <- (x_d - tangential(x)) / radial(x)`` (as OpenCV's
+    ``undistortPoints``); exact to well below a pixel where the lens model is monotonic.
+    """
+    Kinv = np.linalg.inv(K)
+    xd = (np.column_stack([uv, np.ones(len(uv))]) @ Kinv.T)[:, :2]
+    k1, k2, p1, p2, k3 = (list(np.ravel(dist)) + [0.0] * 5)[:5]
+    x = xd.copy()
+    for _ in range(iterations):
+        u, v = x[:, 0], x[:, 1]
+        r2 = u * u + v * v
+        radial = 1 + k1 * r2 + k2 * r2 * r2 + k3 * r2 ** 3
+        du = 2 * p1 * u * v + p2 * (r2 + 2 * u * u)
+        dv = p1 * (r2 + 2 * v * v) + 2 * p2 * u * v
+        x = np.column_stack([(xd[:, 0] - du) / radial, (xd[:, 1] - dv) / radial])
+    return (np.column_stack([x, np.ones(len(x))]) @ K.T)[:, :2]
+
+
+@functools.lru_cache(maxsize=16)
+def _distortion_maps(K_bytes: bytes, dist: tuple, W: int, H: int):
+    """Where each pixel centre of a distorted image lies in the pinhole image of the same ``K``.
+
+    Returns ``(map_x, map_y)`` (H, W) float32 and the integer offset ``(ox, oy)`` and size
+    ``(Wc, Hc)`` of a pinhole canvas that covers them and the ``W x H`` pinhole window.
+    """
+    K = np.frombuffer(K_bytes, np.float64).reshape(3, 3)
+    ys, xs = np.mgrid[0:H, 0:W].astype(np.float64)
+    pts = np.stack([xs.ravel(), ys.ravel()], 1)[:, None, :]
+    und = undistort_pixels(pts[:, 0, :], K, np.asarray(dist, np.float64))
+    mx = und[:, 0].reshape(H, W).astype(np.float32)
+    my = und[:, 1].reshape(H, W).astype(np.float32)
+    ox = int(math.ceil(max(0.0, -float(mx.min())))) + 2
+    oy = int(math.ceil(max(0.0, -float(my.min())))) + 2
+    Wc = max(int(math.ceil(float(mx.max()))) + 3, W) + ox
+    Hc = max(int(math.ceil(float(my.max()))) + 3, H) + oy
+    return mx, my, (ox, oy), (Wc, Hc)
+
+
 def render_view(world: World, state: PeopleState, camera: Camera, frame: int, cam_index: int,
-                geometry: FrameGeometry | None = None, noise: bool = True) -> dict:
+                geometry: FrameGeometry | None = None, noise: bool = True, response: dict | None = None,
+                distortion=None) -> dict:
     """Render one camera view of ``state`` (the people at ``frame``).
 
     Parameters
@@ -755,32 +828,50 @@ def render_view(world: World, state: PeopleState, camera: Camera, frame: int, ca
     frame : int
         Frame index (seeds the sensor noise).
     cam_index : int
-        Index of the camera in the rig (selects its photometric response).
+        Index of the camera in the rig (seeds its photometric response and noise).
     geometry : FrameGeometry, optional
         Shared per-frame data (:func:`frame_geometry`); computed when omitted.
     noise : bool
         Add the sensor noise (default True).
+    response : dict, optional
+        The camera's photometric response (:func:`camera_response` keys, plus an optional
+        ``blur``: Gaussian sigma in pixels of the optics); default :func:`camera_response`.
+    distortion : (5,) float, optional
+        Lens distortion ``k1 k2 p1 p2 k3`` (OpenCV) of the camera: the image is rendered
+        through the lens, while the ground truth stays on the pinhole grid of ``K`` (what the
+        pipeline sees after undistorting the frame with the same ``K``).
 
     Returns
     -------
     dict
-        ``image`` (H, W, 3) uint8 RGB; ``height`` (H, W) float32 metres of the person surface
-        seen at each pixel centre (NaN where no person); ``person_id`` (H, W) int32 (-1 where
-        no person); ``depth`` (H, W) float32 camera z in metres (inf on sky);
-        ``linear`` (H, W, 3) float32 radiance before the camera response;
-        ``head_visible`` (n,) bool: head top inside the image and not occluded.
+        ``image`` (H, W, 3) uint8 RGB (distorted when ``distortion`` is given); on the
+        pinhole grid: ``height`` (H, W) float32 metres of the person surface seen at each pixel
+        centre (NaN where no person); ``person_id`` (H, W) int32 (-1 where no person);
+        ``depth`` (H, W) float32 camera z in metres (inf on sky); ``linear`` (H, W, 3) float32
+        radiance before the camera response; ``head_visible`` (n,) bool: head top inside the
+        pinhole image and not occluded.
     """
     geo = geometry if geometry is not None else frame_geometry(world, state)
-    W, H, box, qbox, dist, tstart, tlist, M = _view_setup(world, geo, camera)
-    if W <= 0 or H <= 0:
+    W0, H0 = int(camera.width), int(camera.height)
+    if W0 <= 0 or H0 <= 0:
         raise ValueError(f"camera {camera.id!r} has no image size")
-    C = np.ascontiguousarray(camera.center)
-    axis = np.ascontiguousarray(camera.R[2])
-    sp = _scene_params(world, camera)
+    distorted = distortion is not None and bool(np.any(np.asarray(distortion, float) != 0))
+    cam = camera
+    ox = oy = 0
+    if distorted:
+        mx, my, (ox, oy), (Wc, Hc) = _distortion_maps(np.ascontiguousarray(camera.K, np.float64).tobytes(),
+                                                      tuple(float(d) for d in np.ravel(distortion)), W0, H0)
+        Kc = camera.K.copy()
+        Kc[0, 2] += ox
+        Kc[1, 2] += oy
+        cam = Camera(K=Kc, R=camera.R, t=camera.t, width=Wc, height=Hc, id=camera.id)
+    W, H, box, qbox, dist, tstart, tlist, M = _view_setup(world, geo, cam)
+    C = np.ascontiguousarray(cam.center)
+    axis = np.ascontiguousarray(cam.R[2])
+    sp = _scene_params(world, cam)
     walls = np.ascontiguousarray(world.walls)
     tt = world.textures
-    pslot = np.ascontiguousarray(state.slot, dtype=np.int64)
-    pgid = np.ascontiguousarray(state.person_id, dtype=np.int64)
+    pslot, pgid = _ids_and_slots(world, state)
     rgb = np.empty((H, W, 3), np.float32)
     key = np.empty((H, W), np.int32)
     height = np.empty((H, W), np.float32)
@@ -795,19 +886,26 @@ def render_view(world: World, state: PeopleState, camera: Camera, frame: int, ca
     vis = np.zeros(len(state), bool)
     if len(state):
         X = state.head_points
-        uv = camera.project(X)
+        uv = cam.project(X)
         Dv = X - C
         dn = np.linalg.norm(Dv, axis=1)
-        inside = ((camera.depth(X) > 0) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= W - 0.5)
-                  & (uv[:, 1] >= -0.5) & (uv[:, 1] <= H - 0.5))
+        inside = ((cam.depth(X) > 0) & (uv[:, 0] >= ox - 0.5) & (uv[:, 0] <= ox + W0 - 0.5)
+                  & (uv[:, 1] >= oy - 0.5) & (uv[:, 1] <= oy + H0 - 0.5))
         ts, kinds, idxs = _trace_many(np.repeat(C[None], len(state), 0), Dv / dn[:, None],
                                       np.ascontiguousarray(uv), walls, geo.prims, geo.start, qbox, box,
                                       dist, tstart, tlist, W, H)
         hit_person = np.where(kinds == KIND_PRIM, geo.prims[np.maximum(idxs, 0), P_PERSON].astype(np.int64), -1)
         vis = inside & (hit_person == np.arange(len(state))) & (np.abs(ts - dn) < 0.02)
-    image = apply_response(lin, world.seed, frame, cam_index, noise)
-    return {"image": image, "height": height, "person_id": pid, "depth": depth, "linear": lin,
-            "head_visible": vis}
+    if distorted:
+        window = (slice(oy, oy + H0), slice(ox, ox + W0))
+        seen = cv2.remap(lin, mx + np.float32(ox), my + np.float32(oy), cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
+        height, pid, depth, lin = height[window], pid[window], depth[window], lin[window]
+    else:
+        seen = lin
+    image = apply_response(seen, world.seed, frame, cam_index, noise, response)
+    return {"image": image, "height": np.ascontiguousarray(height), "person_id": np.ascontiguousarray(pid),
+            "depth": np.ascontiguousarray(depth), "linear": np.ascontiguousarray(lin), "head_visible": vis}
 
 
 @njit(cache=True)
@@ -843,14 +941,19 @@ def _response_kernel(lin, mult, lut, sigma, key0, out):
                 out[y, x, c] = min(max(q, 0), 255)
 
 
-def apply_response(linear: np.ndarray, seed: int, frame: int, cam_index: int, noise: bool = True) -> np.ndarray:
+def apply_response(linear: np.ndarray, seed: int, frame: int, cam_index: int, noise: bool = True,
+                   response: dict | None = None) -> np.ndarray:
     """Camera response and sensor noise: ``255 * clip(gain * balance * L) ** gamma + noise`` -> uint8 RGB.
 
     The noise is zero-mean with standard deviation ``sigma`` (about 2 grey levels), nearly
     Gaussian (a sum of four uniforms), independent per pixel and channel, and a
-    deterministic function of ``(seed, frame, camera, pixel, channel)``.
+    deterministic function of ``(seed, frame, camera, pixel, channel)``.  ``response``
+    (default :func:`camera_response`) may add ``blur``, the Gaussian sigma (pixels) of the
+    optics, applied to the radiance before the response.
     """
-    resp = camera_response(seed, cam_index)
+    resp = camera_response(seed, cam_index) if response is None else response
+    if float(resp.get("blur", 0.0)) > 0.0:
+        linear = cv2.GaussianBlur(np.ascontiguousarray(linear, dtype=np.float32), (0, 0), float(resp["blur"]))
     mult = (resp["gain"] * np.asarray(resp["balance"], float)).astype(np.float64)
     lut = 255.0 * np.linspace(0.0, 1.0, 4097) ** resp["gamma"]
     key0 = np.uint64(int(np.random.default_rng([int(seed), 91, int(frame), int(cam_index)]).integers(0, 2**63)))
@@ -881,4 +984,5 @@ def trace_points(world: World, state: PeopleState, camera: Camera, X: np.ndarray
                                   np.ascontiguousarray(world.walls), geo.prims, geo.start, qbox, box, dist,
                                   tstart, tlist, W, H)
     person = np.where(kinds == KIND_PRIM, geo.prims[np.maximum(idxs, 0), P_PERSON].astype(np.int64), -1)
+    person = np.where(person >= len(state), -1, person)  # a static object is no person
     return ts, person

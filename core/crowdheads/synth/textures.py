@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["TextureSet", "pack_textures", "concat_textures", "value_noise", "fbm", "ground_texture",
+           "ground_texture_style", "GROUND_STYLES", "material_texture",
            "facade_texture", "person_texture", "noise_volume", "PERSON_ROWS", "PERSON_COLS",
            "PERSON_TEXEL", "ROWS"]
 
@@ -258,17 +259,35 @@ def facade_texture(rng: np.random.Generator, length: float, height: float, texel
     length, height : float
         Wall size, metres.
     style : int
-        0 stone blocks, 1 plaster, 2 cladding panels (the base material).
+        0 stone blocks, 1 plaster, 2 cladding panels, 3 brick (repetitive), 4 glass curtain
+        wall (no windows).
     doors : sequence of (s0, s1, z1)
         Openings (metres along the wall, from the ground to ``z1``) drawn as dark doorways.
     """
+    if style == 4:
+        return _glass_facade(rng, length, height, texel, doors)
     w, h = int(np.ceil(length / texel)), int(np.ceil(height / texel))
-    base_col = {0: (0.62, 0.56, 0.47), 1: (0.72, 0.66, 0.58), 2: (0.55, 0.58, 0.6)}[style % 3]
+    base_col = {0: (0.62, 0.56, 0.47), 1: (0.72, 0.66, 0.58), 2: (0.55, 0.58, 0.6),
+                3: (0.52, 0.27, 0.2)}[style if style == 3 else style % 3]
     base_col = np.array(base_col, np.float32) * rng.uniform(0.9, 1.08, 3).astype(np.float32)
     img = np.ones((h, w, 3), np.float32) * base_col
     noise = fbm(rng, h, w, (1.5, 4, 12, 60), (0.05, 0.06, 0.05, 0.06))
     img *= (1 + noise)[..., None]
-    if style % 3 == 0:  # stone blocks in courses, random lengths
+    if style == 3:  # brick in stretcher bond: small, strictly repetitive units
+        bw, bh, mj = 0.215, 0.065, 0.01
+        rows = int(height / (bh + mj)) + 1
+        tint = rng.uniform(0.85, 1.15, (rows, int(length / (bw + mj)) + 2)).astype(np.float32)
+        ii = np.arange(h)[:, None]
+        jj = np.arange(w)[None, :]
+        zz = (ii + 0.5) * texel
+        ss = (jj + 0.5) * texel
+        course = (zz // (bh + mj)).astype(np.int64)
+        s_off = ss + np.where(course % 2 == 1, (bw + mj) / 2, 0.0)
+        col = (s_off // (bw + mj)).astype(np.int64)
+        mortar = ((zz % (bh + mj)) < mj) | ((s_off % (bw + mj)) < mj)
+        t = tint[np.minimum(course, rows - 1), np.minimum(col, tint.shape[1] - 1)]
+        img *= np.where(mortar, 1.45, t)[..., None]
+    elif style % 3 == 0:  # stone blocks in courses, random lengths
         course = 0.36
         z = 0.0
         while z < height:
@@ -391,6 +410,87 @@ def facade_texture(rng: np.random.Generator, length: float, height: float, texel
             _rect(img, min(a, b), max(a, b), min(e, g), max(e, g), texel,
                   colour=rng.uniform(0.05, 1.0, 3).astype(np.float32))
     return _to_u8(img)
+
+
+def _glass_facade(rng, length, height, texel, doors):
+    """A curtain wall: dark reflective panes in a regular grid of light mullions."""
+    w, h = int(np.ceil(length / texel)), int(np.ceil(height / texel))
+    tint = np.array((0.1, 0.13, 0.16), np.float32) * rng.uniform(0.7, 1.4, 3).astype(np.float32)
+    img = np.ones((h, w, 3), np.float32) * tint
+    # the sky and the buildings opposite, reflected: smooth large-scale variation
+    img *= (1 + fbm(rng, h, w, (40, 160), (0.25, 0.3)))[..., None]
+    pw, ph = rng.uniform(1.2, 2.0), rng.uniform(1.2, 1.8)
+    mull = np.array((0.55, 0.56, 0.58), np.float32) * rng.uniform(0.7, 1.2)
+    for i in range(int(height / ph) + 1):
+        _rect(img, 0, length, i * ph - 0.04, i * ph + 0.04, texel, colour=mull)
+    for j in range(int(length / pw) + 1):
+        _rect(img, j * pw - 0.03, j * pw + 0.03, 0, height, texel, colour=mull)
+    for d0, d1, dz in doors:
+        _rect(img, d0, d1, 0, dz, texel, colour=np.array((0.05, 0.05, 0.05), np.float32))
+    return _to_u8(img)
+
+
+GROUND_STYLES = ("paving", "tiles", "asphalt", "concrete", "grass")
+
+
+def ground_texture_style(rng: np.random.Generator, style: str, n: int = 2048, texel: float = 0.02) -> np.ndarray:
+    """Albedo of the ground in one of :data:`GROUND_STYLES`, ``(n, n, 3)`` uint8.
+
+    ``paving`` is :func:`ground_texture` (irregular stones, strongly textured); ``tiles`` a
+    strictly periodic grid of square tiles (0.3-0.6 m, some in a checker of two tints);
+    ``asphalt`` fine dark grain with faint stains; ``concrete`` slabs 1.5-3 m with faint joints
+    and almost no texture; ``grass`` green blades and patches.
+    """
+    if style == "paving":
+        return ground_texture(rng, n, texel)
+    jj, ii = np.meshgrid(np.arange(n), np.arange(n))
+    if style == "tiles":
+        cell = rng.uniform(0.3, 0.6) / texel
+        a = np.array((0.6, 0.58, 0.55), np.float32) * rng.uniform(0.6, 1.2, 3).astype(np.float32)
+        b = a * np.float32(rng.uniform(0.55, 0.85)) if rng.random() < 0.5 else a
+        ci, cj = (ii // cell).astype(np.int64), (jj // cell).astype(np.int64)
+        img = np.where(((ci + cj) % 2 == 0)[..., None], a, b).astype(np.float32)
+        joint = (np.minimum(ii % cell, cell - ii % cell) < 0.6) | (np.minimum(jj % cell, cell - jj % cell) < 0.6)
+        img = img * np.where(joint, 0.55, 1.0)[..., None]
+        img *= (1 + fbm(rng, n, n, (2.0, 60.0), (0.03, 0.05)))[..., None]
+    elif style == "asphalt":
+        base = np.array((0.16, 0.16, 0.17), np.float32) * rng.uniform(0.8, 1.3)
+        img = np.ones((n, n, 3), np.float32) * base
+        img *= (1 + 0.12 * rng.standard_normal((n, n)).astype(np.float32)
+                + fbm(rng, n, n, (1.5, 100.0, 400.0), (0.08, 0.06, 0.08)))[..., None]
+    elif style == "concrete":
+        base = np.array((0.55, 0.54, 0.5), np.float32) * rng.uniform(0.85, 1.15)
+        img = np.ones((n, n, 3), np.float32) * base
+        img *= (1 + 0.01 * rng.standard_normal((n, n)).astype(np.float32)
+                + fbm(rng, n, n, (80.0, 300.0), (0.015, 0.025)))[..., None]
+        slab = rng.uniform(1.5, 3.0) / texel
+        joint = (ii % slab < 0.7) | (jj % slab < 0.7)
+        img *= np.where(joint, 0.8, 1.0)[..., None]
+    elif style == "grass":
+        base = np.array((0.18, 0.3, 0.1), np.float32) * rng.uniform(0.8, 1.2, 3).astype(np.float32)
+        img = np.ones((n, n, 3), np.float32) * base
+        blades = fbm(rng, n, n, (1.0, 2.0), (0.25, 0.2))
+        patches = fbm(rng, n, n, (60.0, 250.0), (0.15, 0.2))
+        img *= (1 + blades + patches)[..., None]
+        img[..., 0] *= 1 + 0.4 * np.clip(-patches, 0, None)
+    else:
+        raise ValueError(f"unknown ground style {style!r}; expected one of {GROUND_STYLES}")
+    return _to_u8(np.clip(img, 0, 1))
+
+
+def material_texture(rng: np.random.Generator, colour, grain: float = 0.1, top=None) -> np.ndarray:
+    """Texture table ``(PERSON_ROWS, PERSON_COLS, 3)`` uint8 of a static object's material.
+
+    ``colour`` (3,) linear albedo with ``grain`` (relative) noise; ``top``, an optional
+    second colour, fills rows 80.. (a tree's crown above its trunk).
+    """
+    R, C = PERSON_ROWS, PERSON_COLS
+    img = np.ones((R, C, 3), np.float32) * np.asarray(colour, np.float32)
+    if top is not None:
+        img[80:] = np.asarray(top, np.float32)
+        img[80:] *= (1 + fbm(rng, R - 80, C, (0.8, 2.0), (0.35, 0.25)))[..., None]
+    img *= (1 + fbm(rng, R, C, (1.5, 5.0), (grain, grain)))[..., None]
+    return _to_u8(np.clip(img, 0, 1))
 
 
 # --------------------------------------------------------------------------- people

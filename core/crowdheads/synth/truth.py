@@ -7,7 +7,7 @@ Only scoring reads these: the pipeline never looks at ``gt/``.
 * ``heights`` (H, W) float32: the true height of the surface seen at each pixel (NaN where
   no person is seen: ground, facades, sky);
 * ``head_tops`` (H, W) bool: person surface within 0.25 m of the top of a person whose head
-  all three views see (``gt/heads.csv`` ``n_views == 3``);
+  every view sees (``gt/heads.csv`` ``n_views`` equal to the number of cameras);
 * ``ground`` (H, W) bool: no person seen, and the pixel's ray meets the ground plane in front of
   the camera, 0.1 m or more inside the walls of the world.
 """
@@ -46,7 +46,9 @@ def truth_masks(scene_dir, frame: int = 0, cameras=None, reference: str | None =
     gt = np.load(out / "gt" / "height" / f"{frame:06d}.npy")
     pid = np.load(out / "gt" / "person_id" / f"{frame:06d}.npy")
     heads = pd.read_csv(out / "gt" / "heads.csv")
-    heads = heads[(heads.frame == frame) & (heads.n_views == 3)]
+    info = json.loads((out / "gt" / "world.json").read_text())
+    n_cams = len(info.get("camera_ids", ())) or 3
+    heads = heads[(heads.frame == frame) & (heads.n_views == n_cams)]
     ztop = np.full(max(int(pid.max()), int(heads.person_id.to_numpy().max(initial=0))) + 2, np.nan)
     ztop[heads.person_id.to_numpy()] = heads.z.to_numpy()
     zt = np.where(pid >= 0, ztop[np.clip(pid, 0, None)], np.nan)
@@ -57,11 +59,9 @@ def truth_masks(scene_dir, frame: int = 0, cameras=None, reference: str | None =
     d = cam.rays(np.stack([xs.ravel(), ys.ravel()], 1).astype(float))
     s = -cam.center[2] / d[:, 2]
     X = cam.center + s[:, None] * d
-    walls = json.loads((out / "gt" / "world.json").read_text())["walls"]
-    x_lo = max(w["origin"][0] for w in walls if w["name"] == "left")
-    x_hi = min(w["origin"][0] for w in walls if w["name"] == "right")
-    y_hi = min(w["origin"][1] for w in walls if w["name"] == "back")
-    inside = (s > 0) & (X[:, 0] > x_lo + 0.1) & (X[:, 0] < x_hi - 0.1) & (X[:, 1] < y_hi - 0.1)
+    inside = s > 0
+    for w in info["walls"]:  # 0.1 m or more on the inner side of every wall
+        inside &= (X[:, :2] - np.asarray(w["origin"])) @ np.asarray(w["normal"]) > 0.1
     ground = ~np.isfinite(gt) & inside.reshape(H, W)
     return gt, head, ground
 

@@ -107,6 +107,22 @@ class World:
         Polygon where walkers and standing people stay.
     sun : (3,) float64
         Unit vector towards the sun.
+    ambient, diffuse : float
+        Sky and sun light strength (the shading is ``albedo * (ambient + diffuse * cos)``).
+    shadow_extent : (4,) float
+        ``xmin, ymin, xmax, ymax`` (metres) of the people's shadow raster.
+    shadow_blur, shadow_strength : float
+        Penumbra (Gaussian sigma, raster cells) and darkness (0..1) of the people's shadows.
+    slot_hat : (S,) float64 or None
+        Thickness (metres) of a hat on the head, 0 for none; the slot height includes it.
+    slot_bag : (S,) int8 or None
+        0 none, 1 backpack, 2 shoulder bag, 3 object carried in the right hand.
+    static_prims, static_start : (Q, 17) float64, (m + 1,) int64, or None
+        Static objects (poles, trees, benches, bins, planters) as quadrics in the layout of
+        :func:`body_primitives`, object ``j`` in rows ``static_start[j]:static_start[j + 1]``;
+        their column ``person`` is ``j``. They are no person: no ground-truth id or height.
+    static_slot0 : int
+        Texture slot (after ``tex_person0``) of the first static object.
     """
 
     preset: str
@@ -138,6 +154,16 @@ class World:
     transit_zone: np.ndarray | None
     walk_region: np.ndarray
     sun: np.ndarray
+    ambient: float = 0.42
+    diffuse: float = 0.72
+    shadow_extent: tuple = (-13.0, -11.0, 13.0, 13.5)
+    shadow_blur: float = 1.0
+    shadow_strength: float = 0.85
+    slot_hat: np.ndarray | None = None
+    slot_bag: np.ndarray | None = None
+    static_prims: np.ndarray | None = None
+    static_start: np.ndarray | None = None
+    static_slot0: int = 0
 
     @property
     def n_slots(self) -> int:
@@ -417,13 +443,33 @@ def make_world(preset: str, seed: int = 0, n_frames: int = 300, fps: float = FPS
     )
 
 
+def _push_out(xy: np.ndarray, obstacles: np.ndarray, clearance: float = 0.3) -> np.ndarray:
+    """Move points ``(n, 2)`` out of the discs ``(m, 3)`` (x, y, radius) plus ``clearance``."""
+    out = xy.copy()
+    for ox, oy, r in obstacles:
+        d = out - (ox, oy)
+        dist = np.linalg.norm(d, axis=1)
+        inside = dist < r + clearance
+        if inside.any():
+            dd = np.where(dist[inside, None] > 1e-9, d[inside] / np.maximum(dist[inside, None], 1e-9), (1.0, 0.0))
+            out[inside] = (ox, oy) + dd * (r + clearance)
+    return out
+
+
 def _stride(height):
     """Length of a full gait cycle (two steps), metres."""
     return 1.45 * height / 1.75
 
 
-def _simulate(rng, pos, heading, phase, speed, kind, ylim, height, n_frames, fps):
-    """Causal simulation of walkers (way points, slow turns, repulsion, hard core)."""
+def _simulate(rng, pos, heading, phase, speed, kind, ylim, height, n_frames, fps, region=WALK_REGION,
+              obstacles=None, group=None, group_offset=None):
+    """Causal simulation of walkers (way points, slow turns, repulsion, hard core).
+
+    ``region`` is the convex polygon walkers stay in; ``obstacles`` ``(m, 3)`` are static discs
+    ``x, y, radius`` that walkers keep 0.3 m away from; ``group`` ``(n,)`` (-1 for none) makes
+    walkers of one group share a way point (each at its ``group_offset`` ``(n, 2)`` from it)
+    and not repel each other.
+    """
     n = pos.shape[0]
     dt = 1.0 / fps
     xy = np.zeros((n_frames, n, 2))
@@ -435,8 +481,17 @@ def _simulate(rng, pos, heading, phase, speed, kind, ylim, height, n_frames, fps
     phi = phase.copy()
     walker = kind == 0
     wp = p.copy()
+    grouped = group is not None and bool(np.any(group >= 0))
     for i in np.nonzero(walker)[0]:
-        wp[i] = _sample_region(rng, WALK_REGION, ylim[i, 0], ylim[i, 1], 0.5)
+        if grouped and group[i] >= 0:
+            continue
+        wp[i] = _sample_region(rng, region, ylim[i, 0], ylim[i, 1], 0.5)
+    if grouped:
+        gids = np.unique(group[group >= 0])
+        gwp = {g: _sample_region(rng, region, ylim[group == g, 0].max(), ylim[group == g, 1].min(), 1.5) for g in gids}
+        same = (group[:, None] == group[None, :]) & (group[:, None] >= 0)
+        for i in np.nonzero(walker & (group >= 0))[0]:
+            wp[i] = gwp[group[i]] + group_offset[i]
     stand_T = rng.uniform(6.0, 12.0, n)
     stand_a = rng.uniform(0.2, 0.6, n)
     stand_ph = rng.uniform(0, 2 * np.pi, n)
@@ -457,11 +512,23 @@ def _simulate(rng, pos, heading, phase, speed, kind, ylim, height, n_frames, fps
         d = wp - p
         dist = np.linalg.norm(d, axis=1)
         for i in np.nonzero(walker & (dist < 0.7))[0]:
+            if grouped and group[i] >= 0:
+                continue
             for _ in range(50):
-                q = _sample_region(rng, WALK_REGION, ylim[i, 0], ylim[i, 1], 0.5)
+                q = _sample_region(rng, region, ylim[i, 0], ylim[i, 1], 0.5)
                 if np.linalg.norm(q - p[i]) > 3.0:
                     break
             wp[i] = q
+        if grouped:
+            for g in gids:
+                m = walker & (group == g)
+                if np.linalg.norm(p[m].mean(axis=0) - gwp[g]) < 1.0:
+                    for _ in range(50):
+                        q = _sample_region(rng, region, ylim[m, 0].max(), ylim[m, 1].min(), 1.5)
+                        if np.linalg.norm(q - p[m].mean(axis=0)) > 3.0:
+                            break
+                    gwp[g] = q
+                wp[m] = gwp[g] + group_offset[m]
         d = wp - p
         want = np.arctan2(d[:, 1], d[:, 0])
         dh = (want - h + np.pi) % (2 * np.pi) - np.pi
@@ -471,6 +538,8 @@ def _simulate(rng, pos, heading, phase, speed, kind, ylim, height, n_frames, fps
         diff = p[:, None, :] - p[None, :, :]
         r = np.linalg.norm(diff, axis=2) + np.eye(n) * 1e3
         w = np.clip(1.1 - r, 0, None) / r
+        if grouped:
+            w = np.where(same, 0.0, w)
         push = 1.2 * (w[:, :, None] * diff).sum(axis=1)
         v = np.where(walker[:, None], v + push, 0.0)
         sp = np.linalg.norm(v, axis=1)
@@ -488,8 +557,10 @@ def _simulate(rng, pos, heading, phase, speed, kind, ylim, height, n_frames, fps
             share = np.where(walker[None, :], 0.5, 1.0) * walker[:, None]
             corr = ((over * share / r)[:, :, None] * diff).sum(axis=1)
             p_new = p_new + corr
-            p_new[walker] = _clamp_region(p_new[walker], WALK_REGION, ylim[walker], 0.0)
-        p_new[walker] = _clamp_region(p_new[walker], WALK_REGION, ylim[walker], 0.0)
+            if obstacles is not None and len(obstacles):
+                p_new[walker] = _push_out(p_new[walker], obstacles)
+            p_new[walker] = _clamp_region(p_new[walker], region, ylim[walker], 0.0)
+        p_new[walker] = _clamp_region(p_new[walker], region, ylim[walker], 0.0)
         step = np.linalg.norm(p_new - p, axis=1)
         phi = phi + 2 * np.pi * step / _stride(height)
         v_now = step * fps
@@ -555,7 +626,8 @@ def body_primitives(world: World, state: PeopleState) -> tuple[np.ndarray, np.nd
         Primitives of person ``i`` are rows ``start[i]:start[i + 1]``.
     """
     n = len(state)
-    per = 9
+    extras = world.slot_hat is not None
+    per = 11 if extras else 9
     prims = np.zeros((n * per, N_PCOLS))
     if n == 0:
         return prims, np.zeros(1, np.int64)
@@ -590,13 +662,15 @@ def body_primitives(world: World, state: PeopleState) -> tuple[np.ndarray, np.nd
         prims[rows, P_PART] = k
 
     z0 = np.zeros(n)
-    # head: ellipsoid whose top is exactly the head point
+    hat = world.slot_hat[state.slot] if extras else z0
+    # head: ellipsoid whose top is exactly the head point (or sits under the hat, whose top is)
     az = 0.115 * s
-    put(0, PRIM_ELLIPSOID, 128.0, 160.0, world_pt(z0, z0, state.top - az),
+    head_top = state.top - 0.7 * hat
+    put(0, PRIM_ELLIPSOID, 128.0, 160.0, world_pt(z0, z0, head_top - az),
         np.column_stack([0.1 * s, 0.083 * s, az]), 0.0, 0.16, 0.008)
     # neck
-    put(1, PRIM_CAPSULE, 64.0, 72.0, world_pt(z0, z0, state.top - 2 * az - 0.07 * s),
-        world_pt(z0, z0, state.top - az), 0.05 * s, 0.04, 0.01)
+    put(1, PRIM_CAPSULE, 64.0, 72.0, world_pt(z0, z0, head_top - 2 * az - 0.07 * s),
+        world_pt(z0, z0, head_top - az), 0.05 * s, 0.04, 0.01)
     # torso and pelvis
     put(2, PRIM_ELLIPSOID, 72.0, 128.0, world_pt(z0, z0, 0.67 * Hh - bob),
         np.column_stack([0.12 * s * bulk, 0.19 * s * bulk, 0.165 * Hh]), 0.0, 0.12, 0.011)
@@ -623,5 +697,25 @@ def body_primitives(world: World, state: PeopleState) -> tuple[np.ndarray, np.nd
         shoulder = world_pt(z0, ly, sh_z)
         skin = np.where(short, 0.55, 0.12)
         put(k, PRIM_CAPSULE, 72.0, 128.0, hand, shoulder, r_arm, 0.12, 0.011, skin)
+    if extras:
+        # a primitive a person does not have is a tiny ellipsoid inside the torso (never seen)
+        hidden = world_pt(z0, z0, 0.67 * Hh - bob)
+        tiny = np.full((n, 3), 1e-3)
+        has = hat > 0
+        put(9, PRIM_ELLIPSOID, 150.0, 160.0, np.where(has[:, None], world_pt(z0, z0, state.top - hat), hidden),
+            np.where(has[:, None], np.column_stack([0.112 * s, 0.096 * s, np.maximum(hat, 1e-3)]), tiny),
+            0.0, 0.1, 0.008)
+        bag = world.slot_bag[state.slot]
+        back = world_pt(-(0.12 * s * bulk + 0.08), z0, 0.66 * Hh - bob)
+        side = world_pt(0.02 + z0, -(0.21 * s * bulk + 0.07), 0.52 * Hh - bob)
+        hand_r = prims[np.arange(n) * per + 6, P_A:P_A + 3]
+        held = hand_r - np.column_stack([z0, z0, 0.16 + z0])
+        centre = np.where((bag == 1)[:, None], back, np.where((bag == 2)[:, None], side,
+                                                              np.where((bag == 3)[:, None], held, hidden)))
+        axes = np.where((bag == 1)[:, None], np.column_stack([0.09 * bulk, 0.15 * bulk, 0.2 + z0]),
+                        np.where((bag == 2)[:, None], np.column_stack([0.06 + z0, 0.04 + z0, 0.13 + z0]),
+                                 np.where((bag == 3)[:, None], np.column_stack([0.13 + z0, 0.05 + z0, 0.17 + z0]),
+                                          tiny)))
+        put(10, PRIM_ELLIPSOID, 0.5, 3.5, centre, axes, 0.0, 0.1, 0.012)
     start = np.arange(n + 1, dtype=np.int64) * per
     return prims, start

@@ -91,21 +91,26 @@ def measured_baselines(cameras: dict, reference: str, seed: int) -> dict:
 
 
 def scene_toml(cameras: dict, reference: str, measured: dict, name: str, comment: str = "",
-               frames_prefix: str = "") -> str:
+               frames_prefix: str = "", distortion: dict | None = None) -> str:
     """The scene file text (format of ``sample_configs/real_rig_template.toml``).
 
-    ``frames_prefix`` is put before ``frames/<camera id>`` (a folder relative to the file).
+    ``frames_prefix`` is put before ``frames/<camera id>`` (a folder relative to the file);
+    cameras are written in the order of ``cameras``, with ``distortion = [k1, k2, p1, p2, k3]``
+    for those ``distortion`` gives.
     """
     lines = ["# crowdheads scene file (format version 1), written by `crowdheads synth`."]
     for c in comment.splitlines():
         lines.append(f"# {c}" if c else "#")
     lines += ["", "[scene]", "version = 1", f'name = "{name}"', f'reference = "{reference}"', "",
               "[frames]", "start = 0", "step = 1", ""]
-    for cid in CAMERA_IDS:
+    for cid in (CAMERA_IDS if set(cameras) == set(CAMERA_IDS) else list(cameras)):
         cam = cameras[cid]
         K = cam.K
         lines += ["[[camera]]", f'id = "{cid}"', f'frames = "{frames_prefix}frames/{cid}"',
                   f"fx = {K[0, 0]:.4f}", f"fy = {K[1, 1]:.4f}", f"cx = {K[0, 2]:.4f}", f"cy = {K[1, 2]:.4f}"]
+        d = (distortion or {}).get(cid)
+        if d is not None:
+            lines.append("distortion = [" + ", ".join(f"{float(v):.6f}" for v in d) + "]   # k1 k2 p1 p2 k3 (OpenCV)")
         if cid != reference:
             lines.append(f"baseline = {measured[cid]:.4f}              # laser-measured distance to the reference, metres")
         lines.append("")
@@ -193,8 +198,8 @@ def _prepare_out(out: Path, overwrite: bool) -> None:
             raise UserError(f"--out {out}: folder is not empty and was not written by `crowdheads synth` "
                             "(no gt/world.json); refusing to overwrite it")
         # remove only what a previous run wrote, so no stale frame survives
-        for pat in [f"frames/{c}/[0-9][0-9][0-9][0-9][0-9][0-9].png" for c in CAMERA_IDS] + [
-                "gt/height/[0-9]*.npy", "gt/person_id/[0-9]*.npy"]:
+        for pat in ["frames/*/[0-9][0-9][0-9][0-9][0-9][0-9].png", "frames/*/[0-9][0-9][0-9][0-9][0-9][0-9].jpg",
+                    "gt/height/[0-9]*.npy", "gt/person_id/[0-9]*.npy"]:
             for f in out.glob(pat):
                 f.unlink()
     out.mkdir(parents=True, exist_ok=True)
@@ -225,8 +230,8 @@ def render_scene(preset: str, frames: int, seed: int = 0, size=(960, 540), out="
     dict
         Summary: paths, counts, people per frame, timings (see the keys).
     """
-    if preset not in PRESETS:
-        raise UserError(f"--preset: expected one of {', '.join(sorted(PRESETS))}, got {preset!r}")
+    if preset not in PRESETS and preset != "random":
+        raise UserError(f"--preset: expected one of {', '.join(sorted(PRESETS) + ['random'])}, got {preset!r}")
     try:
         frames = int(frames)
     except (TypeError, ValueError):
@@ -240,24 +245,36 @@ def render_scene(preset: str, frames: int, seed: int = 0, size=(960, 540), out="
     _prepare_out(out, overwrite)
     t_start = time.perf_counter()
 
-    cameras, ref = make_rig((W, H), seed)
-    world = make_world(preset, seed, n_frames=frames)
+    if preset == "random":
+        from .randomize import make_random_scene
+
+        drawn = make_random_scene(seed, (W, H), n_frames=frames)
+        cameras, ref, world = drawn.cameras, drawn.reference, drawn.world
+        cam_ids = list(cameras)
+        distortion, responses, jpeg = drawn.distortion, drawn.response, drawn.jpeg
+        area = drawn.record["overlap_area_m2"]
+    else:
+        cameras, ref = make_rig((W, H), seed)
+        world = make_world(preset, seed, n_frames=frames)
+        cam_ids = list(CAMERA_IDS)
+        distortion, jpeg = {}, {}
+        responses = {cid: camera_response(seed, k) for k, cid in enumerate(CAMERA_IDS)}
+        area = overlap_area(cameras, world)
     measured = measured_baselines(cameras, ref, seed)
     name = f"synthetic-{preset}-seed{seed}"
-    comment = (f"preset {preset}, seed {seed}, {W}x{H}, {frames} frames at {FPS:g} fps.\n"
+    comment = (f"preset {preset}, seed {seed}, {W}x{H}, {frames} frames at {world.fps:g} fps.\n"
                "Ground truth is in gt/ beside this file; the pipeline never reads it.")
-    atomic_write_text(out / "scene.toml", scene_toml(cameras, ref, measured, name, comment))
+    atomic_write_text(out / "scene.toml", scene_toml(cameras, ref, measured, name, comment, distortion=distortion))
     save_cameras_json(cameras, out / "gt" / "cameras.json", reference=ref)
-    area = overlap_area(cameras, world)
-    responses = {cid: camera_response(seed, k) for k, cid in enumerate(CAMERA_IDS)}
     info = {
         "generator": GENERATOR, "preset": preset, "seed": int(seed), "frames": frames, "fps": world.fps,
-        "size": [W, H], "reference": ref, "camera_ids": list(CAMERA_IDS),
+        "size": [W, H], "reference": ref, "camera_ids": cam_ids,
         "baselines_true": baselines(cameras, ref), "baselines_scene_toml": measured,
         "pitch_deg": {cid: pitch_deg(c) for cid, c in cameras.items()},
         "camera_height_m": {cid: float(c.center[2]) for cid, c in cameras.items()},
         "camera_response": {cid: {"gain": r["gain"], "gamma": r["gamma"], "balance": list(map(float, r["balance"])),
-                                  "noise_sigma": r["noise"]} for cid, r in responses.items()},
+                                  "noise_sigma": r["noise"], "blur_sigma": float(r.get("blur", 0.0)),
+                                  "jpeg_quality": jpeg.get(cid)} for cid, r in responses.items()},
         "overlap_area_m2": area,
         "walls": [{"name": n, "origin": w[0:2].tolist(), "direction": w[2:4].tolist(), "normal": w[4:6].tolist(),
                    "length": float(w[6]), "height": float(w[7])} for n, w in zip(world.wall_names, world.walls)],
@@ -267,6 +284,8 @@ def render_scene(preset: str, frames: int, seed: int = 0, size=(960, 540), out="
         "sun": world.sun.tolist(),
         "n_slots": world.n_slots,
     }
+    if preset == "random":
+        info["drawn"] = drawn.record
     atomic_write_json(out / "gt" / "world.json", info)
 
     try:
@@ -286,18 +305,19 @@ def render_scene(preset: str, frames: int, seed: int = 0, size=(960, 540), out="
             geo = frame_geometry(world, state)
             vis = {}
             results = {}
-            for ci, cid in enumerate(CAMERA_IDS):
-                r = render_view(world, state, cameras[cid], k, ci, geo)
+            for ci, cid in enumerate(cam_ids):
+                r = render_view(world, state, cameras[cid], k, ci, geo, response=responses[cid],
+                                distortion=distortion.get(cid))
                 vis[cid] = r["head_visible"]
                 results[cid] = r
             render_s += time.perf_counter() - t0
             # writing overlaps the next frame's rendering (cv2 and file I/O release the GIL)
             while len(pending) > 2:
                 pending.pop(0).result()
-            pending.append(pool.submit(_write_frame, out, k, results, ref))
+            pending.append(pool.submit(_write_frame, out, k, results, ref, jpeg))
             n_people.append(len(state))
-            views = [";".join(c for c in CAMERA_IDS if vis[c][i]) for i in range(len(state))]
-            nv = [sum(int(vis[c][i]) for c in CAMERA_IDS) for i in range(len(state))]
+            views = [";".join(c for c in cam_ids if vis[c][i]) for i in range(len(state))]
+            nv = [sum(int(vis[c][i]) for c in cam_ids) for i in range(len(state))]
             uv = cameras[ref].project(np.column_stack([state.x, state.y, state.top]))
             heads.append(pd.DataFrame({"frame": k, "person_id": state.person_id, "x": state.x, "y": state.y,
                                        "z": state.top, "u": uv[:, 0], "v": uv[:, 1], "n_views": nv,
@@ -315,18 +335,24 @@ def render_scene(preset: str, frames: int, seed: int = 0, size=(960, 540), out="
     total = time.perf_counter() - t_start
     return {
         "out": str(out), "scene": str(out / "scene.toml"), "preset": preset, "seed": int(seed), "frames": frames,
-        "size": (W, H), "fps": world.fps, "cameras": list(CAMERA_IDS), "reference": ref,
-        "frames_dirs": {c: str(out / "frames" / c) for c in CAMERA_IDS},
+        "size": (W, H), "fps": world.fps, "cameras": cam_ids, "reference": ref,
+        "frames_dirs": {c: str(out / "frames" / c) for c in cam_ids},
+        "frame_ext": {c: (".jpg" if jpeg.get(c) else ".png") for c in cam_ids},
         "gt": str(out / "gt"),
         "people_per_frame": {"min": int(min(n_people)), "mean": float(np.mean(n_people)), "max": int(max(n_people))},
-        "heads_rows": int(len(hd)), "heads_seen_by_all": int((hd["n_views"] == len(CAMERA_IDS)).sum()),
+        "heads_rows": int(len(hd)), "heads_seen_by_all": int((hd["n_views"] == len(cam_ids)).sum()),
         "overlap_area_m2": area, "baselines_true": info["baselines_true"], "baselines_scene_toml": measured,
         "render_seconds": render_s, "seconds": total, "seconds_per_frame": total / frames,
     }
 
 
-def _write_frame(out: Path, k: int, results: dict, ref: str) -> None:
+def _write_frame(out: Path, k: int, results: dict, ref: str, jpeg: dict | None = None) -> None:
     for cid, r in results.items():
-        atomic_write_bytes(out / "frames" / cid / f"{k:06d}.png", _encode_png(r["image"]))
+        q = (jpeg or {}).get(cid)
+        if q:
+            ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(r["image"][:, :, ::-1]), [cv2.IMWRITE_JPEG_QUALITY, int(q)])
+            atomic_write_bytes(out / "frames" / cid / f"{k:06d}.jpg", buf.tobytes())
+        else:
+            atomic_write_bytes(out / "frames" / cid / f"{k:06d}.png", _encode_png(r["image"]))
     atomic_save_npy(out / "gt" / "height" / f"{k:06d}.npy", results[ref]["height"].astype(np.float32))
     atomic_save_npy(out / "gt" / "person_id" / f"{k:06d}.npy", results[ref]["person_id"].astype(np.int32))
