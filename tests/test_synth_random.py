@@ -144,6 +144,15 @@ class TestRendered:
         resp = {**sc.response[ref], "noise": 0.0, "blur": 0.0}
         pin = render_view(sc.world, st, cam, 0, 0, geo, noise=False, response=resp)
         lens = render_view(sc.world, st, cam, 0, 0, geo, noise=False, response=resp, distortion=sc.distortion[ref])
+        # the height map is the geometry: the point at the pixel's depth along its ray has z = height
+        H_, W_ = pin["height"].shape
+        ys, xs = np.mgrid[0:H_, 0:W_]
+        person = pin["person_id"] >= 0
+        assert person.sum() > 50
+        xh = np.column_stack([xs[person], ys[person], np.ones(person.sum())])
+        rays_cam = xh @ np.linalg.inv(cam.K).T  # camera z = 1
+        X = cam.center + (rays_cam * pin["depth"][person][:, None]) @ cam.R
+        assert np.max(np.abs(X[:, 2] - pin["height"][person])) < 1e-3
         assert np.array_equal(pin["person_id"], lens["person_id"])
         assert np.array_equal(pin["head_visible"], lens["head_visible"])
         und = cv2.undistort(lens["image"], cam.K, np.asarray(sc.distortion[ref]))
