@@ -2,7 +2,9 @@
 
 Every writer here writes to a temporary file in the destination folder and renames it
 over the target (``os.replace``), so a crash or a full disk never leaves a half-written
-file and never destroys the previous version.
+file and never destroys the previous version.  An operating-system error (a read-only
+folder, a full disk, a file where a folder is expected) becomes an
+:class:`~crowdheads.errors.OutputPathError` naming the destination, not the temporary file.
 """
 
 from __future__ import annotations
@@ -14,15 +16,32 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atomic_save_npy",
+from .errors import OutputPathError
+
+__all__ = ["atomic_write_bytes", "ensure_folder", "atomic_write_text", "atomic_write_json", "atomic_save_npy",
            "atomic_write_csv"]
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temporary file + rename)."""
+    """Write ``data`` to ``path`` atomically (temporary file + rename).
+
+    Raises
+    ------
+    OutputPathError
+        ``path`` is a folder, or the folder cannot be made or written (the message names
+        ``path`` and what to try); nothing is left behind and a previous file is untouched.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=path.parent)
+    if path.is_dir():
+        raise OutputPathError(path, message=f"{path}: is a folder; give a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputPathError(path, e, _parent_problem(path, e)) from None
+    try:
+        fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=path.parent)
+    except OSError as e:
+        raise OutputPathError(path, e) from None
     try:
         # mkstemp makes the file 0600: give it the replaced file's mode, else rw-r--r--
         try:
@@ -35,12 +54,55 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         try:
             os.unlink(tmp)
-        except FileNotFoundError:
+        except OSError:
             pass
+        if isinstance(e, OSError) and not isinstance(e, OutputPathError):
+            raise OutputPathError(path, e) from None
         raise
+    return path
+
+
+def _parent_problem(path: Path, err: OSError) -> str | None:
+    """The message for a folder of ``path`` that cannot be made: a file in the way, by name."""
+    for p in path.parents:
+        if p.exists():
+            if not p.is_dir():
+                return f"{path}: {p} is a file, not a folder; choose another path"
+            break
+    return None
+
+
+def ensure_folder(path: str | os.PathLike, option: str = "-o") -> Path:
+    """Make the output folder ``path`` (and its parents); a clear error if that cannot be.
+
+    Parameters
+    ----------
+    path : path-like
+        The folder; an empty string is refused (it would mean the current folder).
+    option : str
+        The command-line option that gave it, for the message.
+
+    Raises
+    ------
+    OutputPathError
+        ``path`` is empty, an existing file, under a file, or cannot be made.
+    """
+    if os.fspath(path) == "":
+        raise OutputPathError("", message=f"{option} '': expected a folder name")
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputPathError(path, message=f"{option} {path}: exists and is not a folder; give "
+                                            f"a folder name")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputPathError(path, e, _parent_problem(path, e)) from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise OutputPathError(path, message=f"{option} {path}: the folder is not writable; check "
+                                            f"its permissions or choose another folder")
     return path
 
 

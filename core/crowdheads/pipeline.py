@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import io as _io
 import json
 import os
 import platform
@@ -67,13 +68,13 @@ from .detect import (FUSED_COLUMNS, DetectParams, crowd_density, density_region,
 from .detect.maxima import DETECTION_COLUMNS
 from .detect.tracklets import TRACKLET_COLUMNS
 from .errors import UserError
-from .io import atomic_save_npy, atomic_write_csv, atomic_write_json
+from .io import atomic_save_npy, atomic_write_csv, atomic_write_json, ensure_folder
 from .rig import check_rig_matches_scene
 
 __all__ = ["RUN_FORMAT", "FrameSpec", "FrameResult", "FrameProcessor", "HeightmapEstimator",
            "load_calibration", "resolve_rig", "frame_indices", "process_frame", "run_detect",
            "RunSummary", "read_frame_table", "versions", "dask_client", "run_sweep", "SweepResult",
-           "prepare_annotations", "plot_sweep", "sweep_markdown", "processed_frames"]
+           "prepare_annotations", "plot_sweep", "sweep_markdown", "processed_frames", "frame_file_ok"]
 
 RUN_FORMAT = "crowdheads-run"
 OUTPUT_COLUMNS = DETECTION_COLUMNS + ["track_id"]
@@ -409,6 +410,51 @@ def read_frame_table(path) -> pd.DataFrame:
     return empty_fused() if "n_refs" in df.columns else empty_detections()
 
 
+def frame_file_ok(path, index: int, columns=None) -> bool:
+    """Whether a per-frame ``frames/NNNNNN.csv`` (or ``heightmaps/NNNNNN.npy``) can be reused.
+
+    A file written by crowdheads is complete (atomic writes); one that is empty, truncated,
+    not a table, or holds another frame's rows was damaged or put there by something else,
+    and is computed again.
+
+    Parameters
+    ----------
+    path : path
+        The file; ``.npy`` files are checked by reading their header.
+    index : int
+        The frame the file should hold.
+    columns : list of str, optional
+        The columns a ``.csv`` must have exactly (default: those of :func:`frame_table`).
+
+    Returns
+    -------
+    bool
+    """
+    path = Path(path)
+    if not path.is_file():
+        return False
+    if path.suffix == ".npy":
+        try:
+            a = np.load(path, mmap_mode="r", allow_pickle=False)
+            return a.ndim == 2 and a.dtype == np.float32
+        except (OSError, ValueError, EOFError):
+            return False
+    try:
+        data = path.read_bytes()
+        if not data.endswith(b"\n"):       # a table written by pandas ends its last row
+            return False
+        df = pd.read_csv(_io.BytesIO(data), dtype=_DTYPES)
+    except (OSError, ValueError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError):
+        return False
+    cols = list(df.columns)
+    if columns is not None:
+        if cols != list(columns):
+            return False
+    elif cols not in (DETECTION_COLUMNS, FUSED_COLUMNS):
+        return False
+    return bool((df["frame"] == index).all() and df[["x", "y", "height"]].notna().all().all())
+
+
 def versions(extra=()) -> dict:
     """Versions of Python and of the libraries that shape the results."""
     import importlib.metadata as md
@@ -591,7 +637,11 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
     t_start = time.perf_counter()
     if not hasattr(scene, "cameras"):
         scene = load_scene(scene)
+    if os.fspath(out) == "":
+        raise UserError("-o '': expected an output folder name")
     out = Path(out)
+    if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
+        raise UserError(f"--workers {workers}: expected an integer >= 1 (the number of Dask workers)")
     exports = tuple(exports or ())
     bad = [e for e in exports if e not in ("mot", "wildtrack")]
     if bad:
@@ -605,7 +655,7 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
         raise UserError(f"{scene.path}: the frame range selects no frames")
     _warn_short_range(scene, idx, trk_params)
     spec = FrameSpec(str(scene.path), str(cal_path), hm_params, det_params, save_heightmaps, estimator)
-    out.mkdir(parents=True, exist_ok=True)
+    ensure_folder(out)
     key = _frame_key(scene, rig, spec)
     _check_key(out, key, overwrite)
 
@@ -613,6 +663,15 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
         return _frame_csv(out, i).exists() and (not save_heightmaps or _frame_npy(out, i).exists())
 
     pending = [i for i in idx if not done(i)]
+    damaged = [i for i in idx if i not in pending and not (
+        frame_file_ok(_frame_csv(out, i), i)
+        and (not save_heightmaps or frame_file_ok(_frame_npy(out, i), i)))]
+    if damaged:
+        warnings.warn(f"{out / 'frames'}: {len(damaged)} per-frame file(s) are empty, truncated or "
+                      f"not crowdheads results (frame {', '.join(map(str, damaged[:5]))}"
+                      f"{', ...' if len(damaged) > 5 else ''}); computing them again", UserWarning,
+                      stacklevel=2)
+        pending = sorted(set(pending) | set(damaged), key=idx.index)
     skipped = len(idx) - len(pending)
     run = {"format": RUN_FORMAT, "version": 1, "status": "running",
            "command": command,
@@ -793,11 +852,23 @@ def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotat
 
     if not hasattr(scene, "cameras"):
         scene = load_scene(scene)
+    if os.fspath(out) == "":
+        raise UserError("-o '': expected an output folder name")
     out = Path(out)
     lams = [float(x) for x in lams]
     theta_ls = [int(x) for x in theta_ls]
     if not lams or not theta_ls:
         raise UserError("sweep: give at least one value of --lam and of --theta-l")
+    for tl in theta_ls:      # every value checked before any work
+        try:
+            dataclasses.replace(tracking or scene.tracking, theta_l=tl)
+        except ValueError as e:
+            raise UserError(f"--theta-l {tl}: {e}") from None
+    for lam in lams:
+        try:
+            dataclasses.replace(scene.heightmap, lam=lam)
+        except ValueError as e:
+            raise UserError(f"--lam {lam:g}: {e}") from None
     rig, cal_path = resolve_rig(scene, calibration)
     ann_path = annotations if annotations is not None else scene.annotations
     if ann_path is None:
@@ -819,7 +890,7 @@ def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotat
     key = _frame_key(scene, rig, spec)
     key["heightmap"].pop("lam", None)
     sdir = out / "sweep_frames"
-    out.mkdir(parents=True, exist_ok=True)
+    ensure_folder(out)
     _check_key_dir(sdir, key)
 
     def path(lam, i):
@@ -831,7 +902,7 @@ def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotat
     bar = _progress(len(idx), 0, progress, desc="sweep")
     try:
         for i in idx:
-            todo = [lam for lam in lams if not path(lam, i).exists()]
+            todo = [lam for lam in lams if not frame_file_ok(path(lam, i), i)]
             if todo:
                 proc = proc or FrameProcessor(spec, scene=scene, rig=rig)
                 images = read_rig_frame(scene, i)

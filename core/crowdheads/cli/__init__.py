@@ -57,24 +57,52 @@ def _format_warning(command, previous, message, category, filename, lineno, line
     return previous(message, category, filename, lineno, line)
 
 
+#: the line printed on Ctrl-C (exit code 130)
+INTERRUPTED = "interrupted; run the same command again to resume"
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 1
+    """Run one ``crowdheads`` command; returns the exit code.
+
+    0 on success; 2 with one line ``crowdheads CMD: error: ...`` on a user mistake or an
+    operating-system error on a user's path (a read-only folder, a full disk, a file where
+    a folder is expected: the line names the path and what to try); 130 with one line on
+    Ctrl-C, also during start-up.
+    """
+    command = "?"
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command = getattr(args, "command", None) or command
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return 1
+        return _run(args)
+    except KeyboardInterrupt:
+        print(f"crowdheads {command}: {INTERRUPTED}", file=sys.stderr)
+        return 130
+
+
+def _run(args) -> int:
+    from ..errors import describe_os_error
+
     previous = warnings.formatwarning
     warnings.formatwarning = functools.partial(_format_warning, args.command, previous)
     try:
         return int(args.func(args) or 0)
     except _user_errors() as e:
-        print(f"crowdheads {args.command}: error: {e}", file=sys.stderr)
+        print(f"crowdheads {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    except OSError as e:
+        print(f"crowdheads {args.command}: error: {_one_line(describe_os_error(e))}", file=sys.stderr)
+        return 2
     finally:
         warnings.formatwarning = previous
+
+
+def _one_line(e) -> str:
+    """The message of ``e`` on one line (a multi-line message joined with '; ')."""
+    return "; ".join(s.strip() for s in str(e).splitlines() if s.strip())
 
 
 if __name__ == "__main__":  # pragma: no cover

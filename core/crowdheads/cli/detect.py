@@ -198,6 +198,11 @@ def run(args) -> int:
 
     if args.workers is not None and args.scheduler:
         raise UserError("give either --workers or --scheduler, not both")
+    if args.workers is not None and args.workers < 1:
+        raise UserError(f"--workers {args.workers}: expected an integer >= 1 (the number of Dask "
+                        f"workers; leave it out to run in this process)")
+    if args.out == "":
+        raise UserError("-o '': expected an output folder name")
     scene = load_scene(args.scene)
     heightmap, detect, tracking = parameters_from_args(args, scene)
     exports = [e.strip() for e in args.export.split(",") if e.strip()]

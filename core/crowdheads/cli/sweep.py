@@ -61,12 +61,12 @@ def run(args) -> int:
     from .detect import parameters_from_args
 
     scene = load_scene(args.scene)
-    lams = parse_list(args.lam, float, "--lam") if args.lam else [scene.heightmap.lam]
+    lams = parse_list(args.lam, float, "--lam") if args.lam is not None else [scene.heightmap.lam]
     tls = parse_list(args.theta_l, int, "--theta-l")
     args.lam, args.theta_l = None, None  # the lists are not overrides
     heightmap, detect, tracking = parameters_from_args(args, scene)
     scene = dataclasses.replace(scene, heightmap=heightmap)
-    out = args.out or (scene.directory / "sweep")
+    out = args.out if args.out is not None else (scene.directory / "sweep")
     res = run_sweep(scene, out, lams, tls, frames=args.frames, calibration=args.calibration,
                     annotations=args.annotations, radius=args.radius, detect=detect, tracking=tracking,
                     progress=not args.no_progress, plot=not args.no_plot)
