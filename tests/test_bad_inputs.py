@@ -224,3 +224,130 @@ class TestResume:
         with pytest.warns(UserWarning, match="computing them again"):
             assert run_detect(scene / "scene.toml", out, **kw).computed == 1
         assert np.load(out / "heightmaps" / "000000.npy").shape == (H, W)
+
+
+# --------------------------------------------------------------------------- calibration files
+
+def _edit_json(src, dst, edit):
+    d = json.loads(src.read_text())
+    edit(d)
+    dst.write_text(json.dumps(d))
+    return dst
+
+
+class TestCalibrationGeometry:
+    @pytest.mark.parametrize("edit, needles", [
+        (lambda d: d["neighbours"]["left"].update(H0=[[0, 0, 0]] * 3), ("neighbours.left.H0", "singular")),
+        (lambda d: d["neighbours"]["right"].update(H0=[[1, 2, 3], [2, 4, 6], [0, 0, 1]]),
+         ("neighbours.right.H0", "singular")),
+        (lambda d: d["neighbours"]["left"].update(F=[[0, 0, 0]] * 3), ("neighbours.left.F", "zero")),
+        (lambda d: d["cameras"]["left"].update(v=[0, 0, 0]), ("cameras.left.v", "zero")),
+        (lambda d: d["cameras"]["right"].update(l=[0, 0, 0]), ("cameras.right.l", "not a line")),
+        (lambda d: d["cameras"]["right"].update(l=[0, 0, 1]), ("cameras.right.l", "not a line")),
+        (lambda d: d["cameras"]["right"].update(K=[[0, 0, 30], [0, 0, 20], [0, 0, 1]]),
+         ("cameras.right.K", "fx is 0")),
+        (lambda d: d["cameras"]["left"]["K"][0].__setitem__(0, 1e308), ("cameras.left.K", "fx is 1e+308")),
+        (lambda d: d["cameras"]["left"]["K"][2].__setitem__(2, 0), ("cameras.left.K", "intrinsic matrix")),
+        (lambda d: d["cameras"]["center"].update(R=[[1, 0, 0], [0, 1, 0], [0, 0, 0]]),
+         ("cameras.center.R", "rotation")),
+        (lambda d: d.update(reference="left"), ("'neighbours'", "another reference camera")),
+        (lambda d: d["neighbours"].update(left=[1, 2]), ("neighbours.left", "F and H0")),
+    ], ids=["H0-zero", "H0-rank1", "F-zero", "v-zero", "l-zero", "l-at-infinity", "K-singular",
+            "fx-huge", "K-last-row", "R-singular", "reference-edited", "neighbour-not-object"])
+    def test_detect_refuses_a_broken_calibration(self, scene, tmp_path, capsys, edit, needles):
+        cal = _edit_json(scene / "calibration.json", tmp_path / "cal.json", edit)
+        args = detect_args(scene, tmp_path / "o")
+        args[args.index("--calibration") + 1] = cal
+        fails(args, capsys, str(cal), *needles)
+        assert not (tmp_path / "o" / "run.json").exists()
+
+    def test_heightmap_refuses_a_zero_vanishing_point(self, scene, tmp_path, capsys):
+        cal = _edit_json(scene / "calibration.json", tmp_path / "cal.json",
+                         lambda d: d["cameras"]["center"].update(v=[0, 0, 0]))
+        fails(["heightmap", scene / "scene.toml", "--calibration", cal, "--frame", "0",
+               "-o", tmp_path / "h.npy"], capsys, "cameras.center.v")
+        assert not (tmp_path / "h.npy").exists()
+
+    @pytest.mark.parametrize("cam, K, needle", [
+        ("right", [[0, 0, 31.5], [0, 0, 23.5], [0, 0, 1]], "fx is 0"),
+        ("left", [[60, 0, 31.5], [0, 1e300, 23.5], [0, 0, 1]], "fy is 1e+300"),
+    ])
+    def test_calibrate_known_refuses_a_singular_K(self, scene, tmp_path, capsys, cam, K, needle):
+        cams = _edit_json(scene / "cameras.json", tmp_path / "cameras.json",
+                          lambda d: d["cameras"][cam].update(K=K))
+        out = tmp_path / "c.json"
+        fails(["calibrate", scene / "scene.toml", "--known", cams, "-o", out], capsys,
+              f"cameras.{cam}.K", needle)
+        assert not out.exists()
+
+
+# --------------------------------------------------------------------------- scene files
+
+def _scene_variant(scene, tmp_path, edit, name="v.toml"):
+    p = scene / f"{tmp_path.name}-{name}"   # beside the frames, so relative paths work
+    p.write_text(edit((scene / "scene.toml").read_text()))
+    return p
+
+
+class TestSceneValues:
+    @pytest.mark.parametrize("edit, needles", [
+        (lambda t: t.replace("bp_iterations = 2", "dh = 1e-9"), ("heightmap.dh", "at most 500")),
+        (lambda t: t.replace("bp_iterations = 2", "h_max = 1e6"), ("heightmap.h_max", "<= 10 m")),
+        (lambda t: t.replace("bp_iterations = 2", "h_guard = 100.0"), ("heightmap.h_guard", "at most 500")),
+        (lambda t: t.replace("fx = 60.0", "fx = 1e308", 1), ("camera 'left'.fx", "<= 1e+06 pixels")),
+        (lambda t: t.replace("cy = 23.5", "cy = -1e300", 1), ("camera 'left'.cy", "pixels")),
+        (lambda t: t.replace("baseline = ", "baseline = 1e300 #", 1), ("camera 'left'.baseline", "<= 10000 m")),
+        (lambda t: t + "\n[evaluation]\nregion = [[0, 0], [10, nan], [10, 8]]\n",
+         ("region point 2", "finite")),
+    ], ids=["dh-tiny", "h_max-huge", "h_guard-huge", "fx-huge", "cy-huge", "baseline-huge", "region-nan"])
+    def test_validate_refuses(self, scene, tmp_path, capsys, edit, needles):
+        p = _scene_variant(scene, tmp_path, edit)
+        fails(["validate", p], capsys, str(p), *needles)
+
+    def test_dh_tiny_refused_by_heightmap_before_any_work(self, scene, tmp_path, capsys):
+        p = _scene_variant(scene, tmp_path, lambda t: t.replace("bp_iterations = 2", "dh = 1e-9"))
+        fails(["heightmap", p, "--calibration", scene / "calibration.json", "--frame", "0",
+               "-o", tmp_path / "h.npy"], capsys, "heightmap.dh")
+        assert not (tmp_path / "h.npy").exists()
+
+    def test_byte_order_mark_is_accepted(self, scene, tmp_path, capsys):
+        p = _scene_variant(scene, tmp_path, lambda t: "\ufeff" + t + "\n[evaluation]\nradius = 0.4\n")
+        assert p.read_bytes()[:3] == b"\xef\xbb\xbf"
+        code, out, err = run_cli(["validate", p], capsys)
+        assert code == 0, err
+        code, out, err = run_cli(["evaluate", scene / "det.csv", scene / "heads.csv", "--scene", p,
+                                  "--no-region", "-o", tmp_path / "e.csv"], capsys)
+        assert code == 0, err
+        assert "within 0.4 m" in out
+
+    def test_heightmap_iterations_zero_names_the_option(self, scene, tmp_path, capsys):
+        line = fails(["heightmap", scene / "scene.toml", "--calibration", scene / "calibration.json",
+                      "--frame", "0", "--iterations", "0", "-o", tmp_path / "h.npy"], capsys,
+                     "--iterations", ">= 1")
+        assert "--bp-iterations" not in line
+
+
+# --------------------------------------------------------------------------- annotations
+
+class TestAnnotationFiles:
+    @pytest.mark.parametrize("content, needles", [
+        (b"\x7fELF\x02\x01\x01\x00" + bytes(range(256)) * 4, ("binary file",)),
+        (b"frame,x,y\n0,inf,1\n", ("column 'x', row 1", "inf is not a finite number")),
+        (b"frame,x,y\n0,1,-inf\n", ("column 'y', row 1", "not a finite number")),
+        (b"frame,x,y\n0,nan,1\n", ("row 1", "'x' is empty or NaN", "'y' is 1")),
+        (b"password=hunter2 do-not-print\nmore\n", ("no column 'frame'", "not a header")),
+    ], ids=["binary", "x-inf", "y-minus-inf", "x-nan", "not-a-table"])
+    def test_evaluate_refuses(self, scene, tmp_path, capsys, content, needles):
+        ann = tmp_path / "ann.csv"
+        ann.write_bytes(content)
+        line = fails(["evaluate", scene / "det.csv", ann, "--no-region", "-o", tmp_path / "e.csv"],
+                     capsys, str(ann), *needles)
+        assert "hunter2" not in line
+        assert not (tmp_path / "e.csv").exists()
+
+    def test_detections_that_are_not_a_table_are_not_echoed(self, scene, tmp_path, capsys):
+        det = tmp_path / "det.csv"
+        det.write_text("token: s3cr3t-value-here\n")
+        line = fails(["evaluate", det, scene / "heads.csv", "--no-region", "-o", tmp_path / "e.csv"],
+                     capsys, str(det), "not a header")
+        assert "s3cr3t" not in line

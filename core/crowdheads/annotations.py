@@ -66,9 +66,33 @@ def _numeric(df: pd.DataFrame, col: str, source: str) -> pd.Series:
     bad = s.isna() & df[col].notna() & (df[col].astype(str).str.strip() != "")
     if bad.any():
         i = int(np.flatnonzero(bad.to_numpy())[0])
-        raise AnnotationsError(f"{source}: column '{col}', row {i + 1}: {df[col].iloc[i]!r} "
+        raise AnnotationsError(f"{source}: column '{col}', row {i + 1}: {_short(df[col].iloc[i])} "
                                f"is not a number")
-    return s.astype("float64")
+    s = s.astype("float64")
+    inf = np.isinf(s.to_numpy())
+    if inf.any():
+        i = int(np.flatnonzero(inf)[0])
+        raise AnnotationsError(f"{source}: column '{col}', row {i + 1}: {s.iloc[i]:g} is not a "
+                               f"finite number")
+    return s
+
+
+def _short(v) -> str:
+    """A cell for a message: its repr, cut to 20 characters (a file that is not a table may
+    hold anything, a secret too)."""
+    r = repr(v)
+    return r if len(r) <= 20 else r[:17] + "..."
+
+
+def describe_columns(columns) -> str:
+    """The column names of a table for a message, or only their count when the first line does
+    not look like a header (a file that is not a CSV table: its first line is not echoed)."""
+    import re
+
+    names = [str(c) for c in columns]
+    if names and len(names) <= 20 and all(re.fullmatch(r"[A-Za-z_][\w .-]{0,30}", n) for n in names):
+        return ", ".join(names)
+    return f"{len(names)} column(s) whose names are not a header (is it a CSV table?)"
 
 
 def validate_annotations(df: pd.DataFrame, source: str = "annotations") -> pd.DataFrame:
@@ -100,7 +124,7 @@ def validate_annotations(df: pd.DataFrame, source: str = "annotations") -> pd.Da
     df = df.rename(columns={a: c for a, c in _ALIASES.items() if a in df.columns and c not in df.columns})
     if "frame" not in df.columns:
         raise AnnotationsError(f"{source}: no column 'frame' (expected columns frame, x, y "
-                               f"and/or u, v; found {list(df.columns)})")
+                               f"and/or u, v; found {describe_columns(df.columns)})")
     for col in _FLOAT:
         if col in df.columns:
             df[col] = _numeric(df, col, source)
@@ -126,7 +150,10 @@ def validate_annotations(df: pd.DataFrame, source: str = "annotations") -> pd.Da
         half = fa != fb
         if half.any():
             i = int(np.flatnonzero(half)[0])
-            raise AnnotationsError(f"{source}: row {i + 1} has only one of '{a}', '{b}'")
+            have, miss = (a, b) if fa[i] else (b, a)
+            raise AnnotationsError(f"{source}: row {i + 1} has only one of '{a}', '{b}': '{miss}' "
+                                   f"is empty or NaN but '{have}' is {df[have].iloc[i]:g}; give "
+                                   f"both or neither")
         ok |= fa & fb
     if len(df) and not ok.all():
         i = int(np.flatnonzero(~ok)[0])
@@ -153,11 +180,20 @@ def read_annotations(path) -> pd.DataFrame:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        data = path.read_bytes()
     except FileNotFoundError:
         raise AnnotationsError(f"{path}: annotations file not found") from None
+    except IsADirectoryError:
+        raise AnnotationsError(f"{path}: is a folder; expected an annotations CSV file") from None
     except OSError as e:
         raise AnnotationsError(f"{path}: cannot read ({e.strerror})") from None
+    try:
+        if b"\0" in data:
+            raise UnicodeError
+        text = data.decode("utf-8-sig")     # a byte-order mark is fine
+    except UnicodeError:
+        raise AnnotationsError(f"{path}: is a binary file, not a CSV text table (expected a header "
+                               f"row 'frame,x,y' or 'frame,u,v')") from None
     if not text.strip():
         raise AnnotationsError(f"{path}: the file is empty (expected a header row "
                                f"'frame,x,y' or 'frame,u,v')")

@@ -60,6 +60,12 @@ __all__ = ["Scene", "CameraSpec", "FrameRange", "HeightmapParams", "TrackingPara
            "SceneError", "ParameterError", "load_scene", "scene_from_dict", "FORMAT_VERSION"]
 
 FORMAT_VERSION = 1
+#: sane bounds: height labels (cost volume and BP grow with them; the defaults give 62),
+#: head heights (metres), focal lengths and principal points (pixels), baselines (metres)
+MAX_LABELS = 500
+MAX_HEIGHT = 10.0
+MAX_PIXELS = 1e6
+MAX_BASELINE = 1e4
 _ID_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*$")
 
 
@@ -105,9 +111,16 @@ def _describe(v) -> str:
     return repr(v)
 
 
-def _number(fld: str, v, *, gt=None, ge=None, integer: bool = False):
-    """Check one scalar parameter; return it as float (or int)."""
+def _number(fld: str, v, *, gt=None, ge=None, le=None, integer: bool = False, unit: str = ""):
+    """Check one scalar parameter; return it as float (or int).
+
+    ``gt``, ``ge`` and ``le`` are bounds (``le`` a sane physical upper bound, e.g. a focal
+    length of at most a million pixels); ``unit`` is named in the message.
+    """
     bound = (f" > {gt:g}" if gt is not None else "") + (f" >= {ge:g}" if ge is not None else "")
+    full = bound     # the upper bound is named only to a number above it
+    if le is not None:
+        full += f"{' and' if full else ''} <= {le:g}{' ' + unit if unit else ''}"
     if integer:
         if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
             raise ParameterError(fld, f"expected an integer{bound}, got {_describe(v)}")
@@ -117,8 +130,9 @@ def _number(fld: str, v, *, gt=None, ge=None, integer: bool = False):
             raise ParameterError(fld, f"expected a number{bound}, got {_describe(v)}")
         if not math.isfinite(v):
             raise ParameterError(fld, f"expected a finite number{bound}, got {_describe(v)}")
-    if (gt is not None and not v > gt) or (ge is not None and not v >= ge):
-        raise ParameterError(fld, f"expected {'an integer' if integer else 'a number'}{bound}, got {v!r}")
+    if (gt is not None and not v > gt) or (ge is not None and not v >= ge) or \
+            (le is not None and not v <= le):
+        raise ParameterError(fld, f"expected {'an integer' if integer else 'a number'}{full}, got {v!r}")
     return v if integer else float(v)
 
 
@@ -345,12 +359,17 @@ class HeightmapParams:
     def __post_init__(self):
         f = "heightmap."
         _set(self, "h_min", _number(f + "h_min", self.h_min, ge=0))
-        _set(self, "h_max", _number(f + "h_max", self.h_max, gt=0))
+        _set(self, "h_max", _number(f + "h_max", self.h_max, gt=0, le=MAX_HEIGHT, unit="m"))
         if not self.h_min < self.h_max:
             raise ParameterError(f + "h_min", f"expected h_min < h_max, got h_min = {self.h_min:g} "
                                               f"and h_max = {self.h_max:g}")
         _set(self, "dh", _number(f + "dh", self.dh, gt=0))
         n = (self.h_max - self.h_min) / self.dh
+        if n + 1 > MAX_LABELS:
+            raise ParameterError(f + "dh", f"{self.h_max - self.h_min:g} m / dh = {self.dh:g} m gives "
+                                           f"{n + 1:.4g} height labels, expected at most {MAX_LABELS} "
+                                           f"(memory and time grow with them): use a larger dh "
+                                           f"(default 0.025) or a narrower h_min .. h_max")
         if abs(n - round(n)) > 1e-6 * max(1.0, n):
             raise ParameterError(f + "dh", f"expected a step that divides h_max - h_min = "
                                            f"{self.h_max - self.h_min:g} m, got {self.dh:g} "
@@ -389,6 +408,13 @@ class HeightmapParams:
             if abs(k - round(k)) > 1e-6 * max(1.0, k):
                 raise ParameterError(f + band, f"expected a multiple of dh = {self.dh:g} m, got "
                                                f"{getattr(self, band):g} m ({k:.4g} steps)")
+        n_all = self.n_body + self.n_labels + self.n_guard
+        if n_all > MAX_LABELS:
+            big = max((self.n_labels, "dh"), (self.n_body, "h_body"), (self.n_guard, "h_guard"))[1]
+            raise ParameterError(f + big, f"dh = {self.dh:g} m gives {n_all} height labels with the "
+                                           f"body and guard bands (h_body = {self.h_body:g} m, "
+                                           f"h_guard = {self.h_guard:g} m), expected at most "
+                                           f"{MAX_LABELS}: use a larger dh or narrower bands")
         if self.h_min - self.n_body * self.dh < -1e-9:
             raise ParameterError(f + "h_body", f"expected at most h_min = {self.h_min:g} m (the band "
                                                f"ends on the ground), got {self.h_body:g} m; set "
@@ -813,7 +839,8 @@ class _Parser:
                     raise self.error(f"{pre}.baseline", f"missing: expected the laser-measured "
                                                         f"distance to the reference camera "
                                                         f"{reference!r}, metres (> 0)")
-                baseline = self.number(c, "baseline", f"{pre}.baseline", gt=0)
+                baseline = self.number(c, "baseline", f"{pre}.baseline", gt=0, le=MAX_BASELINE,
+                                       unit="m")
             manual = {}
             for name, what in (("vertical_vp", "[x, y] pixels (or [x, y, w])"), ("horizon", "[a, b, c]")):
                 if name in c:
@@ -858,7 +885,9 @@ class _Parser:
             if k not in c:
                 raise self.error(f"{pre}.{k}", "missing: expected a number, pixels (fx, fy, cx, cy "
                                                "go together)")
-            vals[k] = self.number(c, k, f"{pre}.{k}", **({"gt": 0} if k in ("fx", "fy") else {}))
+            vals[k] = self.number(c, k, f"{pre}.{k}", **({"gt": 0} if k in ("fx", "fy") else
+                                                         {"ge": -MAX_PIXELS}), le=MAX_PIXELS,
+                                  unit="pixels")
         K = np.array([[vals["fx"], 0, vals["cx"]], [0, vals["fy"], vals["cy"]], [0, 0, 1]], float)
         dist = None
         if "distortion" in c:
@@ -1009,7 +1038,7 @@ def load_scene(path: str | os.PathLike, check_frames: bool = True) -> Scene:
     except OSError as e:
         raise SceneError(label, None, f"cannot read the scene file ({e.strerror or e})") from None
     try:
-        d = tomllib.loads(data.decode("utf-8"))
+        d = tomllib.loads(data.decode("utf-8-sig"))   # a byte-order mark (Windows editors) is fine
     except UnicodeDecodeError:
         raise SceneError(label, None, "is not UTF-8 text; expected a TOML scene file") from None
     except tomllib.TOMLDecodeError as e:

@@ -421,8 +421,10 @@ def _check_numeric(df: pd.DataFrame, cols, path, what: str) -> pd.DataFrame:
         bad = vals.isna()
         if bad.any():
             row = int(np.nonzero(bad.to_numpy())[0][0])
+            from .annotations import _short
+
             raise UserError(f"{path}: {what} column '{c}' has a missing or non-numeric value "
-                            f"{df[c].iloc[row]!r} on data row {row + 1}")
+                            f"{_short(df[c].iloc[row])} on data row {row + 1}")
         df[c] = vals
     return df
 
@@ -439,8 +441,10 @@ def load_detections(path) -> pd.DataFrame:
     df = _read_csv(path, "detections")
     cols = set(df.columns)
     if "frame" not in cols or not ({"x", "y"} <= cols or {"u", "v"} <= cols):
+        from .annotations import describe_columns
+
         raise UserError(f"{path}: a detections file needs columns 'frame' and 'x, y' (or 'u, v'); it has "
-                        f"{', '.join(map(str, df.columns))}")
+                        f"{describe_columns(df.columns)}")
     num = ["frame"] + [c for c in ("x", "y", "u", "v") if c in cols]
     df = _check_numeric(df, num, path, "detections")
     df["frame"] = df["frame"].astype(np.int64)
@@ -461,7 +465,9 @@ def load_evaluation_settings(scene_path) -> EvaluationSettings:
 
     path = Path(scene_path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))   # a byte-order mark is fine
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: is not UTF-8 text; expected a TOML scene file") from None
     except OSError as e:
         raise UserError(f"{path}: cannot read the scene file ({e.strerror})") from None
     except tomllib.TOMLDecodeError as e:
@@ -481,8 +487,12 @@ def load_evaluation_settings(scene_path) -> EvaluationSettings:
             region = np.array(sec["region"], dtype=np.float64)
         except (TypeError, ValueError):
             region = None
-        if region is None or region.ndim != 2 or region.shape[1] != 2 or len(region) < 3 \
-                or not np.all(np.isfinite(region)):
+        if region is not None and region.ndim == 2 and region.shape[1] == 2 and len(region) >= 3 \
+                and not np.all(np.isfinite(region)):
+            k = int(np.flatnonzero(~np.all(np.isfinite(region), axis=1))[0])
+            raise UserError(f"{path}: [evaluation] region point {k + 1} is {region[k].tolist()}: "
+                            f"expected finite [x, y] ground coordinates in metres")
+        if region is None or region.ndim != 2 or region.shape[1] != 2 or len(region) < 3:
             raise UserError(f"{path}: [evaluation] region must be a list of at least 3 [x, y] ground "
                             "points in metres, e.g. region = [[0, 0], [10, 0], [10, 8]]")
         if abs(polygon_area(region)) <= 0:

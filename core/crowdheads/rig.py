@@ -179,6 +179,48 @@ def _matrix(d: dict, key: str, shape: tuple, where: str, path) -> np.ndarray:
     return a
 
 
+#: largest focal length or principal-point coordinate accepted, pixels
+MAX_PIXELS = 1e6
+
+
+def _check_K(K: np.ndarray, where: str, path) -> None:
+    """An intrinsic matrix ``[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`` with ``0 < fx, fy <=
+    MAX_PIXELS`` (so invertible); raises :class:`RigFileError` naming the field."""
+    low = np.array([K[1, 0], K[2, 0], K[2, 1]])
+    if np.any(np.abs(low) > 1e-9 * max(1.0, np.abs(K).max())) or abs(K[2, 2] - 1) > 1e-9:
+        raise RigFileError(f"{path}: {where} is not an intrinsic matrix [[fx, s, cx], [0, fy, cy], "
+                           f"[0, 0, 1]] (got {np.round(K, 6).tolist()})")
+    for name, v in (("fx", K[0, 0]), ("fy", K[1, 1])):
+        if not 0 < v <= MAX_PIXELS:
+            raise RigFileError(f"{path}: {where}: {name} is {v:g}, expected a focal length "
+                               f"0 < {name} <= {MAX_PIXELS:g} pixels (the matrix must be invertible)")
+    for name, v in (("s", K[0, 1]), ("cx", K[0, 2]), ("cy", K[1, 2])):
+        if abs(v) > MAX_PIXELS:
+            raise RigFileError(f"{path}: {where}: {name} is {v:g}, expected at most "
+                               f"{MAX_PIXELS:g} pixels in size")
+
+
+def _check_geometry(path, where: str, v: np.ndarray, l: np.ndarray) -> None:
+    """The vertical vanishing point ``v`` and the vanishing line ``l`` of one camera: not zero,
+    ``l`` a line (its first two entries not both zero)."""
+    if not np.linalg.norm(v) > 1e-12:
+        raise RigFileError(f"{path}: {where}.v is zero, expected the vertical vanishing point (a "
+                           f"unit 3-vector); re-run crowdheads calibrate")
+    if not np.hypot(l[0], l[1]) > 1e-12 * max(1.0, abs(l[2])):
+        raise RigFileError(f"{path}: {where}.l is {l.tolist()}, not a line (its first two entries "
+                           f"are zero); expected the ground vanishing line; re-run crowdheads "
+                           f"calibrate")
+
+
+def _check_homography(path, where: str, H: np.ndarray) -> None:
+    """A ground homography must be invertible (condition number below 1e12)."""
+    with np.errstate(all="ignore"):
+        c = np.linalg.cond(H) if np.any(H) else np.inf
+    if not np.isfinite(c) or c > 1e12:
+        raise RigFileError(f"{path}: {where} is singular (not invertible), expected the ground "
+                           f"homography from the reference; re-run crowdheads calibrate")
+
+
 def _read_json(path) -> dict:
     path = Path(path)
     try:
@@ -201,8 +243,10 @@ def _camera(d, cid, path) -> cm.Camera:
     K = _matrix(d, "K", (3, 3), where, path)
     R = _matrix(d, "R", (3, 3), where, path)
     t = _matrix(d, "t", (3,), where, path)
+    _check_K(K, f"{where}.K", path)
     if abs(np.linalg.det(R) - 1) > 1e-4 or not np.allclose(R @ R.T, np.eye(3), atol=1e-4):
-        raise RigFileError(f"{path}: {where}.R is not a rotation matrix (det {np.linalg.det(R):.4g})")
+        raise RigFileError(f"{path}: {where}.R is not a rotation matrix (det {np.linalg.det(R):.4g}); "
+                           f"expected an orthonormal matrix with determinant 1")
     size = []
     for key in ("width", "height"):
         n = d.get(key, 0)
@@ -233,6 +277,7 @@ def load_rig(path) -> Rig:
         cam = _camera(c, cid, path)
         v = _matrix(c, "v", (3,), f"cameras.{cid}", path)
         l = _matrix(c, "l", (3,), f"cameras.{cid}", path)
+        _check_geometry(path, f"cameras.{cid}", v, l)
         a = c.get("alpha")
         if not isinstance(a, (int, float)) or not math.isfinite(a) or a == 0:
             raise RigFileError(f"{path}: cameras.{cid}.alpha is {a!r}, expected a finite non-zero number")
@@ -248,9 +293,20 @@ def load_rig(path) -> Rig:
         if j == ref:
             continue
         if j not in neigh:
+            if ref in neigh:
+                raise RigFileError(f"{path}: field 'neighbours' has no entry for camera {j!r} but "
+                                   f"one for {ref!r}, the file's 'reference': its neighbours were "
+                                   f"computed for another reference camera; re-run crowdheads "
+                                   f"calibrate instead of editing 'reference'")
             raise RigFileError(f"{path}: field 'neighbours' has no entry for camera {j!r}")
+        if not isinstance(neigh[j], dict):
+            raise RigFileError(f"{path}: neighbours.{j} must be an object with fields F and H0")
         F[j] = _matrix(neigh[j], "F", (3, 3), f"neighbours.{j}", path)
         H0[j] = _matrix(neigh[j], "H0", (3, 3), f"neighbours.{j}", path)
+        if not np.any(F[j]):
+            raise RigFileError(f"{path}: neighbours.{j}.F is all zero, expected the fundamental "
+                               f"matrix from the reference; re-run crowdheads calibrate")
+        _check_homography(path, f"neighbours.{j}.H0", H0[j])
     return Rig(ref, geo, F, H0, str(d.get("source", "known")), dict(diag))
 
 

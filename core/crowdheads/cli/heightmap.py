@@ -140,7 +140,9 @@ def run(args) -> int:
     try:
         params = dataclasses.replace(scene.heightmap, **over)
     except ValueError as e:
-        raise UserError(f"--{str(e).split(':')[0].split('.')[-1].replace('_', '-')}: {e}") from None
+        field = str(getattr(e, "field", "") or str(e).split(":")[0]).split(".")[-1]
+        option = "--iterations" if field == "bp_iterations" else f"--{field.replace('_', '-')}"
+        raise UserError(f"{option}: {e}") from None
     out = Path(args.output)
     if out.suffix != ".npy":
         raise UserError(f"-o {out}: expected a .npy file name")
