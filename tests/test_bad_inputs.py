@@ -351,3 +351,46 @@ class TestAnnotationFiles:
         line = fails(["evaluate", det, scene / "heads.csv", "--no-region", "-o", tmp_path / "e.csv"],
                      capsys, str(det), "not a header")
         assert "s3cr3t" not in line
+
+
+# --------------------------------------------------------------------------- Ctrl-C
+
+class TestInterrupt:
+    def test_ctrl_c_during_a_command(self, capsys, monkeypatch):
+        import crowdheads.cli.validate as v
+
+        def interrupted(args):
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(v, "run", interrupted)
+        code, out, err = run_cli(["validate", "x.toml"], capsys)
+        assert code == 130
+        assert err.strip() == "crowdheads validate: interrupted; run the same command again to resume"
+
+    def test_ctrl_c_during_start_up(self, capsys, monkeypatch):
+        def interrupted():
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(cli, "build_parser", interrupted)
+        code, out, err = run_cli(["validate", "x.toml"], capsys)
+        assert code == 130
+        assert len(err.strip().splitlines()) == 1 and "interrupted" in err
+
+    def test_local_workers_ignore_ctrl_c(self):
+        """Worker processes start with SIGINT ignored (Ctrl-C reaches the terminal's whole
+        process group: only the main process should react); the caller's handler is kept."""
+        import signal
+
+        pytest.importorskip("distributed")
+        from crowdheads.pipeline import dask_client
+
+        before = signal.getsignal(signal.SIGINT)
+        client = dask_client(workers=1)
+        try:
+            assert signal.getsignal(signal.SIGINT) is before
+            got = client.run(lambda: int(signal.getsignal(signal.SIGINT) == signal.SIG_IGN))
+            assert list(got.values()) == [1]
+        finally:
+            cluster = client.cluster
+            client.close()
+            cluster.close()

@@ -562,9 +562,19 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, proces
     if not workers or workers < 1:
         raise UserError(f"--workers must be >= 1, got {workers}")
     import logging
+    import signal
 
-    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=processes,
-                           dashboard_address=None, silence_logs=logging.WARNING)
+    # Worker processes start with Ctrl-C ignored (an ignored signal stays ignored in a new
+    # process): Ctrl-C interrupts this process only, which then closes the cluster, instead
+    # of every worker printing its own traceback.
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main and processes else None
+    try:
+        cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=processes,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
     return Client(cluster)
 
 

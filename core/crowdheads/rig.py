@@ -187,7 +187,7 @@ def _check_K(K: np.ndarray, where: str, path) -> None:
     """An intrinsic matrix ``[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`` with ``0 < fx, fy <=
     MAX_PIXELS`` (so invertible); raises :class:`RigFileError` naming the field."""
     low = np.array([K[1, 0], K[2, 0], K[2, 1]])
-    if np.any(np.abs(low) > 1e-9 * max(1.0, np.abs(K).max())) or abs(K[2, 2] - 1) > 1e-9:
+    if np.any(np.abs(low) > 1e-9 * max(1.0, np.abs(K).max())) or abs(K[2, 2] - 1) > 1e-6:
         raise RigFileError(f"{path}: {where} is not an intrinsic matrix [[fx, s, cx], [0, fy, cy], "
                            f"[0, 0, 1]] (got {np.round(K, 6).tolist()})")
     for name, v in (("fx", K[0, 0]), ("fy", K[1, 1])):
