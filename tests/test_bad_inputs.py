@@ -394,3 +394,108 @@ class TestInterrupt:
             cluster = client.cluster
             client.close()
             cluster.close()
+
+
+# --------------------------------------------------------------------------- concurrency and safety
+
+class TestOutputFolderLock:
+    def test_second_run_into_a_held_folder_stops_naming_the_first(self, scene, tmp_path, capsys):
+        import os
+
+        from crowdheads.io import folder_lock
+
+        out = tmp_path / "o"
+        out.mkdir()
+        with folder_lock(out, "crowdheads detect"):
+            line = fails(detect_args(scene, out), capsys, str(out), "another run",
+                         f"pid {os.getpid()}", "crowdheads detect", "started")
+        assert "frames" not in os.listdir(out) and "run.json" not in os.listdir(out)
+        assert line.count("\n") == 0
+        code, _, err = run_cli(detect_args(scene, out, "--theta-l", "0"), capsys)   # released
+        assert code == 0, err
+
+    def test_lock_of_a_killed_run_is_taken_over(self, scene, tmp_path, capsys):
+        """A lock file left by a process that is gone (kill -9) does not block the next run."""
+        from crowdheads.io import LOCK_NAME
+
+        out = tmp_path / "o"
+        out.mkdir()
+        (out / LOCK_NAME).write_text(json.dumps({"pid": 999999, "host": "x", "command": "c",
+                                                  "started": "2020"}))
+        code, _, err = run_cli(detect_args(scene, out, "--theta-l", "0"), capsys)
+        assert code == 0, err
+        assert json.loads((out / "run.json").read_text())["status"] == "complete"
+
+    def test_sweep_takes_the_lock_too(self, scene, tmp_path, capsys):
+        from crowdheads.io import folder_lock
+
+        out = tmp_path / "sw"
+        out.mkdir()
+        with folder_lock(out, "crowdheads detect"):
+            fails(["sweep", scene / "scene.toml", "--calibration", scene / "calibration.json",
+                   "--annotations", scene / "heads.csv", "--frames", "0:1", "--no-plot", "-o", out],
+                  capsys, "another run")
+        assert not (out / "sweep_frames").exists()
+
+
+class TestRunStatus:
+    @pytest.mark.parametrize("err, status", [(RuntimeError("scheduler went away"), "failed"),
+                                             (KeyboardInterrupt(), "interrupted")])
+    def test_a_run_that_stops_does_not_say_running(self, scene, tmp_path, err, status):
+        from crowdheads.pipeline import run_detect
+
+        @dataclass(frozen=True)
+        class Broken:
+            def __call__(self, *a):
+                raise err
+
+        out = tmp_path / "o"
+        with pytest.raises(type(err)):
+            run_detect(scene / "scene.toml", out, frames="0:1", calibration=scene / "calibration.json",
+                       estimator=Broken(), progress=False, tracking=TrackingParams(theta_l=0))
+        run = json.loads((out / "run.json").read_text())
+        assert run["status"] == status
+        if status == "failed":
+            assert run["error"] == "scheduler went away"
+
+
+class TestCalibrateReplaces:
+    def test_default_output_that_is_not_a_calibration_is_kept(self, scene, tmp_path, capsys):
+        """The scene's calibration field may name a cameras.json: calibrate does not replace it."""
+        import shutil
+
+        cams = tmp_path / "cameras.json"
+        shutil.copy(scene / "cameras.json", cams)
+        before = cams.read_bytes()
+        p = scene / f"{tmp_path.name}-cal.toml"
+        p.write_text((scene / "scene.toml").read_text().replace(
+            'reference = "center"', f'reference = "center"\ncalibration = "{cams}"', 1))
+        fails(["calibrate", p, "--known", scene / "cameras.json"], capsys, str(cams),
+              "'crowdheads-cameras'", "--overwrite")
+        assert cams.read_bytes() == before
+        code, _, err = run_cli(["calibrate", p, "--known", scene / "cameras.json", "--overwrite"], capsys)
+        assert code == 0, err
+        assert json.loads(cams.read_text())["format"] == "crowdheads-calibration"
+
+    @pytest.mark.parametrize("content", [b"notes I keep\n", b"\x00\x01binary"])
+    def test_output_that_is_not_a_calibration_is_kept(self, scene, tmp_path, capsys, content):
+        out = tmp_path / "c.json"
+        out.write_bytes(content)
+        fails(["calibrate", scene / "scene.toml", "--known", scene / "cameras.json", "-o", out],
+              capsys, str(out), "not a crowdheads calibration")
+        assert out.read_bytes() == content
+
+    def test_a_calibration_is_replaced(self, scene, tmp_path, capsys):
+        import shutil
+
+        out = tmp_path / "c.json"
+        shutil.copy(scene / "calibration.json", out)
+        code, _, err = run_cli(["calibrate", scene / "scene.toml", "--known", scene / "cameras.json",
+                                "-o", out], capsys)
+        assert code == 0, err
+
+
+def test_scheduler_help_warns_about_trust(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["detect", "--help"])
+    assert "scheduler you trust" in " ".join(capsys.readouterr().out.split())

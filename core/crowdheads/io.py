@@ -18,8 +18,8 @@ import numpy as np
 
 from .errors import OutputPathError
 
-__all__ = ["atomic_write_bytes", "ensure_folder", "atomic_write_text", "atomic_write_json", "atomic_save_npy",
-           "atomic_write_csv"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atomic_save_npy",
+           "atomic_write_csv", "ensure_folder", "folder_lock", "LOCK_NAME"]
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
@@ -128,3 +128,75 @@ def atomic_save_npy(path: str | os.PathLike, array: np.ndarray) -> Path:
 def atomic_write_csv(path: str | os.PathLike, df) -> Path:
     """Write a pandas DataFrame as CSV (no index) atomically."""
     return atomic_write_text(path, df.to_csv(index=False))
+
+
+#: the lock file of an output folder (see :func:`folder_lock`)
+LOCK_NAME = ".crowdheads.lock"
+
+
+class folder_lock:
+    """Hold the output folder ``folder`` for one run: a second run into it stops with a message.
+
+    The lock is an ``flock`` on ``folder/.crowdheads.lock``, which holds the process id, the
+    host, the command and the start time of the run that has it.  The operating system
+    releases it when the process ends, however it ends, so the lock of a killed run is
+    taken over by the next one.  Where ``fcntl`` is missing (Windows), nothing is locked.
+
+    Parameters
+    ----------
+    folder : path
+        An existing folder.
+    command : str
+        What holds the lock, for the message of the run that finds it held.
+
+    Raises
+    ------
+    OutputPathError
+        The folder is held by another running process (the message names its pid, command
+        and start time).
+    """
+
+    def __init__(self, folder, command: str = "crowdheads"):
+        self.path = Path(folder) / LOCK_NAME
+        self.command = command
+        self._fd = None
+
+    def __enter__(self) -> "folder_lock":
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            return self
+        import datetime
+        import socket
+
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as e:
+            raise OutputPathError(self.path, e) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            try:
+                held = json.loads(os.read(fd, 4096).decode("utf-8") or "{}")
+            except (OSError, ValueError):
+                held = {}
+            os.close(fd)
+            who = (f"pid {held.get('pid', '?')} on {held.get('host', '?')}, "
+                   f"{held.get('command', 'crowdheads')}, started {held.get('started', '?')}")
+            raise OutputPathError(self.path.parent, message=(
+                f"{self.path.parent}: another run is writing into this folder ({who}); wait for it "
+                f"to end, or use another output folder")) from None
+        info = {"pid": os.getpid(), "host": socket.gethostname(), "command": self.command,
+                "started": datetime.datetime.now().astimezone().isoformat(timespec="seconds")}
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps(info).encode("utf-8"), 0)
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is not None:
+            try:
+                os.ftruncate(self._fd, 0)
+            finally:
+                os.close(self._fd)   # closing releases the flock
+                self._fd = None

@@ -68,7 +68,7 @@ from .detect import (FUSED_COLUMNS, DetectParams, crowd_density, density_region,
 from .detect.maxima import DETECTION_COLUMNS
 from .detect.tracklets import TRACKLET_COLUMNS
 from .errors import UserError
-from .io import atomic_save_npy, atomic_write_csv, atomic_write_json, ensure_folder
+from .io import atomic_save_npy, atomic_write_csv, atomic_write_json, ensure_folder, folder_lock
 from .rig import check_rig_matches_scene
 
 __all__ = ["RUN_FORMAT", "FrameSpec", "FrameResult", "FrameProcessor", "HeightmapEstimator",
@@ -666,100 +666,125 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
     _warn_short_range(scene, idx, trk_params)
     spec = FrameSpec(str(scene.path), str(cal_path), hm_params, det_params, save_heightmaps, estimator)
     ensure_folder(out)
-    key = _frame_key(scene, rig, spec)
-    _check_key(out, key, overwrite)
+    with folder_lock(out, _command_text(command, "crowdheads detect")):
+        key = _frame_key(scene, rig, spec)
+        _check_key(out, key, overwrite)
 
-    def done(i):
-        return _frame_csv(out, i).exists() and (not save_heightmaps or _frame_npy(out, i).exists())
+        def done(i):
+            return _frame_csv(out, i).exists() and (not save_heightmaps or _frame_npy(out, i).exists())
 
-    pending = [i for i in idx if not done(i)]
-    damaged = [i for i in idx if i not in pending and not (
-        frame_file_ok(_frame_csv(out, i), i)
-        and (not save_heightmaps or frame_file_ok(_frame_npy(out, i), i)))]
-    if damaged:
-        warnings.warn(f"{out / 'frames'}: {len(damaged)} per-frame file(s) are empty, truncated or "
-                      f"not crowdheads results (frame {', '.join(map(str, damaged[:5]))}"
-                      f"{', ...' if len(damaged) > 5 else ''}); computing them again", UserWarning,
-                      stacklevel=2)
-        pending = sorted(set(pending) | set(damaged), key=idx.index)
-    skipped = len(idx) - len(pending)
-    run = {"format": RUN_FORMAT, "version": 1, "status": "running",
-           "command": command,
-           "scene": str(scene.path), "calibration": str(cal_path),
-           "frames": _frames_record(idx),
-           "parameters": {"heightmap": _params_dict(hm_params), "detect": _params_dict(det_params),
-                          "tracking": _params_dict(trk_params)},
-           "save_heightmaps": bool(save_heightmaps), "exports": list(exports),
-           "parallel": ({"scheduler": scheduler} if scheduler else {"workers": workers} if workers
-                        else ({"client": True} if client is not None else None)),
-           "versions": versions(("dask", "distributed") if (workers or scheduler or client) else ())}
-    atomic_write_json(out / "run.json", run)
+        pending = [i for i in idx if not done(i)]
+        damaged = [i for i in idx if i not in pending and not (
+            frame_file_ok(_frame_csv(out, i), i)
+            and (not save_heightmaps or frame_file_ok(_frame_npy(out, i), i)))]
+        if damaged:
+            warnings.warn(f"{out / 'frames'}: {len(damaged)} per-frame file(s) are empty, truncated or "
+                          f"not crowdheads results (frame {', '.join(map(str, damaged[:5]))}"
+                          f"{', ...' if len(damaged) > 5 else ''}); computing them again", UserWarning,
+                          stacklevel=2)
+            pending = sorted(set(pending) | set(damaged), key=idx.index)
+        skipped = len(idx) - len(pending)
+        run = {"format": RUN_FORMAT, "version": 1, "status": "running",
+               "command": command,
+               "scene": str(scene.path), "calibration": str(cal_path),
+               "frames": _frames_record(idx),
+               "parameters": {"heightmap": _params_dict(hm_params), "detect": _params_dict(det_params),
+                              "tracking": _params_dict(trk_params)},
+               "save_heightmaps": bool(save_heightmaps), "exports": list(exports),
+               "parallel": ({"scheduler": scheduler} if scheduler else {"workers": workers} if workers
+                            else ({"client": True} if client is not None else None)),
+               "versions": versions(("dask", "distributed") if (workers or scheduler or client) else ())}
+        atomic_write_json(out / "run.json", run)
+        try:
+            def write(res: FrameResult):
+                if save_heightmaps:
+                    atomic_save_npy(_frame_npy(out, res.index), res.heights.astype(np.float32))
+                atomic_write_csv(_frame_csv(out, res.index), frame_table(res.detections))
 
-    def write(res: FrameResult):
-        if save_heightmaps:
-            atomic_save_npy(_frame_npy(out, res.index), res.heights.astype(np.float32))
-        atomic_write_csv(_frame_csv(out, res.index), frame_table(res.detections))
-
-    t_frames = time.perf_counter()
-    bar = _progress(len(idx), skipped, progress)
-    try:
-        if pending and (workers or scheduler or client is not None):
-            own = client is None
-            cl = client if client is not None else dask_client(workers, scheduler, processes)
+            t_frames = time.perf_counter()
+            bar = _progress(len(idx), skipped, progress)
             try:
-                from dask.distributed import as_completed
+                if pending and (workers or scheduler or client is not None):
+                    own = client is None
+                    cl = client if client is not None else dask_client(workers, scheduler, processes)
+                    try:
+                        from dask.distributed import as_completed
 
-                threads = None
-                if not scheduler and client is None:  # a local cluster: share this machine's cores
-                    threads = max(1, (os.cpu_count() or 1) // int(workers))
-                futs = [cl.submit(process_frame, spec, i, threads, pure=False,
-                                  key=f"crowdheads-frame-{i}-{key_token(key)}") for i in pending]
-                for fut in as_completed(futs):
-                    write(fut.result())
-                    fut.release()
-                    bar.update(1)
+                        threads = None
+                        if not scheduler and client is None:  # a local cluster: share this machine's cores
+                            threads = max(1, (os.cpu_count() or 1) // int(workers))
+                        futs = [cl.submit(process_frame, spec, i, threads, pure=False,
+                                          key=f"crowdheads-frame-{i}-{key_token(key)}") for i in pending]
+                        for fut in as_completed(futs):
+                            write(fut.result())
+                            fut.release()
+                            bar.update(1)
+                    finally:
+                        if own:
+                            cluster = getattr(cl, "cluster", None)
+                            cl.close()
+                            if cluster is not None:
+                                cluster.close()
+                elif pending:
+                    proc = FrameProcessor(spec, scene=scene, rig=rig)
+                    for i in pending:
+                        write(proc.process(i))
+                        bar.update(1)
             finally:
-                if own:
-                    cluster = getattr(cl, "cluster", None)
-                    cl.close()
-                    if cluster is not None:
-                        cluster.close()
-        elif pending:
-            proc = FrameProcessor(spec, scene=scene, rig=rig)
-            for i in pending:
-                write(proc.process(i))
-                bar.update(1)
-    finally:
-        bar.close()
-    t_frames = time.perf_counter() - t_frames
+                bar.close()
+            t_frames = time.perf_counter() - t_frames
 
-    # tracklets, from the per-frame files of the whole range
-    tables = [read_frame_table(_frame_csv(out, i)) for i in idx]
-    tables = [t for t in tables if len(t)]
-    det = pd.concat(tables, ignore_index=True) if tables else empty_detections()
-    kept, tracklets = track(det, trk_params, frames=idx)
-    kept = kept[OUTPUT_COLUMNS]
-    outputs = [str(atomic_write_csv(out / "detections.csv", kept)),
-               str(atomic_write_csv(out / "tracklets.csv", tracklets[TRACKLET_COLUMNS]))]
-    if "mot" in exports:
-        from .detect.export import write_mot
+            # tracklets, from the per-frame files of the whole range
+            tables = [read_frame_table(_frame_csv(out, i)) for i in idx]
+            tables = [t for t in tables if len(t)]
+            det = pd.concat(tables, ignore_index=True) if tables else empty_detections()
+            kept, tracklets = track(det, trk_params, frames=idx)
+            kept = kept[OUTPUT_COLUMNS]
+            outputs = [str(atomic_write_csv(out / "detections.csv", kept)),
+                       str(atomic_write_csv(out / "tracklets.csv", tracklets[TRACKLET_COLUMNS]))]
+            if "mot" in exports:
+                from .detect.export import write_mot
 
-        t = tracklets.merge(kept[["track_id", "frame", "score"]], on=["track_id", "frame"], how="left")
-        outputs.append(str(write_mot(out / "tracklets_mot.txt", t, rig.ref.camera)))
-    if "wildtrack" in exports:
-        from .detect.export import write_wildtrack
+                t = tracklets.merge(kept[["track_id", "frame", "score"]], on=["track_id", "frame"], how="left")
+                outputs.append(str(write_mot(out / "tracklets_mot.txt", t, rig.ref.camera)))
+            if "wildtrack" in exports:
+                from .detect.export import write_wildtrack
 
-        outputs.append(str(write_wildtrack(out / "wildtrack", kept, rig, frames=idx)))
-    seconds = time.perf_counter() - t_start
-    summary = RunSummary(out, idx, len(pending), skipped, len(det), len(kept),
-                         int(kept["track_id"].nunique()), seconds, outputs, t_frames)
-    run.update(status="complete", frames_computed=len(pending), frames_skipped=skipped,
-               counts={"detections": len(det), "kept": len(kept), "tracklets": summary.n_tracklets},
-               timing={"total_s": round(seconds, 3), "frames_s": round(t_frames, 3),
-                       "fps": round(len(pending) / t_frames, 4) if pending and t_frames > 0 else None},
-               outputs=[os.path.relpath(p, out) for p in outputs])
-    atomic_write_json(out / "run.json", run)
-    return summary
+                outputs.append(str(write_wildtrack(out / "wildtrack", kept, rig, frames=idx)))
+            seconds = time.perf_counter() - t_start
+            summary = RunSummary(out, idx, len(pending), skipped, len(det), len(kept),
+                                 int(kept["track_id"].nunique()), seconds, outputs, t_frames)
+            run.update(status="complete", frames_computed=len(pending), frames_skipped=skipped,
+                       counts={"detections": len(det), "kept": len(kept), "tracklets": summary.n_tracklets},
+                       timing={"total_s": round(seconds, 3), "frames_s": round(t_frames, 3),
+                               "fps": round(len(pending) / t_frames, 4) if pending and t_frames > 0 else None},
+                       outputs=[os.path.relpath(p, out) for p in outputs])
+            atomic_write_json(out / "run.json", run)
+        except BaseException as e:
+            _record_failure(out, run, e)
+            raise
+        return summary
+
+
+def _command_text(command, default: str) -> str:
+    """The command of a ``run.json`` record (:func:`crowdheads.cli.detect.command_record`) as
+    one short string, for the lock of the output folder."""
+    if isinstance(command, dict) and isinstance(command.get("command"), str):
+        return command["command"]
+    return default
+
+
+def _record_failure(out: Path, run: dict, err: BaseException) -> None:
+    """Rewrite ``run.json`` with ``status`` ``"interrupted"`` (Ctrl-C) or ``"failed"`` and the
+    message, so that a run that stopped never says ``"running"``; never raises."""
+    interrupted = isinstance(err, KeyboardInterrupt)
+    rec = dict(run, status="interrupted" if interrupted else "failed")
+    if not interrupted:
+        rec["error"] = str(err).splitlines()[0] if str(err) else type(err).__name__
+    try:
+        atomic_write_json(out / "run.json", rec)
+    except Exception:  # a full disk: the error being raised says more
+        pass
 
 
 def _warn_short_range(scene, idx: list, trk, theta_ls=None) -> None:
@@ -901,53 +926,54 @@ def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotat
     key["heightmap"].pop("lam", None)
     sdir = out / "sweep_frames"
     ensure_folder(out)
-    _check_key_dir(sdir, key)
+    with folder_lock(out, "crowdheads sweep"):
+        _check_key_dir(sdir, key)
 
-    def path(lam, i):
-        return sdir / f"lam_{lam:g}" / f"{i:06d}.csv"
+        def path(lam, i):
+            return sdir / f"lam_{lam:g}" / f"{i:06d}.csv"
 
-    proc = None
-    from .frames import read_rig_frame
+        proc = None
+        from .frames import read_rig_frame
 
-    bar = _progress(len(idx), 0, progress, desc="sweep")
-    try:
-        for i in idx:
-            todo = [lam for lam in lams if not frame_file_ok(path(lam, i), i)]
-            if todo:
-                proc = proc or FrameProcessor(spec, scene=scene, rig=rig)
-                images = read_rig_frame(scene, i)
-                for lam in todo:
-                    d, _ = proc.detect_frame(i, images, hm[lam])
-                    atomic_write_csv(path(lam, i), frame_table(d))
-            bar.update(1)
-    finally:
-        bar.close()
+        bar = _progress(len(idx), 0, progress, desc="sweep")
+        try:
+            for i in idx:
+                todo = [lam for lam in lams if not frame_file_ok(path(lam, i), i)]
+                if todo:
+                    proc = proc or FrameProcessor(spec, scene=scene, rig=rig)
+                    images = read_rig_frame(scene, i)
+                    for lam in todo:
+                        d, _ = proc.detect_frame(i, images, hm[lam])
+                        atomic_write_csv(path(lam, i), frame_table(d))
+                bar.update(1)
+        finally:
+            bar.close()
 
-    from .detect.tracklets import link_tracklets, select_tracklets
+        from .detect.tracklets import link_tracklets, select_tracklets
 
-    rows = []
-    for lam in lams:
-        tables = [t for t in (read_frame_table(path(lam, i)) for i in idx) if len(t)]
-        det = pd.concat(tables, ignore_index=True) if tables else empty_detections()
-        det = det.sort_values("frame", kind="stable").reset_index(drop=True)
-        ids = link_tracklets(det, trk.theta_d, trk.theta_h, frames=idx, max_gap=trk.max_gap,
-                             predict_window=trk.predict_window)
-        for tl in theta_ls:
-            kept = select_tracklets(det, ids, tl, trk.min_refs,
-                                    fill=trk.fill_gaps and trk.max_gap > 0, frames=idx,
-                                    max_gap=trk.max_gap)
-            ev = evaluate(kept, ann, radius=radius, region=region, frames=idx)
-            o = ev.overall
-            rows.append({"lam": lam, "theta_l": tl, **{k: o[k] for k in SWEEP_COLUMNS[2:]}})
-    table = pd.DataFrame(rows, columns=SWEEP_COLUMNS)
-    outputs = [str(atomic_write_csv(out / "sweep.csv", table))]
-    from .io import atomic_write_text
+        rows = []
+        for lam in lams:
+            tables = [t for t in (read_frame_table(path(lam, i)) for i in idx) if len(t)]
+            det = pd.concat(tables, ignore_index=True) if tables else empty_detections()
+            det = det.sort_values("frame", kind="stable").reset_index(drop=True)
+            ids = link_tracklets(det, trk.theta_d, trk.theta_h, frames=idx, max_gap=trk.max_gap,
+                                 predict_window=trk.predict_window)
+            for tl in theta_ls:
+                kept = select_tracklets(det, ids, tl, trk.min_refs,
+                                        fill=trk.fill_gaps and trk.max_gap > 0, frames=idx,
+                                        max_gap=trk.max_gap)
+                ev = evaluate(kept, ann, radius=radius, region=region, frames=idx)
+                o = ev.overall
+                rows.append({"lam": lam, "theta_l": tl, **{k: o[k] for k in SWEEP_COLUMNS[2:]}})
+        table = pd.DataFrame(rows, columns=SWEEP_COLUMNS)
+        outputs = [str(atomic_write_csv(out / "sweep.csv", table))]
+        from .io import atomic_write_text
 
-    md = sweep_markdown(table, scene, radius, region_source, idx)
-    outputs.append(str(atomic_write_text(out / "sweep.md", md)))
-    if plot:
-        outputs.append(str(plot_sweep(table, out / "sweep_pr.png")))
-    return SweepResult(table, outputs, region_source)
+        md = sweep_markdown(table, scene, radius, region_source, idx)
+        outputs.append(str(atomic_write_text(out / "sweep.md", md)))
+        if plot:
+            outputs.append(str(plot_sweep(table, out / "sweep_pr.png")))
+        return SweepResult(table, outputs, region_source)
 
 
 def _check_key_dir(d: Path, key: dict) -> None:

@@ -38,6 +38,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("-o", "--output", metavar="CALIBRATION_JSON",
                    help="output file (default: the scene's calibration field, else "
                         "calibration.json next to the scene file)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the output file even if it is not a crowdheads calibration "
+                        "(without it, only a calibration.json is replaced)")
     p.set_defaults(func=run)
 
 
@@ -178,13 +181,42 @@ def _summary(rig, scene, out) -> str:
     return "\n".join(lines)
 
 
+def check_replaceable(out: Path, overwrite: bool = False) -> None:
+    """Refuse to replace ``out`` unless it is missing or a crowdheads calibration (or
+    ``overwrite``): a default output taken from the scene's ``calibration`` field may name a
+    ``cameras.json`` or any other file.
+
+    Raises
+    ------
+    UserError
+        ``out`` holds something else; the message says how to go on.
+    """
+    import json
+
+    from ..rig import FORMAT
+
+    if overwrite or not out.is_file():
+        return
+    try:
+        fmt = json.loads(out.read_text(encoding="utf-8")).get("format")
+    except (OSError, ValueError, AttributeError):
+        fmt = None
+    if fmt != FORMAT:
+        what = f"a {fmt!r} file" if isinstance(fmt, str) else "not a crowdheads calibration"
+        raise UserError(f"{out}: exists and is {what}; not replaced: give -o another path, or "
+                        f"--overwrite to replace it")
+
+
 def run(args) -> int:
     from ..config import load_scene
     from ..rig import save_rig
 
     scene = load_scene(args.scene)
+    if args.output == "":
+        raise UserError("-o '': expected a file name")
     out = Path(args.output) if args.output else (scene.calibration or
                                                  scene.directory / "calibration.json")
+    check_replaceable(out, getattr(args, "overwrite", False))
     if args.known:
         rig, warnings = calibrate_known(scene, args.known)
     else:

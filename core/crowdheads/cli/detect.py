@@ -183,7 +183,9 @@ def add_parser(subparsers) -> None:
     par.add_argument("--workers", type=int, metavar="N", help="start a local Dask cluster of N workers")
     par.add_argument("--scheduler", metavar="ADDRESS",
                      help="use a running Dask scheduler, e.g. tcp://host:8786 (workers must see the "
-                          "frames and the calibration at the same paths)")
+                          "frames and the calibration at the same paths).  Any address is "
+                          "accepted and Dask runs the code a scheduler sends: connect only to a "
+                          "scheduler you trust, on a network you trust")
     p.add_argument("--overwrite", action="store_true",
                    help="discard per-frame results in OUT computed with other settings")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
