@@ -250,16 +250,27 @@ class TestCalibrationGeometry:
         (lambda d: d["cameras"]["left"]["K"][2].__setitem__(2, 0), ("cameras.left.K", "intrinsic matrix")),
         (lambda d: d["cameras"]["center"].update(R=[[1, 0, 0], [0, 1, 0], [0, 0, 0]]),
          ("cameras.center.R", "rotation")),
+        (lambda d: d["cameras"]["left"].update(v=d["cameras"]["right"]["l"]), ("cameras.left.v", "degrees away")),
+        (lambda d: d["cameras"]["left"].update(l=[1.0, 0.0, -30.0]), ("cameras.left.l", "degrees away")),
         (lambda d: d.update(reference="left"), ("'neighbours'", "another reference camera")),
         (lambda d: d["neighbours"].update(left=[1, 2]), ("neighbours.left", "F and H0")),
     ], ids=["H0-zero", "H0-rank1", "F-zero", "v-zero", "l-zero", "l-at-infinity", "K-singular",
-            "fx-huge", "K-last-row", "R-singular", "reference-edited", "neighbour-not-object"])
+            "fx-huge", "K-last-row", "R-singular", "v-not-vertical", "l-not-horizon", "reference-edited",
+            "neighbour-not-object"])
     def test_detect_refuses_a_broken_calibration(self, scene, tmp_path, capsys, edit, needles):
         cal = _edit_json(scene / "calibration.json", tmp_path / "cal.json", edit)
         args = detect_args(scene, tmp_path / "o")
         args[args.index("--calibration") + 1] = cal
         fails(args, capsys, str(cal), *needles)
         assert not (tmp_path / "o" / "run.json").exists()
+
+    def test_a_video_style_calibration_agrees_with_its_cameras(self, scene):
+        """``v`` and ``l`` of a rig built from cameras are exactly their vertical (0 degrees)."""
+        from crowdheads.rig import load_rig, vertical_angles
+
+        rig = load_rig(scene / "calibration.json")
+        for g in rig.cameras.values():
+            assert max(vertical_angles(g.camera, g.v, g.l)) < 1e-6
 
     def test_heightmap_refuses_a_zero_vanishing_point(self, scene, tmp_path, capsys):
         cal = _edit_json(scene / "calibration.json", tmp_path / "cal.json",
@@ -499,3 +510,27 @@ def test_scheduler_help_warns_about_trust(capsys):
     with pytest.raises(SystemExit):
         cli.main(["detect", "--help"])
     assert "scheduler you trust" in " ".join(capsys.readouterr().out.split())
+
+
+def test_heightmap_full_disk_on_the_preview_leaves_nothing(scene, tmp_path, capsys, monkeypatch):
+    import crowdheads.io as cio
+
+    real = cio.atomic_write_bytes
+
+    def full(path, data):
+        if str(path).endswith(".png"):
+            raise cio.OutputPathError(path, OSError(errno.ENOSPC, "No space left on device"))
+        return real(path, data)
+
+    monkeypatch.setattr(cio, "atomic_write_bytes", full)
+    out = tmp_path / "h.npy"
+    fails(["heightmap", scene / "scene.toml", "--calibration", scene / "calibration.json",
+           "--frame", "0", "--iterations", "1", "-o", out], capsys, "h.png", "disk is full")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_calibrate_output_empty_string(scene, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    fails(["calibrate", scene / "scene.toml", "--known", scene / "cameras.json", "-o", ""], capsys,
+          "-o ''")
+    assert list(tmp_path.iterdir()) == []

@@ -745,7 +745,8 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
             if "mot" in exports:
                 from .detect.export import write_mot
 
-                t = tracklets.merge(kept[["track_id", "frame", "score"]], on=["track_id", "frame"], how="left")
+                t = tracklets.merge(kept[["track_id", "frame", "score"]], on=["track_id", "frame"],
+                                    how="left")
                 outputs.append(str(write_mot(out / "tracklets_mot.txt", t, rig.ref.camera)))
             if "wildtrack" in exports:
                 from .detect.export import write_wildtrack
@@ -757,7 +758,8 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
             run.update(status="complete", frames_computed=len(pending), frames_skipped=skipped,
                        counts={"detections": len(det), "kept": len(kept), "tracklets": summary.n_tracklets},
                        timing={"total_s": round(seconds, 3), "frames_s": round(t_frames, 3),
-                               "fps": round(len(pending) / t_frames, 4) if pending and t_frames > 0 else None},
+                               "fps": (round(len(pending) / t_frames, 4) if pending and t_frames > 0
+                                       else None)},
                        outputs=[os.path.relpath(p, out) for p in outputs])
             atomic_write_json(out / "run.json", run)
         except BaseException as e:

@@ -212,6 +212,46 @@ def _check_geometry(path, where: str, v: np.ndarray, l: np.ndarray) -> None:
                            f"calibrate")
 
 
+#: largest angle, degrees, between the vertical of ``v`` (or of ``l``) and the camera's
+#: ``R e_z`` in a calibration file (video calibrations agree to a few degrees)
+MAX_VERTICAL_ANGLE = 20.0
+
+
+def vertical_angles(camera: cm.Camera, v: np.ndarray, l: np.ndarray) -> tuple[float, float]:
+    """Angles, degrees, between the world vertical ``R e_z`` of ``camera`` and the directions
+    that its ``v`` (``K^-1 v``) and ``l`` (``K^T l``) give; 0 for a rig from known cameras.
+
+    Parameters
+    ----------
+    camera : Camera
+    v, l : (3,) arrays
+        Vertical vanishing point and ground vanishing line.
+
+    Returns
+    -------
+    (float, float)
+        Angles of ``v`` and of ``l``, in [0, 90].
+    """
+    up = camera.R[:, 2]
+    out = []
+    for d in (np.linalg.solve(camera.K, v), camera.K.T @ l):
+        n = np.linalg.norm(d)
+        c = abs(float(d @ up)) / n if n > 0 else 0.0
+        out.append(float(np.degrees(np.arccos(min(1.0, c)))))
+    return out[0], out[1]
+
+
+def _check_vertical(path, where: str, camera: cm.Camera, v: np.ndarray, l: np.ndarray) -> None:
+    """``v`` and ``l`` must agree with ``K R`` (:func:`vertical_angles`) within
+    :data:`MAX_VERTICAL_ANGLE`."""
+    av, al = vertical_angles(camera, v, l)
+    for name, a in (("v", av), ("l", al)):
+        if a > MAX_VERTICAL_ANGLE:
+            raise RigFileError(f"{path}: {where}.{name} is {a:.0f} degrees away from the vertical of "
+                               f"the camera's K and R (at most {MAX_VERTICAL_ANGLE:g} expected): "
+                               f"the file mixes two calibrations; re-run crowdheads calibrate")
+
+
 def _check_homography(path, where: str, H: np.ndarray) -> None:
     """A ground homography must be invertible (condition number below 1e12)."""
     with np.errstate(all="ignore"):
@@ -278,6 +318,7 @@ def load_rig(path) -> Rig:
         v = _matrix(c, "v", (3,), f"cameras.{cid}", path)
         l = _matrix(c, "l", (3,), f"cameras.{cid}", path)
         _check_geometry(path, f"cameras.{cid}", v, l)
+        _check_vertical(path, f"cameras.{cid}", cam, v, l)
         a = c.get("alpha")
         if not isinstance(a, (int, float)) or not math.isfinite(a) or a == 0:
             raise RigFileError(f"{path}: cameras.{cid}.alpha is {a!r}, expected a finite non-zero number")

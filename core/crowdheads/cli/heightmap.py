@@ -161,7 +161,11 @@ def run(args) -> int:
                                            float(params.heights[-1])))
     if not ok:  # pragma: no cover
         raise UserError(f"{png}: could not encode the preview")
-    atomic_write_bytes(png, buf.tobytes())
+    try:
+        atomic_write_bytes(png, buf.tobytes())
+    except OSError:     # a full disk: no height map without its preview
+        out.unlink(missing_ok=True)
+        raise
     known = np.isfinite(res.heights)
     t = res.timings
     print(f"wrote {out} and {png}: {res.heights.shape[1]}x{res.heights.shape[0]}, "
