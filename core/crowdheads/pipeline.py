@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import io as _io
 import json
 import os
 import platform
@@ -67,13 +68,13 @@ from .detect import (FUSED_COLUMNS, DetectParams, crowd_density, density_region,
 from .detect.maxima import DETECTION_COLUMNS
 from .detect.tracklets import TRACKLET_COLUMNS
 from .errors import UserError
-from .io import atomic_save_npy, atomic_write_csv, atomic_write_json
+from .io import atomic_save_npy, atomic_write_csv, atomic_write_json, ensure_folder, folder_lock
 from .rig import check_rig_matches_scene
 
 __all__ = ["RUN_FORMAT", "FrameSpec", "FrameResult", "FrameProcessor", "HeightmapEstimator",
            "load_calibration", "resolve_rig", "frame_indices", "process_frame", "run_detect",
            "RunSummary", "read_frame_table", "versions", "dask_client", "run_sweep", "SweepResult",
-           "prepare_annotations", "plot_sweep", "sweep_markdown", "processed_frames"]
+           "prepare_annotations", "plot_sweep", "sweep_markdown", "processed_frames", "frame_file_ok"]
 
 RUN_FORMAT = "crowdheads-run"
 OUTPUT_COLUMNS = DETECTION_COLUMNS + ["track_id"]
@@ -409,6 +410,51 @@ def read_frame_table(path) -> pd.DataFrame:
     return empty_fused() if "n_refs" in df.columns else empty_detections()
 
 
+def frame_file_ok(path, index: int, columns=None) -> bool:
+    """Whether a per-frame ``frames/NNNNNN.csv`` (or ``heightmaps/NNNNNN.npy``) can be reused.
+
+    A file written by crowdheads is complete (atomic writes); one that is empty, truncated,
+    not a table, or holds another frame's rows was damaged or put there by something else,
+    and is computed again.
+
+    Parameters
+    ----------
+    path : path
+        The file; ``.npy`` files are checked by reading their header.
+    index : int
+        The frame the file should hold.
+    columns : list of str, optional
+        The columns a ``.csv`` must have exactly (default: those of :func:`frame_table`).
+
+    Returns
+    -------
+    bool
+    """
+    path = Path(path)
+    if not path.is_file():
+        return False
+    if path.suffix == ".npy":
+        try:
+            a = np.load(path, mmap_mode="r", allow_pickle=False)
+            return a.ndim == 2 and a.dtype == np.float32
+        except (OSError, ValueError, EOFError):
+            return False
+    try:
+        data = path.read_bytes()
+        if not data.endswith(b"\n"):       # a table written by pandas ends its last row
+            return False
+        df = pd.read_csv(_io.BytesIO(data), dtype=_DTYPES)
+    except (OSError, ValueError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError):
+        return False
+    cols = list(df.columns)
+    if columns is not None:
+        if cols != list(columns):
+            return False
+    elif cols not in (DETECTION_COLUMNS, FUSED_COLUMNS):
+        return False
+    return bool((df["frame"] == index).all() and df[["x", "y", "height"]].notna().all().all())
+
+
 def versions(extra=()) -> dict:
     """Versions of Python and of the libraries that shape the results."""
     import importlib.metadata as md
@@ -516,9 +562,19 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, proces
     if not workers or workers < 1:
         raise UserError(f"--workers must be >= 1, got {workers}")
     import logging
+    import signal
 
-    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=processes,
-                           dashboard_address=None, silence_logs=logging.WARNING)
+    # Worker processes start with Ctrl-C ignored (an ignored signal stays ignored in a new
+    # process): Ctrl-C interrupts this process only, which then closes the cluster, instead
+    # of every worker printing its own traceback.
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main and processes else None
+    try:
+        cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=processes,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
     return Client(cluster)
 
 
@@ -591,7 +647,11 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
     t_start = time.perf_counter()
     if not hasattr(scene, "cameras"):
         scene = load_scene(scene)
+    if os.fspath(out) == "":
+        raise UserError("-o '': expected an output folder name")
     out = Path(out)
+    if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
+        raise UserError(f"--workers {workers}: expected an integer >= 1 (the number of Dask workers)")
     exports = tuple(exports or ())
     bad = [e for e in exports if e not in ("mot", "wildtrack")]
     if bad:
@@ -605,92 +665,128 @@ def run_detect(scene, out, frames=None, calibration=None, heightmap=None, detect
         raise UserError(f"{scene.path}: the frame range selects no frames")
     _warn_short_range(scene, idx, trk_params)
     spec = FrameSpec(str(scene.path), str(cal_path), hm_params, det_params, save_heightmaps, estimator)
-    out.mkdir(parents=True, exist_ok=True)
-    key = _frame_key(scene, rig, spec)
-    _check_key(out, key, overwrite)
+    ensure_folder(out)
+    with folder_lock(out, _command_text(command, "crowdheads detect")):
+        key = _frame_key(scene, rig, spec)
+        _check_key(out, key, overwrite)
 
-    def done(i):
-        return _frame_csv(out, i).exists() and (not save_heightmaps or _frame_npy(out, i).exists())
+        def done(i):
+            return _frame_csv(out, i).exists() and (not save_heightmaps or _frame_npy(out, i).exists())
 
-    pending = [i for i in idx if not done(i)]
-    skipped = len(idx) - len(pending)
-    run = {"format": RUN_FORMAT, "version": 1, "status": "running",
-           "command": command,
-           "scene": str(scene.path), "calibration": str(cal_path),
-           "frames": _frames_record(idx),
-           "parameters": {"heightmap": _params_dict(hm_params), "detect": _params_dict(det_params),
-                          "tracking": _params_dict(trk_params)},
-           "save_heightmaps": bool(save_heightmaps), "exports": list(exports),
-           "parallel": ({"scheduler": scheduler} if scheduler else {"workers": workers} if workers
-                        else ({"client": True} if client is not None else None)),
-           "versions": versions(("dask", "distributed") if (workers or scheduler or client) else ())}
-    atomic_write_json(out / "run.json", run)
+        pending = [i for i in idx if not done(i)]
+        damaged = [i for i in idx if i not in pending and not (
+            frame_file_ok(_frame_csv(out, i), i)
+            and (not save_heightmaps or frame_file_ok(_frame_npy(out, i), i)))]
+        if damaged:
+            warnings.warn(f"{out / 'frames'}: {len(damaged)} per-frame file(s) are empty, truncated or "
+                          f"not crowdheads results (frame {', '.join(map(str, damaged[:5]))}"
+                          f"{', ...' if len(damaged) > 5 else ''}); computing them again", UserWarning,
+                          stacklevel=2)
+            pending = sorted(set(pending) | set(damaged), key=idx.index)
+        skipped = len(idx) - len(pending)
+        run = {"format": RUN_FORMAT, "version": 1, "status": "running",
+               "command": command,
+               "scene": str(scene.path), "calibration": str(cal_path),
+               "frames": _frames_record(idx),
+               "parameters": {"heightmap": _params_dict(hm_params), "detect": _params_dict(det_params),
+                              "tracking": _params_dict(trk_params)},
+               "save_heightmaps": bool(save_heightmaps), "exports": list(exports),
+               "parallel": ({"scheduler": scheduler} if scheduler else {"workers": workers} if workers
+                            else ({"client": True} if client is not None else None)),
+               "versions": versions(("dask", "distributed") if (workers or scheduler or client) else ())}
+        atomic_write_json(out / "run.json", run)
+        try:
+            def write(res: FrameResult):
+                if save_heightmaps:
+                    atomic_save_npy(_frame_npy(out, res.index), res.heights.astype(np.float32))
+                atomic_write_csv(_frame_csv(out, res.index), frame_table(res.detections))
 
-    def write(res: FrameResult):
-        if save_heightmaps:
-            atomic_save_npy(_frame_npy(out, res.index), res.heights.astype(np.float32))
-        atomic_write_csv(_frame_csv(out, res.index), frame_table(res.detections))
-
-    t_frames = time.perf_counter()
-    bar = _progress(len(idx), skipped, progress)
-    try:
-        if pending and (workers or scheduler or client is not None):
-            own = client is None
-            cl = client if client is not None else dask_client(workers, scheduler, processes)
+            t_frames = time.perf_counter()
+            bar = _progress(len(idx), skipped, progress)
             try:
-                from dask.distributed import as_completed
+                if pending and (workers or scheduler or client is not None):
+                    own = client is None
+                    cl = client if client is not None else dask_client(workers, scheduler, processes)
+                    try:
+                        from dask.distributed import as_completed
 
-                threads = None
-                if not scheduler and client is None:  # a local cluster: share this machine's cores
-                    threads = max(1, (os.cpu_count() or 1) // int(workers))
-                futs = [cl.submit(process_frame, spec, i, threads, pure=False,
-                                  key=f"crowdheads-frame-{i}-{key_token(key)}") for i in pending]
-                for fut in as_completed(futs):
-                    write(fut.result())
-                    fut.release()
-                    bar.update(1)
+                        threads = None
+                        if not scheduler and client is None:  # a local cluster: share this machine's cores
+                            threads = max(1, (os.cpu_count() or 1) // int(workers))
+                        futs = [cl.submit(process_frame, spec, i, threads, pure=False,
+                                          key=f"crowdheads-frame-{i}-{key_token(key)}") for i in pending]
+                        for fut in as_completed(futs):
+                            write(fut.result())
+                            fut.release()
+                            bar.update(1)
+                    finally:
+                        if own:
+                            cluster = getattr(cl, "cluster", None)
+                            cl.close()
+                            if cluster is not None:
+                                cluster.close()
+                elif pending:
+                    proc = FrameProcessor(spec, scene=scene, rig=rig)
+                    for i in pending:
+                        write(proc.process(i))
+                        bar.update(1)
             finally:
-                if own:
-                    cluster = getattr(cl, "cluster", None)
-                    cl.close()
-                    if cluster is not None:
-                        cluster.close()
-        elif pending:
-            proc = FrameProcessor(spec, scene=scene, rig=rig)
-            for i in pending:
-                write(proc.process(i))
-                bar.update(1)
-    finally:
-        bar.close()
-    t_frames = time.perf_counter() - t_frames
+                bar.close()
+            t_frames = time.perf_counter() - t_frames
 
-    # tracklets, from the per-frame files of the whole range
-    tables = [read_frame_table(_frame_csv(out, i)) for i in idx]
-    tables = [t for t in tables if len(t)]
-    det = pd.concat(tables, ignore_index=True) if tables else empty_detections()
-    kept, tracklets = track(det, trk_params, frames=idx)
-    kept = kept[OUTPUT_COLUMNS]
-    outputs = [str(atomic_write_csv(out / "detections.csv", kept)),
-               str(atomic_write_csv(out / "tracklets.csv", tracklets[TRACKLET_COLUMNS]))]
-    if "mot" in exports:
-        from .detect.export import write_mot
+            # tracklets, from the per-frame files of the whole range
+            tables = [read_frame_table(_frame_csv(out, i)) for i in idx]
+            tables = [t for t in tables if len(t)]
+            det = pd.concat(tables, ignore_index=True) if tables else empty_detections()
+            kept, tracklets = track(det, trk_params, frames=idx)
+            kept = kept[OUTPUT_COLUMNS]
+            outputs = [str(atomic_write_csv(out / "detections.csv", kept)),
+                       str(atomic_write_csv(out / "tracklets.csv", tracklets[TRACKLET_COLUMNS]))]
+            if "mot" in exports:
+                from .detect.export import write_mot
 
-        t = tracklets.merge(kept[["track_id", "frame", "score"]], on=["track_id", "frame"], how="left")
-        outputs.append(str(write_mot(out / "tracklets_mot.txt", t, rig.ref.camera)))
-    if "wildtrack" in exports:
-        from .detect.export import write_wildtrack
+                t = tracklets.merge(kept[["track_id", "frame", "score"]], on=["track_id", "frame"],
+                                    how="left")
+                outputs.append(str(write_mot(out / "tracklets_mot.txt", t, rig.ref.camera)))
+            if "wildtrack" in exports:
+                from .detect.export import write_wildtrack
 
-        outputs.append(str(write_wildtrack(out / "wildtrack", kept, rig, frames=idx)))
-    seconds = time.perf_counter() - t_start
-    summary = RunSummary(out, idx, len(pending), skipped, len(det), len(kept),
-                         int(kept["track_id"].nunique()), seconds, outputs, t_frames)
-    run.update(status="complete", frames_computed=len(pending), frames_skipped=skipped,
-               counts={"detections": len(det), "kept": len(kept), "tracklets": summary.n_tracklets},
-               timing={"total_s": round(seconds, 3), "frames_s": round(t_frames, 3),
-                       "fps": round(len(pending) / t_frames, 4) if pending and t_frames > 0 else None},
-               outputs=[os.path.relpath(p, out) for p in outputs])
-    atomic_write_json(out / "run.json", run)
-    return summary
+                outputs.append(str(write_wildtrack(out / "wildtrack", kept, rig, frames=idx)))
+            seconds = time.perf_counter() - t_start
+            summary = RunSummary(out, idx, len(pending), skipped, len(det), len(kept),
+                                 int(kept["track_id"].nunique()), seconds, outputs, t_frames)
+            run.update(status="complete", frames_computed=len(pending), frames_skipped=skipped,
+                       counts={"detections": len(det), "kept": len(kept), "tracklets": summary.n_tracklets},
+                       timing={"total_s": round(seconds, 3), "frames_s": round(t_frames, 3),
+                               "fps": (round(len(pending) / t_frames, 4) if pending and t_frames > 0
+                                       else None)},
+                       outputs=[os.path.relpath(p, out) for p in outputs])
+            atomic_write_json(out / "run.json", run)
+        except BaseException as e:
+            _record_failure(out, run, e)
+            raise
+        return summary
+
+
+def _command_text(command, default: str) -> str:
+    """The command of a ``run.json`` record (:func:`crowdheads.cli.detect.command_record`) as
+    one short string, for the lock of the output folder."""
+    if isinstance(command, dict) and isinstance(command.get("command"), str):
+        return command["command"]
+    return default
+
+
+def _record_failure(out: Path, run: dict, err: BaseException) -> None:
+    """Rewrite ``run.json`` with ``status`` ``"interrupted"`` (Ctrl-C) or ``"failed"`` and the
+    message, so that a run that stopped never says ``"running"``; never raises."""
+    interrupted = isinstance(err, KeyboardInterrupt)
+    rec = dict(run, status="interrupted" if interrupted else "failed")
+    if not interrupted:
+        rec["error"] = str(err).splitlines()[0] if str(err) else type(err).__name__
+    try:
+        atomic_write_json(out / "run.json", rec)
+    except Exception:  # a full disk: the error being raised says more
+        pass
 
 
 def _warn_short_range(scene, idx: list, trk, theta_ls=None) -> None:
@@ -793,11 +889,23 @@ def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotat
 
     if not hasattr(scene, "cameras"):
         scene = load_scene(scene)
+    if os.fspath(out) == "":
+        raise UserError("-o '': expected an output folder name")
     out = Path(out)
     lams = [float(x) for x in lams]
     theta_ls = [int(x) for x in theta_ls]
     if not lams or not theta_ls:
         raise UserError("sweep: give at least one value of --lam and of --theta-l")
+    for tl in theta_ls:      # every value checked before any work
+        try:
+            dataclasses.replace(tracking or scene.tracking, theta_l=tl)
+        except ValueError as e:
+            raise UserError(f"--theta-l {tl}: {e}") from None
+    for lam in lams:
+        try:
+            dataclasses.replace(scene.heightmap, lam=lam)
+        except ValueError as e:
+            raise UserError(f"--lam {lam:g}: {e}") from None
     rig, cal_path = resolve_rig(scene, calibration)
     ann_path = annotations if annotations is not None else scene.annotations
     if ann_path is None:
@@ -819,54 +927,55 @@ def run_sweep(scene, out, lams, theta_ls, frames=None, calibration=None, annotat
     key = _frame_key(scene, rig, spec)
     key["heightmap"].pop("lam", None)
     sdir = out / "sweep_frames"
-    out.mkdir(parents=True, exist_ok=True)
-    _check_key_dir(sdir, key)
+    ensure_folder(out)
+    with folder_lock(out, "crowdheads sweep"):
+        _check_key_dir(sdir, key)
 
-    def path(lam, i):
-        return sdir / f"lam_{lam:g}" / f"{i:06d}.csv"
+        def path(lam, i):
+            return sdir / f"lam_{lam:g}" / f"{i:06d}.csv"
 
-    proc = None
-    from .frames import read_rig_frame
+        proc = None
+        from .frames import read_rig_frame
 
-    bar = _progress(len(idx), 0, progress, desc="sweep")
-    try:
-        for i in idx:
-            todo = [lam for lam in lams if not path(lam, i).exists()]
-            if todo:
-                proc = proc or FrameProcessor(spec, scene=scene, rig=rig)
-                images = read_rig_frame(scene, i)
-                for lam in todo:
-                    d, _ = proc.detect_frame(i, images, hm[lam])
-                    atomic_write_csv(path(lam, i), frame_table(d))
-            bar.update(1)
-    finally:
-        bar.close()
+        bar = _progress(len(idx), 0, progress, desc="sweep")
+        try:
+            for i in idx:
+                todo = [lam for lam in lams if not frame_file_ok(path(lam, i), i)]
+                if todo:
+                    proc = proc or FrameProcessor(spec, scene=scene, rig=rig)
+                    images = read_rig_frame(scene, i)
+                    for lam in todo:
+                        d, _ = proc.detect_frame(i, images, hm[lam])
+                        atomic_write_csv(path(lam, i), frame_table(d))
+                bar.update(1)
+        finally:
+            bar.close()
 
-    from .detect.tracklets import link_tracklets, select_tracklets
+        from .detect.tracklets import link_tracklets, select_tracklets
 
-    rows = []
-    for lam in lams:
-        tables = [t for t in (read_frame_table(path(lam, i)) for i in idx) if len(t)]
-        det = pd.concat(tables, ignore_index=True) if tables else empty_detections()
-        det = det.sort_values("frame", kind="stable").reset_index(drop=True)
-        ids = link_tracklets(det, trk.theta_d, trk.theta_h, frames=idx, max_gap=trk.max_gap,
-                             predict_window=trk.predict_window)
-        for tl in theta_ls:
-            kept = select_tracklets(det, ids, tl, trk.min_refs,
-                                    fill=trk.fill_gaps and trk.max_gap > 0, frames=idx,
-                                    max_gap=trk.max_gap)
-            ev = evaluate(kept, ann, radius=radius, region=region, frames=idx)
-            o = ev.overall
-            rows.append({"lam": lam, "theta_l": tl, **{k: o[k] for k in SWEEP_COLUMNS[2:]}})
-    table = pd.DataFrame(rows, columns=SWEEP_COLUMNS)
-    outputs = [str(atomic_write_csv(out / "sweep.csv", table))]
-    from .io import atomic_write_text
+        rows = []
+        for lam in lams:
+            tables = [t for t in (read_frame_table(path(lam, i)) for i in idx) if len(t)]
+            det = pd.concat(tables, ignore_index=True) if tables else empty_detections()
+            det = det.sort_values("frame", kind="stable").reset_index(drop=True)
+            ids = link_tracklets(det, trk.theta_d, trk.theta_h, frames=idx, max_gap=trk.max_gap,
+                                 predict_window=trk.predict_window)
+            for tl in theta_ls:
+                kept = select_tracklets(det, ids, tl, trk.min_refs,
+                                        fill=trk.fill_gaps and trk.max_gap > 0, frames=idx,
+                                        max_gap=trk.max_gap)
+                ev = evaluate(kept, ann, radius=radius, region=region, frames=idx)
+                o = ev.overall
+                rows.append({"lam": lam, "theta_l": tl, **{k: o[k] for k in SWEEP_COLUMNS[2:]}})
+        table = pd.DataFrame(rows, columns=SWEEP_COLUMNS)
+        outputs = [str(atomic_write_csv(out / "sweep.csv", table))]
+        from .io import atomic_write_text
 
-    md = sweep_markdown(table, scene, radius, region_source, idx)
-    outputs.append(str(atomic_write_text(out / "sweep.md", md)))
-    if plot:
-        outputs.append(str(plot_sweep(table, out / "sweep_pr.png")))
-    return SweepResult(table, outputs, region_source)
+        md = sweep_markdown(table, scene, radius, region_source, idx)
+        outputs.append(str(atomic_write_text(out / "sweep.md", md)))
+        if plot:
+            outputs.append(str(plot_sweep(table, out / "sweep_pr.png")))
+        return SweepResult(table, outputs, region_source)
 
 
 def _check_key_dir(d: Path, key: dict) -> None:

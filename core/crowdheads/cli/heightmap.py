@@ -140,7 +140,9 @@ def run(args) -> int:
     try:
         params = dataclasses.replace(scene.heightmap, **over)
     except ValueError as e:
-        raise UserError(f"--{str(e).split(':')[0].split('.')[-1].replace('_', '-')}: {e}") from None
+        field = str(getattr(e, "field", "") or str(e).split(":")[0]).split(".")[-1]
+        option = "--iterations" if field == "bp_iterations" else f"--{field.replace('_', '-')}"
+        raise UserError(f"{option}: {e}") from None
     out = Path(args.output)
     if out.suffix != ".npy":
         raise UserError(f"-o {out}: expected a .npy file name")
@@ -159,7 +161,11 @@ def run(args) -> int:
                                            float(params.heights[-1])))
     if not ok:  # pragma: no cover
         raise UserError(f"{png}: could not encode the preview")
-    atomic_write_bytes(png, buf.tobytes())
+    try:
+        atomic_write_bytes(png, buf.tobytes())
+    except OSError:     # a full disk: no height map without its preview
+        out.unlink(missing_ok=True)
+        raise
     known = np.isfinite(res.heights)
     t = res.timings
     print(f"wrote {out} and {png}: {res.heights.shape[1]}x{res.heights.shape[0]}, "
