@@ -7,7 +7,7 @@ Usage::
 
 ``SCENE_DIR`` holds ``scene.toml`` and ``gt/cameras.json`` (a rendered scene, ``crowdheads
 synth``).  With ``--render`` the scene is rendered first into ``--work`` (kept, reused when it
-exists).  Prints, per scene, the errors of issue 3 (rotation, translation direction,
+exists).  Prints, per scene, the calibration errors (rotation, translation direction,
 baseline, vertical vanishing point, horizon, alpha, transfer error of H^h at h = 0, 1.4, 1.7,
 2.0), the diagnostics, the time of each step and the peak memory.
 """

@@ -12,7 +12,7 @@ the cost volume of the frame ``--repeat`` times (``HeightMapper.cost_volume``, t
 the library's default data term) and reports the best and the median wall time of the repeats
 after the first, plus an MD5 of the cost volume and the ground evidence (:mod:`crowdheads.heightmap.ground`): the cold and the warm process of a setting must
 print the same hash (a kernel that computes differently once compiled and once loaded from the
-cache is what made numba's SLP unusable in session 7; see ``crowdheads.heightmap._jit``).
+cache breaks the serial / Dask identity; see ``crowdheads.heightmap._jit``).
 Timings are wall-clock on a shared machine; run it when the machine is quiet.
 """
 
@@ -64,8 +64,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--size", default="960x540")
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--guard", type=float, default=0.0, help="h_guard, m (0: the issue's 25 heights)")
-    ap.add_argument("--body", type=float, default=0.0, help="h_body, m (0: the issue's 25 heights)")
+    ap.add_argument("--guard", type=float, default=0.0, help="h_guard, m (0: the paper's 25 heights)")
+    ap.add_argument("--body", type=float, default=0.0, help="h_body, m (0: the paper's 25 heights)")
     ap.add_argument("--workdir", default=os.path.join(tempfile.gettempdir(), "crowdheads_bench_cost"))
     ap.add_argument("--child", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)

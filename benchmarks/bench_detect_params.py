@@ -19,20 +19,19 @@ Usage::
         --dump /tmp/dump_SC --variant '{}' --variant '{"ground_G": 0.35}' [--check]
 
 ``--map-filter fill:1`` (or ``speckle:20:2``) post-filters every dumped height map before the
-replay (``benchmarks/map_filters.py``; session 19: how the detector reacts to more complete
-maps).
+replay (``benchmarks/map_filters.py``: how the detector reacts to more complete maps).
 
 ``SC`` is a folder written by ``crowdheads synth`` with ``SC/calibration.json`` (from
 ``crowdheads calibrate``; ``--calibration`` for another).  ``--check`` also runs
 ``FrameProcessor.process`` on the first frame and asserts that the replay of the defaults
-gives the same fused table, column for column (it does: session 13, dense seed 3).  The
+gives the same fused table, column for column (it does on dense seed 3).  The
 dump reflects the height-map parameters of the scene file when it was made; delete it after
 changing them (or the code of the height map).
 
 Prints one row per variant: precision, recall, F1, the counts, and the seconds of the
-replay.  ``gt/`` is read only for the scoring.  Session 13 used it for the ``ground_G`` /
-``free_space_window`` study of the README's *Method notes* (dense seed 3: defaults 0.865 /
-0.875, the README's *Quality with the defaults* numbers to three digits).
+replay.  ``gt/`` is read only for the scoring.  It gives the detection tables of
+``docs/method.md``; its replay of the defaults gives ``crowdheads detect`` + ``crowdheads
+evaluate``'s numbers to three digits.
 """
 
 from __future__ import annotations

@@ -21,8 +21,8 @@ overall row equals that command's.  Then it prints:
    around the annotation (``--window`` px either side, scaled from a 960-pixel-wide image): a
    miss *with* such pixels may be lost by the detector or the tracklet filter, one without is
    lost by the height map.  In a dense crowd the window also catches other people at a similar
-   height: the rows of heads the reference does *not* see give that chance rate (session 8,
-   dense seed 3: 32 %, against 42 % for the misses seen by all three views);
+   height: the rows of heads the reference does *not* see give that chance rate (dense seed
+   3: 32 %, against 42 % for the misses seen by all three views);
 3. precision and recall if the kept detections with a score below ``t`` were dropped
    (an upper bound on what a score threshold alone can trade).
 

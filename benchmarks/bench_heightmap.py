@@ -122,10 +122,10 @@ def main(argv=None) -> int:
     ap.add_argument("--preset", default="dense")
     ap.add_argument("--workdir", default="/tmp/crowdheads_bench_heightmap")
     ap.add_argument("--guard", type=float, default=0.0,
-                    help="guard band h_guard, m (default 0: the issue's 25 heights + unknown; "
+                    help="guard band h_guard, m (default 0: the paper's 25 heights + unknown; "
                          "0.2 = the library default)")
     ap.add_argument("--body", type=float, default=0.0,
-                    help="body band h_body, m (default 0: the issue's 25 heights + unknown; "
+                    help="body band h_body, m (default 0: the paper's 25 heights + unknown; "
                          "0.7 = the library default; --guard 0.2 --body 0.7: 61 heights + unknown)")
     ap.add_argument("--fine-weight", type=float, default=None,
                     help="two-scale data term weight (default: the library default, 0.5; 0 = "
@@ -138,7 +138,7 @@ def main(argv=None) -> int:
                          "paper's plain mean over the histograms)")
     ap.add_argument("--contrast-sigma", type=float, default=None,
                     help="contrast-sensitive truncation (default: the library default, off; 6 = "
-                         "the session-18 setting, with K_vu as the library default)")
+                         "the height-map setting of docs/method.md, with K_vu as the library default)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:

@@ -1,4 +1,4 @@
-"""Head-top accuracy (issue 4) of height maps post-filtered after BP (session 19).
+"""Head-top accuracy of height maps post-filtered after BP (a study, not part of the method).
 
 Usage::
 
@@ -7,8 +7,8 @@ Usage::
 
 Renders frame 0 of the dense preset at 960x540 for each seed (once per work folder,
 ``DIR/dense<seed>``), makes the height map with the true cameras and the defaults, and again
-with the contrast-sensitive truncation of session 18 (``contrast_sigma 6, K_min 0.5, K_vu
-0.8``, the accuracy test's setting), applies each post-filter of ``benchmarks/map_filters.py``
+with the contrast-sensitive truncation (``contrast_sigma 6, K_min 0.5, K_vu 0.8``, the
+accuracy test's setting), applies each post-filter of ``benchmarks/map_filters.py``
 and prints, per seed, map and filter: the head-top pixels within 5 cm with unknown counted as
 wrong (the strict reading), the labelled head-top pixels within 5 cm and their coverage (the
 literal reading), and the visible ground labelled unknown -- the masks and scores of

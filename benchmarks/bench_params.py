@@ -14,12 +14,12 @@ Usage::
         --frames 6 --setting 0.6,0.5,0.3,0.7 --setting 0.6,0.5,0.2,0.7 [--theta-l 1,2]
 
 Prints one row per scene x setting x theta_l: precision, recall, F1 and the seconds of BP +
-detection for the setting.  This is how the session-2 ``ground_margin`` default (0.2) was
-chosen (table in the issue note).  ``--fine-weight W`` and ``--occlusion-margin T`` set the
+detection for the setting; the ``ground_margin`` default (0.2) and the two-scale data term
+were chosen with it (``docs/method.md``).  ``--fine-weight W`` and ``--occlusion-margin T`` set the
 two-scale data term and the occlusion margin of every setting (default: the scene's, i.e. the
 library defaults 0.5 and 0.1 for a scene file without them; ``--fine-weight 0
---occlusion-margin -1`` is the paper's data term; session 5: ``--fine-weight 0.5 --setting
-0.45,0.5,0.2,0.7``).
+--occlusion-margin -1`` is the paper's data term; the default data term's tuning run:
+``--fine-weight 0.5 --setting 0.45,0.5,0.2,0.7``).
 """
 
 from __future__ import annotations

@@ -18,8 +18,8 @@ then the recall of the annotated heads inside the region is printed by
 * the ground distance to the nearest other annotated head of the frame (m),
 
 and the people missed in at least half of the frames with their head heights.  Only the
-scoring reads ``gt/``.  Session 15 used it for the README's *Who is missed* note (dense seed
-7: recall 0.43-0.75 for heads under 1.65 m, 0.90-0.99 above).
+scoring reads ``gt/``.  It gives the *Who is missed* figures of ``docs/method.md`` (dense
+seed 7: recall 0.43-0.75 for heads under 1.65 m, 0.90-0.99 above).
 """
 
 from __future__ import annotations

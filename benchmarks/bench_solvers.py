@@ -16,9 +16,9 @@ pixels BP gets mostly wrong (<= 20 % within 5 cm), the true heights (rounded to 
 written into BP's labelling on those pixels (and, second column, on the whole visible person),
 and the change of the energy is reported, split into its data and pairwise parts.  A positive
 change means the model prefers BP's answer to the truth: no optimiser can recover those heads.
-Session 5, dense seed 1: TRW-S 279403 vs BP 279931 with 47.1 % vs 59.4 % head tops within
-5 cm; oracle change positive for all 53 missed persons (median +60 on the head tops: data
--0.9, pairwise +62).
+Measured on dense seed 1 with the paper's data term and ``lam 0.6`` (``docs/benchmarks.md``):
+TRW-S 279403 vs BP 279931 with 47.1 % vs 59.4 % head tops within 5 cm; oracle change positive
+for all 53 missed persons (median +60 on the head tops: data -0.9, pairwise +62).
 """
 
 from __future__ import annotations

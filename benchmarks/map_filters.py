@@ -1,14 +1,14 @@
-"""Post-filters of a height map studied in session 19 (not part of the method; benchmarks only).
+"""Post-filters of a height map, a study (not part of the method; benchmarks only).
 
-Two ways of changing BP's output after the fact, to see how the head-top accuracy of issue 4
-and the detector react (``bench_map_filters.py`` scores the first, ``bench_detect_params.py
+Two ways of changing BP's output after the fact, to see how the head-top accuracy (the share
+of head-top pixels within 5 cm of the true height) and the detector react (``bench_map_filters.py`` scores the first, ``bench_detect_params.py
 --map-filter`` the second):
 
 * ``fill:N`` -- N passes of a one-pixel *foreground fill* of the unknown label: an unknown
   pixel with a labelled 4-neighbour takes the highest of its neighbours' heights (for a camera
   above the heads, the higher of two adjacent surfaces is the nearer one).  It closes the
-  one-pixel unknown "moat" BP leaves between a head and whatever it touches (README, *Method
-  notes*, "Contrast-sensitive truncation");
+  one-pixel unknown "moat" BP leaves between a head and whatever it touches
+  (``docs/method.md``, "Contrast-sensitive truncation");
 * ``speckle:S:D`` -- OpenCV's stereo speckle filter (``cv2.filterSpeckles``): 4-connected
   regions of labels that differ by at most ``D`` steps of ``dh`` between neighbours, smaller
   than ``S`` pixels, become unknown.

@@ -1,4 +1,4 @@
-"""Generate the README screenshots of the napari plugin into docs/.
+"""Generate the screenshots of the napari plugin (README, docs/) into docs/.
 
 Renders a small synthetic sparse scene (the known cameras stand in for the calibration, the
 `crowdheads calibrate --known` path), opens it in napari with the widgets, runs detection

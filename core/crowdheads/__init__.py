@@ -1,7 +1,7 @@
 """crowdheads: geometry-based multiple-camera head detection in dense crowds.
 
 The core library (no Qt, no napari).  Stages are functions from plain data to plain
-data; see ``DESIGN.md`` for the map of modules.
+data; ``docs/development.md`` has the map of modules.
 """
 
 from importlib.metadata import PackageNotFoundError, version as _version

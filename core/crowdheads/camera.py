@@ -1,6 +1,6 @@
 """Pinhole cameras and the plane geometry of the paper (section 2).
 
-Conventions (see ``DESIGN.md``):
+Conventions (``docs/development.md``):
 
 * world frame in metres, z up, ground plane ``z = 0``;
 * a camera maps a world point ``X`` to ``x ~ K (R X + t)`` (``R, t`` world to camera);

@@ -195,12 +195,13 @@ class FrameRange:
 class HeightmapParams:
     """Height-map parameters (paper section 3).
 
-    ``h_min, h_max, dh`` are the paper's; the paper gives no values for ``K``, ``K_du`` and
-    ``K_vu`` and several for ``lam``: the defaults here were tuned on the synthetic scenes
-    (960x540, true cameras, the DAISY layout of :mod:`crowdheads.heightmap.daisy`; sweep in
-    the height-map issue note).  ``K_vu`` defaults to 0.5, well below the paper's ``K_vu = K``,
-    which labels far more ground pixels on these scenes; ``K_vu = None`` here (or the same
-    number as ``K`` in the scene file) restores ``K_vu = K``.
+    ``h_min, h_max, dh`` are the paper's.  The paper gives no values for ``K`` and ``K_du``
+    and several for ``lam``: the defaults here were tuned on synthetic scenes (960x540, the
+    DAISY layout of :mod:`crowdheads.heightmap.daisy`; ``docs/method.md``).  ``K_vu``
+    defaults to 0.5, well below the paper's ``K_vu = K``, which labels far more ground pixels
+    on these scenes; ``K_vu = None`` here (or the same number as ``K`` in the scene file)
+    restores ``K_vu = K``.  The fields after ``bp_iterations`` are extensions of the paper;
+    each has a value that turns it off and gives the paper's model back.
 
     Attributes
     ----------
@@ -211,9 +212,9 @@ class HeightmapParams:
     dh : float
         Height label step ``Delta_h``, metres; must divide ``h_max - h_min``.
     lam : float
-        Regularisation weight ``lambda`` of Eq. (2), ``>= 0``.  Default 0.45, chosen with
-        ``fine_weight = 0.5`` on the tuning seeds 0 and 1 (session 6; 0.6 was the best with the
-        single descriptor, ``fine_weight = 0``).
+        Regularisation weight ``lambda`` of Eq. (2), ``>= 0``.  Default 0.45, tuned together
+        with ``fine_weight = 0.5`` (with the single descriptor, ``fine_weight = 0``, 0.6 does
+        better).
     K : float
         Truncation of the height-gradient term, Eq. (6), in labels, ``> 0``.
     K_du : float
@@ -226,100 +227,65 @@ class HeightmapParams:
     bp_iterations : int
         Maximum number of loopy-BP iterations, ``>= 1``.
     ground_margin : float or None
-        Ground evidence (an extension of the paper, :mod:`crowdheads.heightmap.ground`): the
-        unknown label costs ``min(K_du, G_p + ground_margin)`` with ``G_p`` the DAISY distance
-        to the neighbours warped into the reference by the ground homography (same
-        units as ``K_du``).  Default 0.2 (session 1 chose 0.3 before the body check and the
-        guard band existed; with them, 0.2 raised the sparse detection F1 on seeds 0, 1, 2
-        from 0.77 / 0.83 / 0.72 to 0.83 / 0.92 / 0.74 with the dense F1 within +-0.006;
-        6-12 frames each, issue note).  Session 1 measured for 0.3 against off: detection F1
-        0.07 -> 0.27 (sparse), 0.58 -> 0.62 (dense), visible ground unknown 82 % -> 98 %.
-        None (or any negative number, which is stored as None): off, the paper's constant
-        ``K_du``.
+        Ground evidence (an extension, :mod:`crowdheads.heightmap.ground`): the unknown label
+        costs ``min(K_du, G_p + ground_margin)`` with ``G_p`` the DAISY distance to the
+        neighbours warped into the reference by the ground homography (same units as
+        ``K_du``), so that visible ground is labelled unknown instead of taking a head height.
+        Default 0.2.  None (or any negative number, which is stored as None): off, the
+        paper's constant ``K_du``.
     h_guard : float
-        Guard band (an extension of the paper): BP also gets the labels ``h_max + dh, ...,
-        h_max + h_guard`` (a multiple of ``dh``; 0 = the paper's label set).  A surface taller
-        than ``h_max`` (a facade) is then labelled in the band instead of being clipped to
-        ``h_max``, and the detector drops the clusters made of such points
-        (:class:`crowdheads.detect.DetectParams` ``max_tall_fraction``).  Height maps report
-        the band's heights as they are (> ``h_max``).  Default 0.2 m: on held-out synthetic
-        scenes (seed 1, 6 frames, with the body check) sparse precision 0.59 -> 0.82 at
-        recall 0.89 -> 0.84, dense 0.65 -> 0.72 at 0.66 -> 0.56 (F1 0.65 -> 0.63).
+        Guard band (an extension): BP also gets the labels ``h_max + dh, ..., h_max + h_guard``
+        (a multiple of ``dh``; 0 = the paper's label set).  A surface taller than ``h_max``
+        (a facade) is then labelled in the band instead of being clipped to ``h_max``, and the
+        detector drops the clusters made of such points (:class:`crowdheads.detect.DetectParams`
+        ``max_tall_fraction``).  Height maps report the band's heights as they are
+        (> ``h_max``).  Default 0.2 m.
     h_body : float
-        Body band (an extension of the paper): BP also gets the labels ``h_min - h_body, ...,
-        h_min - dh`` (a multiple of ``dh``, at most ``h_min``; 0 = the paper's label set).
-        Bodies, shoulders and arms (true heights 0.5-1.35 m) have no label in
-        ``[h_min, h_max]``: without the band they take whichever head height matches a
-        little better than ``K_du`` and project to the ground as phantom heads in front of
-        the person (on the dense synthetic scene 390 of 427 false detections, 5 frames of
-        seed 3).  With it they are labelled in the band, height maps report those heights
-        (< ``h_min``) and the detector ignores them (:func:`crowdheads.detect.detect_heads`
-        ``h_min``).  Default (None): 0.7 m, or the largest multiple of ``dh`` at most
-        ``min(0.7, h_min)`` when ``dh`` does not divide 0.7 or ``h_min`` is lower (labels
-        from 0.70 m with the paper's ``h_min, dh``, 28 more): on the tuning scenes
-        (seed 0, 6 frames, theta_l = 1) dense precision / recall 0.745 / 0.618 -> 0.903 /
-        0.649, sparse 0.796 / 0.867 -> 1.000 / 0.978; 0.5 m gave 0.858 / 0.662 and 1.000 /
-        0.967, 0.9 m 0.916 / 0.656 and 1.000 / 0.978 (issue note).  It costs time: the cost
-        volume and BP grow with the number of labels (62 instead of 34).
+        Body band (an extension): BP also gets the labels ``h_min - h_body, ..., h_min - dh``
+        (a multiple of ``dh``, at most ``h_min``; 0 = the paper's label set).  Bodies,
+        shoulders and arms (true heights 0.5-1.35 m) have no label in ``[h_min, h_max]``:
+        without the band they take whichever head height matches a little better than
+        ``K_du`` and project to the ground as phantom heads in front of the person.  With it
+        they are labelled in the band, height maps report those heights (< ``h_min``) and the
+        detector ignores them (:func:`crowdheads.detect.detect_heads` ``h_min``).  Default
+        (None): 0.7 m, or the largest multiple of ``dh`` at most ``min(0.7, h_min)`` when
+        ``dh`` does not divide 0.7 or ``h_min`` is lower (labels from 0.70 m with the paper's
+        ``h_min, dh``, 28 more).  It costs time: the cost volume and BP grow with the number
+        of labels (62 instead of 34).
     fine_weight : float
-        Two-scale data term (an extension of the paper, default 0.5): the cost of Eq. (3)
-        becomes ``(1 - w) D + w D_fine`` with ``D_fine`` the same Eq. (3) on a finer DAISY
-        (half the radius, one ring; :class:`crowdheads.heightmap.HeightMapper`); ``w`` in
-        ``[0, 1]``, 0 = the paper's single descriptor.  The fine descriptor sees less of the
-        background around a small head.  Measured (``benchmarks/bench_params.py`` with it,
-        seeds 0 and 1, 6 frames, theta_l = 1, detection F1): with ``w = 0.5`` and ``lam = 0.45``
-        dense 0.777 / 0.758, sparse 0.989 / 0.953, against the best single-descriptor setting
-        (``lam = 0.5``) 0.759 / 0.707 and 0.978 / 0.953 (issue note, session 5).  With the
-        default layout the fine descriptor is the main one's centre and inner ring (same
-        positions and smoothing), so since session 8 it costs nothing more than a weighted mean
-        over the 17 distances (:func:`crowdheads.heightmap.daisy.prefix_histograms`); other
-        layouts compute it as a second descriptor set (session 6: a 960x540 frame 1.5 -> 1.8 s
-        with 26 labels, 3.1 -> 3.8 s with 62).  Held-out seed 3, 60 frames, one reference (session 6 default against the
-        earlier ``lam = 0.6, fine_weight = 0``): dense precision / recall 0.858 / 0.656 ->
-        0.832 / 0.730 (F1 0.743 -> 0.778).  ``fine_weight = 0`` restores the paper's single
-        descriptor (and its cost).
+        Two-scale data term (an extension, default 0.5): the cost of Eq. (3) becomes
+        ``(1 - w) D + w D_fine`` with ``D_fine`` the same Eq. (3) on a finer DAISY (half the
+        radius, one ring; :class:`crowdheads.heightmap.HeightMapper`); ``w`` in ``[0, 1]``,
+        0 = the paper's single descriptor.  The fine descriptor sees less of the background
+        around a small head.  With the default layout the fine descriptor is the main one's
+        centre and inner ring (same positions and smoothing), so it costs only a second
+        weighted mean over the 17 distances (:func:`crowdheads.heightmap.daisy.prefix_histograms`);
+        other layouts compute it as a second descriptor set.
     occlusion_margin : float or None
-        Occlusion margin (an extension of the paper, default 0.1; None or a negative number:
-        the paper's mean): a height label costs ``min(mean_j D^j, min_j D^j + tau)`` over the
-        neighbours ``j`` that see the point instead of the mean of Eq. (3), so a head hidden
-        behind another one in one neighbour costs at most ``tau`` more than in the neighbour
-        that sees it; where both match alike (``|D^1 - D^2| <= 2 tau``) it is the mean (same
-        units as ``K_du``; :func:`crowdheads.heightmap.cost.cost_volume`).  Chosen on the
-        tuning scenes (session 6, ``crowdheads detect --occlusion-margin T``, 20 frames,
-        theta_l = 1, detection F1 off -> 0.1): at lam 0.45 dense seed 0 0.791 -> 0.813, seed 1
-        0.764 -> 0.761, sparse seed 1 0.935 -> 0.946; at lam 0.6 0.787 -> 0.804, 0.726 ->
-        0.738, 0.921 -> 0.926; 0.05 and 0.2 did worse than 0.1 on 6 dense frames, 0.3 is the
-        mean (DAISY distances of two views rarely differ by 0.6).  Cost
-        (``benchmarks/bench_heightmap.py --occlusion-margin -1 / 0.1``, 26 labels, interleaved):
-        a 960x540 frame 1.88-1.91 -> 1.97-2.15 s, mostly because BP's stopping rule fires
-        after 17 iterations instead of 14 (the kernel adds a minimum per label); 1920x1080
-        9.5 -> 9.9 s.
+        Occlusion margin (an extension, default 0.1; None or a negative number: the paper's
+        mean): a height label costs ``min(mean_j D^j, min_j D^j + tau)`` over the neighbours
+        ``j`` that see the point instead of the mean of Eq. (3), so a head hidden behind
+        another one in one neighbour costs at most ``tau`` more than in the neighbour that
+        sees it; where both match alike (``|D^1 - D^2| <= 2 tau``) it is the mean (same units
+        as ``K_du``; :func:`crowdheads.heightmap.cost.cost_volume`).  It makes BP's stopping
+        rule fire a few iterations later.
     support_gamma : float or None
-        Adaptive support weights (an extension of the paper, default 3.0; None or a number
-        <= 0: off, the paper's plain mean over the histograms): each histogram of a reference
-        descriptor weighs ``exp(-||c(p + o_s) - c(p)|| / gamma)`` by its colour difference to
-        the descriptor's centre in the reference image (CIE Lab), normalised, so that the
+        Adaptive support weights (an extension, default 3.0; None or a number <= 0: off, the
+        paper's plain mean over the histograms): each histogram of a reference descriptor
+        weighs ``exp(-||c(p + o_s) - c(p)|| / gamma)`` by its colour difference to the
+        descriptor's centre in the reference image (CIE Lab), normalised, so that the
         histograms that fall on the background behind a head count less
-        (:mod:`crowdheads.heightmap.support`).  Measured in session 9 (issue note): labelled
-        head-top pixels within 5 cm on the dense seed-1 frame 83.1 -> 85.9 %; detection
-        (seeds 0 and 1, 20 frames, pooled) precision / recall 0.823 / 0.758 -> 0.794 / 0.792.
+        (:mod:`crowdheads.heightmap.support`).
     contrast_sigma : float or None
-        Contrast-sensitive truncation (an extension of the paper, Lab units; default None or
-        any number <= 0: off, the paper's ``K`` on every edge): the edge ``(p, q)`` truncates at
+        Contrast-sensitive truncation (an extension, Lab units; default None or any number
+        <= 0: off, the paper's ``K`` on every edge): the edge ``(p, q)`` truncates at
         ``K_pq = min(K, max(K_min, K exp(-||c_p - c_q|| / contrast_sigma)))`` with ``c`` the
         reference image's CIE Lab colour, so a jump between two surfaces is cheap where the
-        image has an edge (:mod:`crowdheads.heightmap.contrast`).  A height-map setting, off by
-        default because it costs the detector precision.  Measured in session 18 with
-        ``contrast_sigma = 6``, ``K_min = 0.5``, ``K_vu = 0.8`` (chosen on the dense tuning seed
-        0), head-top pixels within 5 cm (unknown counted as wrong) at the visible ground
-        unknown: seed 0 74.3 % at 96.5 % -> 81.3 % at 95.9 %, held-out seeds 1 and 2 72.5 ->
-        80.7 % (96.0 -> 95.8 %) and 73.4 -> 78.1 % (96.6 -> 96.2 %); but detection (dense seed 3,
-        frames 0-19, true cameras, every reference) precision / recall 0.925 / 0.861 -> 0.821 /
-        0.898 (sparse seed 4 0.990 / 0.990 -> 1.000 / 0.943), and no ``min_score`` (0.1-0.5)
-        brings it back to the old curve: body pixels take the
-        height of a neighbouring head where a colour edge makes the jump cheap (pixels
-        labelled 5 cm or more above their own person's top double), which the detector
-        projects to the ground as extra heads.
+        image has an edge (:mod:`crowdheads.heightmap.contrast`).  A height-map setting
+        (``contrast_sigma = 6``, ``K_vu = 0.8`` gives more complete head tops), off by default
+        because it costs the detector precision: body pixels take the height of a
+        neighbouring head where a colour edge makes the jump cheap, and the detector projects
+        them to the ground as extra heads.
     K_min : float
         Floor of the contrast-sensitive truncation, labels (default 0.5, ``>= 0``).
     """
@@ -472,16 +438,16 @@ class TrackingParams:
         :func:`crowdheads.detect.tracklets.link_tracklets`; 0 = the paper's step 5, a
         tracklet not extended ends).  Above 1 a tracklet must also hold more than
         ``theta_l + max_gap - 1`` detections to be kept
-        (:func:`crowdheads.detect.tracklets.length_threshold`); default 3 since session 16
-        (1 before, with the paper's length rule).
+        (:func:`crowdheads.detect.tracklets.length_threshold`), so that phantoms scattered
+        over a few frames do not chain into kept tracklets.  Default 3.
     fill_gaps : bool
         With ``max_gap > 0``: write an interpolated detection (``support = 0``) in each frame
         a kept tracklet missed (:func:`crowdheads.detect.tracklets.fill_gaps`).
     predict_window : int
         The paper's "linearly predicted" tracklet position is the least-squares line through
-        the tracklet's last ``predict_window`` detections, ``>= 1`` (default 5 since session
-        12; 2 = the line through the last two, ``p_k + (p_k - p_{k-1})``, before; 1 = the
-        last position; :mod:`crowdheads.detect.tracklets`).
+        the tracklet's last ``predict_window`` detections, ``>= 1`` (default 5, which averages
+        the detector's position noise; 2 = the line through the last two,
+        ``p_k + (p_k - p_{k-1})``; 1 = the last position; :mod:`crowdheads.detect.tracklets`).
     """
 
     theta_d: float = 0.20

@@ -434,11 +434,12 @@ def _sha256_json(obj) -> str:
 
 def _detect_key(p) -> dict:
     """Detector parameters of the key: ``references``, ``fuse_radius`` and the ``free_space*``
-    fields only when several references are used, ``body_evidence`` only when it is not the
-    earlier ``"mean"``, the ``dense_*`` fields only when the density switch is on (a run keeps
-    the key it had before they existed)."""
+    fields only when several references are used, ``body_evidence`` only when it is not
+    ``"mean"``, the ``dense_*`` fields only when the density switch is on: a setting that
+    switches an option off keeps the key the run had before the option existed, so its
+    output folder can still be resumed."""
     d = _params_dict(p)
-    if d.get("body_evidence") == "mean":   # the body check of sessions 1-9: the key it had
+    if d.get("body_evidence") == "mean":   # the key without the option means the mean
         d.pop("body_evidence", None)
         d.pop("legs_top", None)
     elif d.get("body_evidence") == "min":

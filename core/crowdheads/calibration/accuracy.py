@@ -1,7 +1,7 @@
 """Accuracy of an inferred rig against known cameras (tests, benchmarks; never a stage).
 
 :func:`rig_errors` compares a :class:`crowdheads.rig.Rig` with true cameras (e.g. a
-rendered scene's ``gt/cameras.json``) with the measures of issue 3:
+rendered scene's ``gt/cameras.json``):
 
 * per neighbour ``j``: relative rotation error (deg), translation direction error (deg),
   metric baseline error (%), from ``R_ij = R_j R_i^T``, ``t_ij = t_j - R_ij t_i``;

@@ -13,11 +13,10 @@ homography) is small exactly where the reference view and that neighbour see the
         ``G_p^min < ground_G``
 
 and a detection with ``f > max_ground_seen`` is dropped.  Which neighbours must see the ground
-(``DetectParams.body_evidence``, since session 10):
+(``DetectParams.body_evidence``):
 
 * above ``legs_top`` (0.4 m) *one* is enough: ``G_p^min``, the best neighbour's distance.
-  The mean over the neighbours (the unknown label's ``G_p``, sessions 1-9 everywhere) calls a
-  ground pixel hidden as soon as one neighbour sees a person there instead, and in a crowd one
+  The mean over the neighbours (the unknown label's ``G_p``) calls a ground pixel hidden as soon as one neighbour sees a person there instead, and in a crowd one
   side camera or the other nearly always does: the phantoms in front of a dense crowd (crowd
   bodies given a head height, projected to the free ground before it) kept their ground
   "hidden" and their detections;
@@ -33,13 +32,13 @@ calibration from the videos, default height map, ``theta_l = 1``; precision / re
 ==========================================  ===============  ===============  ===============
 rule                                        dense seed 0     dense seed 1     sparse seed 3
 ==========================================  ===============  ===============  ===============
-mean, ``max_ground_seen`` 0.3 (sessions 1-9)  0.770 / 0.841    0.827 / 0.739    0.905 / 0.983
+mean, ``max_ground_seen`` 0.3                0.770 / 0.841    0.827 / 0.739    0.905 / 0.983
 min everywhere, 0.3                         0.819 / 0.836    0.867 / 0.734
 min everywhere, 0.1                         0.852 / 0.825    0.899 / 0.719    0.953 / 0.880
 split at 0.4 m, 0.1 (the default)           0.830 / 0.834    0.881 / 0.731    0.956 / 0.933
 ==========================================  ===============  ===============  ===============
 
-(held-out numbers in the README).
+(held-out numbers in ``docs/method.md``).
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ the evaluation region) decides whether it is detected again with the dense param
 (:meth:`crowdheads.detect.DetectParams.dense`: ``dense_ground_G`` and
 ``dense_free_space_window``).  The switch reads only the detections, never annotations.
 
-Why a switch: on the synthetic scenes (README, *Method notes*) ``ground_G = 0.35`` with
+Why a switch: on the synthetic scenes (``docs/method.md``) ``ground_G = 0.35`` with
 ``free_space_window = 4`` raises precision and recall on every dense scene and costs a sparse
 one 6.5 points of recall; detections per m^2 of the region are 0.29-0.33 on the dense scenes
 and 0.015-0.021 on the sparse ones, and the default ``dense_density = 0.1`` lies between.

@@ -15,11 +15,11 @@ merged on the ground plane:
 
 A detection seen by one reference only is kept by the fusion; whether it survives is decided
 by the tracklet filter (:func:`crowdheads.detect.tracklets.track` ``min_refs``): a tracklet
-is kept only when at least one of its detections was seen by ``min_refs`` references.
-Measured on the held-out synthetic scenes (seed 3, frames 0-11, defaults, ``theta_l = 1``;
-``crowdheads detect --references all`` and ``crowdheads evaluate``, README): dense precision / recall 0.893 / 0.655 with the
-reference alone, 0.766 / 0.782 for the plain union, 0.857 / 0.725 with ``min_refs = 2``;
-sparse 0.982 / 0.889, 0.779 / 0.961, 0.966 / 0.961.  It costs one height map per camera.
+is kept only when at least one of its detections was seen by ``min_refs`` references.  The
+plain union of the references' detections raises recall but also collects every
+reference's phantoms; ``min_refs = 2`` (and the free-space check of :mod:`.freespace`) keeps
+most of the recall and drops most of those (``docs/method.md``).  It costs one height map
+per camera.
 
 With several references the columns of a detection mean: ``support`` the pixels of all its
 members (of different images), ``score`` the best member's, ``u, v`` the head top projected into

@@ -93,8 +93,8 @@ class DetectParams:
     max_ground_seen : float
         Body check (:mod:`.body`, needs the frame's ground evidence): detections whose
         body segment shows the ground on more than this fraction of its samples are
-        dropped (1 or more keeps all).  Default 0.1 with ``body_evidence = "split"`` (session
-        10; 0.3 with the mean everywhere before).
+        dropped (1 or more keeps all).  Default 0.1, for ``body_evidence = "split"`` (0.3
+        suits the mean everywhere).
     body_top : float
         Top of the body segment of the body check, metres.
     ground_G : float
@@ -103,8 +103,7 @@ class DetectParams:
         Ground evidence of the body check (:mod:`.body`) when the frame's evidence comes as
         the ``(mean, min)`` pair over the neighbours: ``"split"`` (default), the minimum (the
         reference and *at least one* neighbour see the ground) above ``legs_top`` and the
-        mean below it; ``"min"`` or ``"mean"`` (the unknown label's ``G_p``; sessions 1-9)
-        everywhere.
+        mean below it; ``"min"`` or ``"mean"`` (the unknown label's ``G_p``) everywhere.
     legs_top : float
         Metres; below it ``"split"`` reads the mean (between a person's legs one side
         camera may see the ground).
@@ -113,14 +112,12 @@ class DetectParams:
         guard band of :class:`crowdheads.config.HeightmapParams`) are something taller than
         a pedestrian and dropped (needs ``h_max`` in :func:`detect_heads`; 1 keeps all).
     references : str
-        ``"all"`` (the default since session 11; an extension, :mod:`.fuse`): one height map
-        per camera as the reference, detections merged on the ground plane (three times the
-        work on a 3-camera rig).  ``"reference"`` (the paper): one height map per frame, on
-        the rig's reference view.  Held out (dense seeds 3, 5, 6 and 7, 60 frames,
-        calibration from the videos, tracklets with ``predict_window = 5``, the density
-        switch) ``"all"`` gives precision / recall 0.882 / 0.878, 0.871 / 0.877, 0.902 / 0.854 and
-        0.854 / 0.844, one reference 0.878 / 0.793, 0.877 / 0.785, 0.904 / 0.766 and 0.851 / 0.745;
-        see the README.
+        ``"all"`` (the default; an extension, :mod:`.fuse`): one height map per camera as the
+        reference, detections merged on the ground plane (three times the work on a 3-camera
+        rig).  ``"reference"`` (the paper): one height map per frame, on the rig's reference
+        view.  On held-out dense scenes every reference keeps about the same precision and
+        raises recall by about 9 points, since a head the reference sees badly is often clear
+        from another camera (``docs/method.md``).
     fuse_radius : float
         Merge radius of ``references = "all"``, metres.
     free_space : str
@@ -134,13 +131,12 @@ class DetectParams:
     free_space_tol : float
         Height tolerance of a confirmation in another camera, metres.
     dense_density : float
-        Crowd-density switch (an extension, :mod:`.frame`; on by default since session 15,
-        0 turns it off): a frame whose detections with these parameters number at least
+        Crowd-density switch (an extension, :mod:`.frame`; on by default, 0 turns it off): a frame whose detections with these parameters number at least
         ``dense_density`` people per square metre of the evaluation region
         (:func:`crowdheads.evaluate.evaluation_region`) is detected again with ``ground_G =
         dense_ground_G`` and ``free_space_window = dense_free_space_window`` (:meth:`dense`):
         in a dense crowd phantoms are many and a stricter body check pays, in a sparse one
-        it drops people (README, *Method notes*).  The synthetic dense scenes have 0.29-0.33
+        it drops people (``docs/method.md``).  The synthetic dense scenes have 0.29-0.33
         detections per m^2, the sparse ones 0.015-0.021.
     dense_ground_G, dense_free_space_window : float
         The body-check threshold and free-space window of a dense frame.

@@ -28,13 +28,11 @@ Linear prediction (``predict_window``)
     the prediction is the least-squares line ``p(t) = a + b t`` fitted to the last ``n``
     detections of the tracklet (fewer while it is shorter), ``t`` the index of their
     processed frames, evaluated at the current frame.  ``n = 2`` is the line through the last
-    two detections, ``p_k + (p_k - p_{k-1})`` for consecutive frames (the rule of sessions
-    1-11, and :func:`link_tracklets`' default); ``n = 1`` predicts ``p_k`` (no velocity).
-    The two-point rule amplifies the detector's position noise (``2 e_k - e_{k-1}``), the fit
-    averages it: measured on the synthetic dense scenes (session 12, every
-    reference, 60 held-out frames each) ``n = 5`` against ``n = 2`` raised the precision /
-    recall of seed 3 from 0.861 / 0.868 to 0.865 / 0.875, seed 5 0.855 / 0.866 -> 0.855 /
-    0.870, seed 6 0.886 / 0.848 -> 0.887 / 0.8495 (README, *Quality with the defaults*).
+    two detections, ``p_k + (p_k - p_{k-1})`` for consecutive frames (:func:`link_tracklets`'
+    default); ``n = 1`` predicts ``p_k`` (no velocity).  The two-point rule amplifies the
+    detector's position noise (``2 e_k - e_{k-1}``), the fit averages it: on held-out
+    synthetic dense scenes (every reference, 60 frames each) ``n = 5`` against ``n = 2``
+    raises F1 on every scene and lowers precision on none (``docs/method.md``).
 
 Gap bridging (``max_gap``, an extension; ``max_gap = 0`` is exactly the paper)
     A head missed by the detector in one frame cuts its tracklet in two short ones, which
@@ -59,8 +57,8 @@ Length threshold with gaps (:func:`length_threshold`)
     people seen intermittently (short people behind taller ones) without admitting the
     phantoms: measured on the dense tuning scene (seed 0, frames 0-19, every reference, the
     defaults otherwise) ``g = 1, 2, 3, 4`` gave F1 0.887, 0.894, 0.897, 0.896 (precision /
-    recall 0.872 / 0.902 for ``g = 1``, 0.911 / 0.884 for ``g = 3``, the default since
-    session 16; README *Method notes*).
+    recall 0.872 / 0.902 for ``g = 1``, 0.911 / 0.884 for ``g = 3``, the default;
+    ``docs/method.md``).
 
 Track ids are ``1, 2, ...`` in order of creation (first frame, then the row order of the
 detections table), so they do not change when only ``theta_l`` changes.
@@ -179,7 +177,7 @@ def link_tracklets(detections: pd.DataFrame, theta_d: float = 0.20, theta_h: flo
                 pred = t_last
             elif nw == 2:
                 # a tracklet of length 1 has t_prev == t_last, so its prediction is t_last; the
-                # paper's p_k + (p_k - p_{k-1}) is written as such for age 1 (bit for bit as before)
+                # paper's p_k + (p_k - p_{k-1}) is written as such for age 1 (bit for bit that formula)
                 t_prev = t_hp[:, -2]
                 t_dt = np.maximum(t_ht[:, -1] - t_ht[:, -2], 1)
                 step = (t_last - t_prev) / t_dt[:, None]

@@ -4,7 +4,7 @@
 SLP vectoriser switched on.  Numba turns it off by default because of miscompilations in
 some patterns (numba PR #8852); the kernels here are short, float32, straight-line inner
 loops over 8 histogram bins or over the labels, which SLP turns into 256-bit vector
-operations (measured 1.7x on the DAISY distance in session 3), and each kernel is checked
+operations (measured 1.7x on the DAISY distance), and each kernel is checked
 against a pure-numpy reference in the tests.  Set ``CROWDHEADS_NUMBA_SLP=0`` to compile without it
 (on by default, see *Determinism* below).
 The flag is read by numba's code generator when a function is optimised, so it only
@@ -23,25 +23,20 @@ lock, and runs the kernel afterwards: a kernel another thread compiles during th
 window (the first call of a process only) gets the same flags.  ``loop=False`` is honoured
 either way.
 
-**Determinism.**  Session 7 found that with numba 0.68.1 / llvmlite 0.50 a process that
-compiled the cost kernel (:mod:`.cost`) with SLP computed one height-map pixel differently
-(1.875 vs 1.85 m, a near tie of two labels) from every process that loaded the same kernel from
-numba's cache, so a serial run on a cold cache and its Dask workers disagreed
-(``tests/test_cli_detect.py``), and switched SLP off.  Session 8 traced it to the ``reassoc``
-fastmath flag: with it, the freshly compiled and the cached code sum the DAISY distances in
-different orders (measured: the fresh code equals the strict-order one).  The cost kernel now
+**Determinism.**  With fastmath's ``reassoc`` flag (numba 0.68.1 / llvmlite 0.50) a process
+that compiles the cost kernel (:mod:`.cost`) with SLP and a process that loads the same kernel
+from numba's cache sum the DAISY distances in different orders, and at a near tie of two labels
+compute a different height for a pixel (1.875 vs 1.85 m), so a serial run on a cold cache and
+its Dask workers would disagree (``tests/test_cli_detect.py``).  The cost kernel therefore
 uses fastmath without ``reassoc`` and a fixed summation tree over the 8 bins that SLP
-vectorises as written (:data:`STRICT_FASTMATH`; the ground evidence kernel of
-:mod:`.ground` too), and SLP is on again by default
-(``CROWDHEADS_NUMBA_SLP=0`` turns it off): fresh and cached kernels give identical labels, and
-the serial / 2-worker Dask test passes on a cold cache.  Cost volume of the dense scene at
-960x540 (``python benchmarks/bench_cost_kernel.py``, best of the repeats): before the fine
-descriptor was read from the main one, no SLP 1.78 s, SLP without ``reassoc`` 1.42 s (SLP with
-``reassoc``, not deterministic, measured 1.02-1.27 s in a separate run); after, 1.08 s and 0.90 s;
-session 9 (square roots eight at a time, one level for the centre and ring 1): 1.02 s and
-0.76-0.78 s, same MD5; session 17 (eight histogram distances at a time in explicit vector code,
-:func:`crowdheads.heightmap.cost._dist8`, which SLP does not touch): 0.72 s without SLP and
-0.69 s with, against 1.16 s and 0.89 s before, same MD5 for all eight processes.
+vectorises as written (:data:`STRICT_FASTMATH`; the ground evidence kernel of :mod:`.ground`
+too), and SLP is on by default (``CROWDHEADS_NUMBA_SLP=0`` turns it off): fresh and cached
+kernels give identical labels, and the serial / 2-worker Dask test passes on a cold cache.
+The eight histogram distances of a cost are computed in explicit vector code
+(:func:`crowdheads.heightmap.cost._dist8`, which SLP does not touch).  Cost volume of the dense
+scene at 960x540 on a 2-core machine (``python benchmarks/bench_cost_kernel.py``, best of the
+repeats): 0.72 s without SLP and 0.69 s with, the same MD5 for the four processes (compiled or
+cached, SLP on or off).
 """
 
 from __future__ import annotations

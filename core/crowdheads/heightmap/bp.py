@@ -73,16 +73,16 @@ Active set
     message counts as changed when the sum of its absolute differences exceeds
     ``active_tol = 1e-3`` (data-cost units; ``lam K`` is 3).  The float32 round-off of a
     normalised message summed over its labels is of the order of 1e-5 - 1e-4 (it grows with
-    the number of labels), so session 2's 1e-4 still followed that jitter on large label sets:
-    measured on the dense scene, 30 iterations, stopping rule off, labels compared with every
+    the number of labels), so a tolerance of 1e-4 still follows that jitter on large label
+    sets: measured on the dense scene, 30 iterations, stopping rule off, labels compared with every
     pixel updated (ms per megapixel x label x iteration, tolerance 1e-4 / 3e-4 / 1e-3 / 3e-3):
     960x540 and 26 labels 2.78 / 2.24 / 2.19 / 2.14 (99.93 % of the labels the same for all
     four, energies equal to 0.2 in 356325); 960x540 and the default 62 labels 3.68 / 2.78 /
     2.76 / 2.76 (labels and energy identical); 1920x1080 and 26 labels 4.34 / 3.54 / 3.51 /
-    3.54 (99.999 %); every pixel: 5.9-7.0.  (Measured with messages of minimum 0; since
-    session 5 they are stored minus their unknown entry, which moves the L1 change of a
-    message that shifts as a whole: on a 270x480, 26-label test the fraction of pixels still
-    updated after 30 iterations was the same to 4 decimals, 9.11 %.)
+    3.54 (99.999 %); every pixel: 5.9-7.0.  (Measured with messages of minimum 0; storing
+    them minus their unknown entry, as now, moves the L1 change of a message that shifts as
+    a whole, but on a 270x480, 26-label test the fraction of pixels still updated after 30
+    iterations is the same to 4 decimals either way, 9.11 %.)
 
 Stopping rule and output
     After every iteration the MAP labelling ``argmin_l (D_p(l) + sum incoming)`` and its true
@@ -309,9 +309,10 @@ def _half_step(D, msg, mr, gr, md, gd, kr, kd, colour, lam, Kvu, Kdu, labels, di
     (a chain of ``min`` only), and the eight chains run in one loop so that the CPU
     overlaps them; every other pass is a contiguous vector loop over the labels.  The four
     "belief minus message" vectors are stored label-major, ``hh[k, direction]``, so that a step
-    of the four prefix (or suffix) chains reads four adjacent floats (session 17: the same
-    labels and energies; ``benchmarks/bench_heightmap.py`` at 960x540, 26 labels, 2.04-2.08 ->
-    1.79-1.83 ms per Mpx x label x iteration with the active set, 4.96-5.14 -> 4.50-4.55 full).
+    of the four prefix (or suffix) chains reads four adjacent floats (the same labels and
+    energies as direction-major storage; ``benchmarks/bench_heightmap.py`` at 960x540, 26
+    labels, 2.04-2.08 -> 1.79-1.83 ms per Mpx x label x iteration with the active set,
+    4.96-5.14 -> 4.50-4.55 full).
     Direction order: 0 to the right, 1 to the left, 2 down, 3 up.
     """
     H, W, L1 = D.shape

@@ -4,7 +4,7 @@ The paper truncates the height-gradient cost of every edge at the same ``K`` (Eq
 With ``K`` at or above ``2 K_vu`` a jump between two labelled surfaces costs more than two
 edges to the unknown label, so BP puts a one-pixel "moat" of unknown pixels between a head
 and any other surface it touches (a person behind, a shoulder), and a jump that the data
-term puts one pixel off the true boundary costs the whole ``lam K`` (issue note, session 9).
+term puts one pixel off the true boundary costs the whole ``lam K``.
 Depth boundaries between people are mostly colour edges (hair against a coat behind), so,
 as in contrast-sensitive stereo MRFs (Boykov, Veksler and Zabih 2001), a jump across a
 colour edge is made cheaper::
@@ -17,14 +17,14 @@ of a head 8 px wide are one or two pixels wide).  Only the truncation changes: t
 known and an unknown label are the paper's.  ``sigma = None`` (or ``<= 0``) gives the paper's
 ``K`` on every edge.
 
-Off by default (``HeightmapParams.contrast_sigma = None``).  Measured (session 18, dense
+Off by default (``HeightmapParams.contrast_sigma = None``).  Measured (dense
 scenes seeds 0 / 1 / 2 at 960x540, true cameras, head-top pixels within 5 cm, unknown counted
 as wrong, at the visible ground unknown): the paper's truncation with ``K_vu = 0.5``
 74.3 / 72.5 / 73.4 % at 96.5 / 96.0 / 96.6 %; ``sigma = 6``, ``K_min = 0.5``, ``K_vu = 0.8``
 (chosen on seed 0) 81.3 / 80.7 / 78.1 % at 95.9 / 95.8 / 96.2 %.  The detector, though, loses
 precision (dense seed 3, frames 0-19, every reference: 0.925 / 0.861 -> 0.821 / 0.898
 precision / recall): where a colour edge makes the jump cheap, body pixels next to a head take
-its height and project to the ground as extra heads (issue note).
+its height and project to the ground as extra heads (``docs/method.md``).
 """
 
 from __future__ import annotations

@@ -130,8 +130,8 @@ def _dist8(typingctx, rbuf, nb, base, row_off, s0, sq):
     number); here 7 shuffle-add steps give all eight (no ``reassoc``: the order is fixed, so
     the result is the same compiled fresh or loaded from numba's cache).  On the dense scene
     at 960x540 the cost volume equals the one of the scalar tree bit for bit and takes
-    0.69 s instead of 0.89 s (session 17, ``benchmarks/bench_cost_kernel.py``, best of the
-    repeats, SLP on; 0.78 s instead of 1.03-1.15 s in ``benchmarks/bench_heightmap.py``).
+    0.69 s instead of 0.89 s on a 2-core machine (``benchmarks/bench_cost_kernel.py``, best
+    of the repeats, SLP on; 0.78 s instead of 1.03-1.15 s in ``benchmarks/bench_heightmap.py``).
     It lives in this module on purpose: numba's cache of a kernel is invalidated by edits
     to the kernel's own source file only.
 

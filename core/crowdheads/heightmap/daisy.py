@@ -15,8 +15,7 @@ weighting, Gaussian smoothing, ring layout and per-histogram normalisation
   (skimage rounds the ring positions to whole pixels, so a histogram of the descriptor at
   pixel ``p`` *is* ``layers[level, p + offset]``).
 
-Storing the centre and the first ring in one level (session 9; before, level 0 was a copy of
-level 1) saves a third of the memory and of the cache footprint of the cost kernel, which
+Storing the centre and the first ring in one level (they have the same smoothing) saves a third of the memory and of the cache footprint of the cost kernel, which
 reads the same numbers from one place.
 
 Hence the ``k``-th histogram of the descriptor at ``(y, x)`` is

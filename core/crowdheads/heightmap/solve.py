@@ -38,7 +38,7 @@ __all__ = ["HeightMapResult", "HeightMapper", "DescriptorCache", "compute_height
            "labels_to_heights", "DEFAULTS"]
 
 #: parameters tuned on the synthetic scenes (960x540, true cameras, DAISY radius 4 / 2 rings);
-#: used for every field ``params`` lacks.  See the issue note for the sweep.
+#: used for every field ``params`` lacks (``docs/method.md``).
 DEFAULTS = dataclasses.asdict(HeightmapParams())
 _PARAMS = object()     # "take the value of params" marker for optional overrides
 

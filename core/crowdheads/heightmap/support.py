@@ -24,7 +24,7 @@ mean.  The ground evidence (:mod:`.ground`) keeps the plain mean.
 
 On the dense synthetic frames (seed 1 and seed 0, frame 0, true cameras) ``gamma = 3`` raised
 the share of labelled head-top pixels within 5 cm from 83.1 / 83.4 % to 85.9 / 87.0 %
-(session 9, ``README.md``, Method notes).
+(``docs/method.md``).
 """
 
 from __future__ import annotations
