@@ -36,7 +36,8 @@ def _scene_dir(args) -> list[Path]:
         d = Path(args.work) / f"{preset}-{args.frames}f-seed{args.seed}-{args.size}"
         if not (d / "gt" / "cameras.json").exists():
             t0 = time.perf_counter()
-            render_scene(preset, args.frames, seed=args.seed, size=parse_size(args.size), out=d, progress=False)
+            render_scene(preset, args.frames, seed=args.seed, size=parse_size(args.size), out=d,
+                         progress=False)
             print(f"rendered {d} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
         out.append(d)
     return out
@@ -51,7 +52,8 @@ def main(argv=None) -> int:
     p.add_argument("--size", default="960x540")
     p.add_argument("--work", default="/tmp/crowdheads-bench-calibration")
     p.add_argument("--max-frames", type=int, default=None, help="frames matched (default: the calibration's)")
-    p.add_argument("--ground-view-size", type=int, default=None, help="bird's-eye view size (default: the calibration's)")
+    p.add_argument("--ground-view-size", type=int, default=None,
+                   help="bird's-eye view size (default: the calibration's)")
     p.add_argument("--json", help="also write all numbers to this JSON file")
     args = p.parse_args(argv)
     if not args.scenes and not args.render:
@@ -82,11 +84,13 @@ def main(argv=None) -> int:
             g = dg["ground"][j]
             a = dg["alpha"][j]
             print(f"  ref-{j}: matches {dg['matches'][j]}, F inliers {dg['inliers'][j]}, ground cluster "
-                  f"{g['cluster_size']} (H0 inliers {g['h0_inliers']}, rms {g['h0_rms_px']:.3f} px), alpha votes "
+                  f"{g['cluster_size']} (H0 inliers {g['h0_inliers']}, rms {g['h0_rms_px']:.3f} px), "
+                  f"alpha votes "
                   f"{a['votes']} (LMedS residual {a['lmeds_residual_px']:.3f} px), H0 vs metric ground "
                   f"{dg['h0_vs_metric_ground_px'][j]:.3f} px")
         b = dg["bundle"]
-        print(f"  triple matches {dg['triple_matches']}; BA rms {b['rms_before_px']:.3f} -> {b['rms_after_px']:.3f} px "
+        print(f"  triple matches {dg['triple_matches']}; BA rms {b['rms_before_px']:.3f} -> "
+              f"{b['rms_after_px']:.3f} px "
               f"({b['points']} points, {b['observations']} observations)")
         print(f"  vertical fused over views: {dg['vanishing'].get('fused')}")
         for c in rig.cameras:

@@ -10,8 +10,9 @@ A dense synthetic frame is rendered once.  For each setting of ``CROWDHEADS_NUMB
 first compiles the kernels (cold), the second loads them from the cache (warm).  Each computes
 the cost volume of the frame ``--repeat`` times (``HeightMapper.cost_volume``, the true cameras,
 the library's default data term) and reports the best and the median wall time of the repeats
-after the first, plus an MD5 of the cost volume and the ground evidence (:mod:`crowdheads.heightmap.ground`): the cold and the warm process of a setting must
-print the same hash (a kernel that computes differently once compiled and once loaded from the
+after the first, plus an MD5 of the cost volume and the ground evidence
+(:mod:`crowdheads.heightmap.ground`): the cold and the warm process of a setting must print
+the same hash (a kernel that computes differently once compiled and once loaded from the
 cache breaks the serial / Dask identity; see ``crowdheads.heightmap._jit``).
 Timings are wall-clock on a shared machine; run it when the machine is quiet.
 """

@@ -108,7 +108,8 @@ def stages(rows, n_people=150):
             rows.append((f"fuse_references {rule}", f"{w}x{h}, 3 x ~{k} heads", t, m))
     rng = np.random.default_rng(1)
     F = 500
-    det = pd.concat([pd.DataFrame({"frame": f, "x": people[:, 0] + 0.02 * f + 0.02 * rng.standard_normal(n_people),
+    det = pd.concat([pd.DataFrame({"frame": f,
+                                   "x": people[:, 0] + 0.02 * f + 0.02 * rng.standard_normal(n_people),
                                    "y": people[:, 1] + 0.02 * rng.standard_normal(n_people),
                                    "height": people[:, 2]}) for f in range(F)], ignore_index=True)
     t, m = timed(lambda: link_tracklets(det, max_gap=0), repeat=3)

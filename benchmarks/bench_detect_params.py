@@ -1,4 +1,4 @@
-"""Detection, fusion and tracking parameters replayed on dumped height maps (no height map re-run).
+r"""Detection, fusion and tracking parameters replayed on dumped height maps (no height map re-run).
 
 The height maps are most of the cost of ``crowdheads detect`` (about 14 s per 960x540 frame
 with every camera as the reference on this 2-core machine); the detector, the free-space
@@ -15,7 +15,7 @@ placed from their reference-image ``u, v``, the default evaluation region, radiu
 
 Usage::
 
-    NUMBA_CACHE_DIR=.numba_cache python benchmarks/bench_detect_params.py SC --frames 0:20 \\
+    NUMBA_CACHE_DIR=.numba_cache python benchmarks/bench_detect_params.py SC --frames 0:20 \
         --dump /tmp/dump_SC --variant '{}' --variant '{"ground_G": 0.35}' [--check]
 
 ``--map-filter fill:1`` (or ``speckle:20:2``) post-filters every dumped height map before the
@@ -172,7 +172,7 @@ def main(argv=None) -> int:
         try:
             parse_filter(a.map_filter)
         except ValueError as e:
-            raise SystemExit(str(e))
+            raise SystemExit(str(e)) from None
     dump_frames(scene, rig, cal_path, idx, a.dump)
     data = [(i, dict(np.load(a.dump / f"{i:06d}.npz"))) for i in idx]
     if a.map_filter != "none":

@@ -15,14 +15,15 @@ overall row equals that command's.  Then it prints:
    (``< radius``: a second detection of a head already matched, ``radius .. 2 radius``: a near
    miss, farther: a phantom), with the median support and score of each class and of the true
    positives, and how many are interpolated rows (``support == 0``, ``fill_gaps``);
-2. the misses by the number of views that see the head and whether the reference is one of
-   them (``n_views``, ``views`` of a synthetic scene's ``gt/heads.csv``) and, when the run saved its height maps (``--save-heightmaps``), whether
-   the reference height map has at least 3 pixels within 5 cm of the head's height in a window
-   around the annotation (``--window`` px either side, scaled from a 960-pixel-wide image): a
-   miss *with* such pixels may be lost by the detector or the tracklet filter, one without is
-   lost by the height map.  In a dense crowd the window also catches other people at a similar
-   height: the rows of heads the reference does *not* see give that chance rate (dense seed
-   3: 32 %, against 42 % for the misses seen by all three views);
+2. the misses by the number of views that see the head and whether the reference is one of them
+   (``n_views``, ``views`` of a synthetic scene's ``gt/heads.csv``) and, when the run saved its
+   height maps (``--save-heightmaps``), whether the reference height map has at least 3 pixels
+   within 5 cm of the head's height in a window around the annotation (``--window`` px either
+   side, scaled from a 960-pixel-wide image): a miss *with* such pixels may be lost by the
+   detector or the tracklet filter, one without is lost by the height map.  In a dense crowd
+   the window also catches other people at a similar height: the rows of heads the reference
+   does *not* see give that chance rate (dense seed 3: 32 %, against 42 % for the misses seen
+   by all three views);
 3. precision and recall if the kept detections with a score below ``t`` were dropped
    (an upper bound on what a score threshold alone can trade).
 
@@ -131,7 +132,8 @@ def main(argv=None) -> int:
         s = ((nv == k) & (in_ref == r)).to_numpy()
         miss = s & (g.status == "FN").to_numpy()
         h = have[miss]
-        hs = f"{int(np.nansum(h))} of {int(np.isfinite(h).sum())}" if np.isfinite(h).any() else "(no height maps saved)"
+        hs = (f"{int(np.nansum(h))} of {int(np.isfinite(h).sum())}" if np.isfinite(h).any()
+              else "(no height maps saved)")
         name = f"{k if k >= 0 else '?'} views, " + ("the reference among them" if r else "not the reference")
         print(f"{name} | {int(s.sum())} | {1 - miss.sum() / max(s.sum(), 1):.3f} | "
               f"{int(miss.sum())} | {hs}")

@@ -62,7 +62,8 @@ def _child(scene: str, iterations: int, guard: float, body: float, data_term=Non
     # warm-up on a tiny crop: loads (or compiles) the numba kernels
     small = {c: np.ascontiguousarray(im[:64, :96]) for c, im in imgs.items()}
     from crowdheads import camera as cm
-    tiny = rig_from_cameras({c: cm.Camera(k.K, k.R, k.t, 96, 64, c) for c, k in cams.items()}, ref or "center")
+    tiny = rig_from_cameras({c: cm.Camera(k.K, k.R, k.t, 96, 64, c) for c, k in cams.items()},
+                            ref or "center")
     HeightMapper(tiny).solve(0, small, iterations=2)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
@@ -164,9 +165,9 @@ def main(argv=None) -> int:
             print(out.stderr, file=sys.stderr)
             return 1
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    hdr = ("size", "labels", "fine w", "occ", "gamma", "contrast", "desc 3 views s", "cost vol s", "ground s", "BP s (stop rule, it)",
-           "frame s (first frame s)", "BP full ms/it", "full ms/(Mpx*lab*it)", "BP active-set ms/it",
-           "active ms/(Mpx*lab*it)", "peak RSS MB")
+    hdr = ("size", "labels", "fine w", "occ", "gamma", "contrast", "desc 3 views s", "cost vol s",
+           "ground s", "BP s (stop rule, it)", "frame s (first frame s)", "BP full ms/it",
+           "full ms/(Mpx*lab*it)", "BP active-set ms/it", "active ms/(Mpx*lab*it)", "peak RSS MB")
     print(" | ".join(hdr))
     print(" | ".join("-" * len(x) for x in hdr))
     for r in rows:
@@ -176,14 +177,16 @@ def main(argv=None) -> int:
                           "off" if r["contrast_sigma"] is None else f"{r['contrast_sigma']:g}",
                           f"{r['descriptors_s']:.2f}", f"{r['cost_s']:.2f}",
                           f"{r['ground_s']:.2f}", f"{r['frame_bp_s']:.2f} ({r['frame_bp_it']})",
-                          f"{r['frame_s']:.2f} ({r['first_frame_s']:.2f})", f"{r['bp_full_ms_it']:.1f}", f"{r['bp_full_ms_mpx']:.2f}",
+                          f"{r['frame_s']:.2f} ({r['first_frame_s']:.2f})", f"{r['bp_full_ms_it']:.1f}",
+                          f"{r['bp_full_ms_mpx']:.2f}",
                           f"{r['bp_active_ms_it']:.1f}", f"{r['bp_active_ms_mpx']:.2f}",
                           f"{r['peak_rss_mb']:.0f}"]))
     print()
     for r in rows:
         print(f"{r['size']}: BP over {r['bp_iterations']} iterations (stopping rule off), CPU s full "
               f"{r['bp_full_cpu_s']:.2f} / active {r['bp_active_cpu_s']:.2f} (wall x 2 = both cores busy); "
-              f"active-set labels equal to full-update labels on {100 * r['active_equals_full']:.3f} % of the pixels; cost volume "
+              f"active-set labels equal to full-update labels on {100 * r['active_equals_full']:.3f} % "
+              f"of the pixels; cost volume "
               f"{r['cost_volume_mb']:.0f} MB, messages {r['messages_mb']:.0f} MB; RSS before the frame "
               f"{r['rss_start_mb']:.0f} MB; whole-frame CPU {r['frame_cpu_s']:.2f} s; energy "
               f"{r['energy_first_last'][0]:.0f} -> {r['energy_first_last'][1]:.0f}")

@@ -32,7 +32,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="0,1,2", help="dense seeds (default 0,1,2)")
     ap.add_argument("--filters", default="none,fill:1,fill:2,speckle:20:2",
-                    help="comma-separated filters of map_filters.py (default none,fill:1,fill:2,speckle:20:2)")
+                    help="comma-separated filters of map_filters.py "
+                         "(default none,fill:1,fill:2,speckle:20:2)")
     ap.add_argument("--workdir", type=Path, default=Path("/tmp/crowdheads_bench_map_filters"))
     a = ap.parse_args(argv)
 

@@ -1,4 +1,4 @@
-"""Detection quality over a grid of height-map parameters, re-using the cost volumes.
+r"""Detection quality over a grid of height-map parameters, re-using the cost volumes.
 
 For each scene (a folder written by ``crowdheads synth``, with ``calibration.json`` from
 ``crowdheads calibrate --known gt/cameras.json``) the descriptors, cost volumes and ground
@@ -10,7 +10,7 @@ evaluation region (radius 0.5 m).  ``gt/`` is read only for the scoring.
 
 Usage::
 
-    NUMBA_CACHE_DIR=.numba_cache python benchmarks/bench_params.py --scene S0 --scene D0 \\
+    NUMBA_CACHE_DIR=.numba_cache python benchmarks/bench_params.py --scene S0 --scene D0 \
         --frames 6 --setting 0.6,0.5,0.3,0.7 --setting 0.6,0.5,0.2,0.7 [--theta-l 1,2]
 
 Prints one row per scene x setting x theta_l: precision, recall, F1 and the seconds of BP +
@@ -69,8 +69,8 @@ def run_scene(d: Path, frames: int, settings, theta_ls, fine_weight=None,
         for f in idx:
             r = hm.solve(f, lam=lam, K_vu=kvu, ground_margin=gm, K_du=kdu, K=K)
             det.append(detect_heads(r.heights, rig.ref, DetectParams(), frame=f,
-                                    ground_evidence=hm.ground_cost(f, reduce="both"), h_max=scene.heightmap.h_max,
-                                    h_min=scene.heightmap.h_min))
+                                    ground_evidence=hm.ground_cost(f, reduce="both"),
+                                    h_max=scene.heightmap.h_max, h_min=scene.heightmap.h_min))
         det = pd.concat(det, ignore_index=True)
         dt = time.perf_counter() - t0
         for tl in theta_ls:

@@ -1,8 +1,8 @@
-"""Who is missed: recall of the detections broken down by what the annotations say of each head.
+r"""Who is missed: recall of the detections broken down by what the annotations say of each head.
 
 Usage::
 
-    NUMBA_CACHE_DIR=.numba_cache python benchmarks/bench_recall_breakdown.py SC --frames 0:60 \\
+    NUMBA_CACHE_DIR=.numba_cache python benchmarks/bench_recall_breakdown.py SC --frames 0:60 \
         --dump DIR [--variant '{"theta_l": 0}']
 
 ``SC`` and ``--dump`` as for ``benchmarks/bench_detect_params.py`` (the dumped height maps and

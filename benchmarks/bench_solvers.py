@@ -105,7 +105,8 @@ def main(argv=None) -> int:
         t2 = lab.copy()
         t2[whole] = gtl[whole]
         orows.append({"pixels": int(m.sum()), "dE head tops": e - E0, "data": d - d0,
-                      "pairwise": (e - d) - (E0 - d0), "dE whole person": energy(D, t2, pw.edges, *args) - E0})
+                      "pairwise": (e - d) - (E0 - d0),
+                      "dE whole person": energy(D, t2, pw.edges, *args) - E0})
     o = pd.DataFrame(orows)
     print(f"\noracle: {len(o)} persons with <= 20 % of their head tops right in BP; true heights "
           f"raise the energy for {int((o['dE head tops'] > 0).sum())} (head tops) and "

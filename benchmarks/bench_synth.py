@@ -1,9 +1,10 @@
 """Benchmark of the synthetic renderer (crowdheads.synth).
 
 Prints a table: preset, image size, people, world build time, ms per view (3 views per
-frame, wall clock, and process CPU time), ms for the per-frame shared geometry (bodies + shadow raster), ms per frame
-(all three views), ms to encode / write a frame's files, and peak memory (tracemalloc
-peak of Python / numpy allocations during rendering, and the process's max RSS).
+frame, wall clock, and process CPU time), ms for the per-frame shared geometry (bodies +
+shadow raster), ms per frame (all three views), ms to encode / write a frame's files, and peak
+memory (tracemalloc peak of Python / numpy allocations during rendering, and the process's max
+RSS).
 
 Usage::
 
@@ -61,7 +62,10 @@ def bench(preset: str, size: tuple[int, int], frames: int, seed: int = 0) -> dic
         t_write.append(time.perf_counter() - t0)
     _cur, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    ms = lambda a: 1000.0 * float(np.median(a))
+
+    def ms(a):
+        return 1000.0 * float(np.median(a))
+
     return {
         "preset": preset, "size": f"{size[0]}x{size[1]}", "people": int(np.mean(n_people)),
         "world_s": t_world, "view_ms": ms(t_view), "view_cpu_ms": ms(c_view), "geo_ms": ms(t_geo),
@@ -80,18 +84,21 @@ def main(argv=None) -> int:
     for preset in args.presets.split(","):
         for s in args.sizes.split(","):
             rows.append(bench(preset, parse_size(s), args.frames))
-    hdr = (f"{'preset':<7} {'size':>9} {'people':>6} {'world s':>8} {'ms/view':>8} {'cpu ms/view':>11} {'geo ms':>7} "
+    hdr = (f"{'preset':<7} {'size':>9} {'people':>6} {'world s':>8} {'ms/view':>8} {'cpu ms/view':>11} "
+           f"{'geo ms':>7} "
            f"{'ms/frame':>9} {'write ms':>9} {'peak MB':>8} {'maxRSS MB':>10}")
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
-        print(f"{r['preset']:<7} {r['size']:>9} {r['people']:>6} {r['world_s']:>8.2f} {r['view_ms']:>8.1f} {r['view_cpu_ms']:>11.1f} "
+        print(f"{r['preset']:<7} {r['size']:>9} {r['people']:>6} {r['world_s']:>8.2f} {r['view_ms']:>8.1f} "
+              f"{r['view_cpu_ms']:>11.1f} "
               f"{r['geo_ms']:>7.1f} {r['frame_ms']:>9.1f} {r['write_ms']:>9.1f} {r['peak_mb']:>8.1f} "
               f"{r['maxrss_mb']:>10.0f}")
     print("ms/frame = geo + 3 views (rendering only, wall clock); cpu ms/view = process CPU time of one view "
           "(both threads; about 2 x the wall time on 2 idle cores); write = PNG encoding + .npy files of one "
           "frame (overlapped with rendering by render_scene).")
-    print(f"load average at the end: {os.getloadavg()[0]:.2f} (2 cores; above 2 means other work shared them)")
+    print(f"load average at the end: {os.getloadavg()[0]:.2f} "
+          "(2 cores; above 2 means other work shared them)")
     return 0
 
 

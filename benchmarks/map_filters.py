@@ -1,8 +1,9 @@
 """Post-filters of a height map, a study (not part of the method; benchmarks only).
 
 Two ways of changing BP's output after the fact, to see how the head-top accuracy (the share
-of head-top pixels within 5 cm of the true height) and the detector react (``bench_map_filters.py`` scores the first, ``bench_detect_params.py
---map-filter`` the second):
+of head-top pixels within 5 cm of the true height) and the detector react
+(``bench_map_filters.py`` scores the first, ``bench_detect_params.py --map-filter`` the
+second):
 
 * ``fill:N`` -- N passes of a one-pixel *foreground fill* of the unknown label: an unknown
   pixel with a labelled 4-neighbour takes the highest of its neighbours' heights (for a camera

@@ -16,8 +16,8 @@ __all__ = ["load_scene", "open_frames", "frame_indices", "load_rig", "save_rig",
            "read_annotations", "write_annotations", "autosave_annotations", "autosave_path",
            "fill_positions", "write_table", "render_sample", "make_mapper", "solve_heightmap",
            "cost_volume", "label_costs", "track", "evaluate", "evaluation_region", "calibrate",
-           "with_params", "reference_rig", "reference_order", "detect_params", "density_region", "frame_detections",
-           "UserError"]
+           "with_params", "reference_rig", "reference_order", "detect_params", "density_region",
+           "frame_detections", "UserError"]
 
 from crowdheads.errors import UserError  # noqa: E402  (re-exported for the widgets)
 

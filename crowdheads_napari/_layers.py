@@ -72,7 +72,7 @@ class Layout:
 
     @classmethod
     def side_by_side(cls, sizes: dict, reference: str, start: int = 0, step: int = 1,
-                     n_frames: int = 1, gap: float | None = None) -> "Layout":
+                     n_frames: int = 1, gap: float | None = None) -> Layout:
         """Views left to right in the order of ``sizes`` (camera id -> (w, h))."""
         gap = GAP_FRACTION * max(w for w, _ in sizes.values()) if gap is None else gap
         views, x = {}, 0.0
@@ -121,7 +121,7 @@ class Layout:
                           for c, v in self.views.items()}}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Layout":
+    def from_dict(cls, d: dict) -> Layout:
         views = {c: ViewPlacement(c, tuple(v["offset"]), tuple(v["size"]))
                  for c, v in d["views"].items()}
         return cls(views, d["reference"], d["start"], d["step"], d["n_frames"])

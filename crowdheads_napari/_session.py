@@ -23,7 +23,7 @@ from ._layers import META, Layout
 
 __all__ = ["Session", "session_for", "find_layer", "plugin_layers", "current_frame"]
 
-_SESSIONS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_SESSIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def plugin_layers(viewer, role: str | None = None, camera: str | None = None) -> list:
@@ -85,7 +85,7 @@ class Session:
         self.tracked: pd.DataFrame | None = None
         self.tracklets: pd.DataFrame | None = None
         # cost volumes (H, W, L+1) of the last frames run (the mapper's cached arrays, no copy)
-        self.costs: "OrderedDict[int, np.ndarray]" = OrderedDict()
+        self.costs: OrderedDict[int, np.ndarray] = OrderedDict()
 
     # ---------------------------------------------------------------- scene
     @property

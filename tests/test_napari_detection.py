@@ -123,7 +123,7 @@ def test_multi_frame_run_gives_tracks(make_napari_viewer, scene_file, qtbot):
 
 
 def test_every_camera_as_the_reference(make_napari_viewer, scene_file, qtbot):
-    """references = all: one mapper per camera, fused detections with n_refs (equal to the
+    """References = all: one mapper per camera, fused detections with n_refs (equal to the
     core's free-space check and fusion of the per-reference detections), min refs relinks
     without recomputing."""
     from crowdheads.detect import DetectParams, frame_detections

@@ -114,7 +114,7 @@ def test_higher_theta_l_gives_higher_precision(sweep):
 
 
 def test_higher_lam_gives_higher_precision(sweep):
-    """lam 0.2 -> 0.8, one reference (the paper's method): precision up, recall down.  With
+    """Lam 0.2 -> 0.8, one reference (the paper's method): precision up, recall down.  With
     every reference (the default) the theta_l trend holds too, but at lam 0.8 BP smooths so
     many heads away that precision falls again (session 11, these frames, theta_l 2: lam 0.2
     0.860, 0.45 0.946, 0.8 0.828), so the paper's lam trend is checked on its own method."""

@@ -132,7 +132,7 @@ class Camera:
         d = np.linalg.solve(self.K, xh.T).T @ self.R
         return d / np.linalg.norm(d, axis=1, keepdims=True)
 
-    def with_id(self, id: str) -> "Camera":
+    def with_id(self, id: str) -> Camera:
         return Camera(self.K, self.R, self.t, self.width, self.height, id)
 
     def to_dict(self) -> dict:
@@ -146,7 +146,7 @@ class Camera:
         }
 
     @classmethod
-    def from_dict(cls, d: dict, id: str = "") -> "Camera":
+    def from_dict(cls, d: dict, id: str = "") -> Camera:
         return cls(
             K=np.array(d["K"], dtype=np.float64),
             R=np.array(d["R"], dtype=np.float64),

@@ -166,7 +166,7 @@ class FrameRange:
         return range(self.start, n_frames if self.stop is None else self.stop, self.step)
 
     @classmethod
-    def parse(cls, text: str) -> "FrameRange":
+    def parse(cls, text: str) -> FrameRange:
         """``"START:STOP[:STEP]"`` (either end may be empty), e.g. ``"0:500"``, ``"10::2"``.
 
         Examples
@@ -639,7 +639,8 @@ class Scene:
 
 # --------------------------------------------------------------------------- parsing
 
-_TOP = ("scene", "frames", "camera", "heightmap", "tracking", "evaluation")  # [evaluation] is checked by crowdheads.evaluate
+# [evaluation] is checked by crowdheads.evaluate
+_TOP = ("scene", "frames", "camera", "heightmap", "tracking", "evaluation")
 _SCENE_KEYS = ("version", "name", "reference", "calibration", "annotations")
 _CAMERA_KEYS = ("id", "frames", "fx", "fy", "cx", "cy", "distortion", "intrinsics", "baseline",
                 "vertical_vp", "horizon")

@@ -386,7 +386,8 @@ def evaluate(detections: pd.DataFrame, annotations: pd.DataFrame, radius: float 
             tot[k] += v
         nd, ng = len(di_all), len(gi_all)
         mrows.append((np.full(nd + ng, int(f), np.int64), np.array(["det"] * nd + ["gt"] * ng, dtype=object),
-                      np.concatenate([np.asarray(detections.index[di_all]), np.asarray(annotations.index[gi_all])]),
+                      np.concatenate([np.asarray(detections.index[di_all]),
+                                      np.asarray(annotations.index[gi_all])]),
                       np.concatenate([d_status, g_status]).astype(object),
                       np.concatenate([_partner(annotations.index[gi_all], d_partner),
                                       _partner(detections.index[di_all], g_partner)]),

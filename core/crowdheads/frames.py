@@ -489,7 +489,7 @@ class VideoSource(FrameSource):
             cap.release()
 
 
-def open_frames(spec: "CameraSpec | str | os.PathLike", camera_id: str | None = None) -> FrameSource:
+def open_frames(spec: CameraSpec | str | os.PathLike, camera_id: str | None = None) -> FrameSource:
     """Open the frames of one camera (lazily).
 
     Parameters
@@ -535,16 +535,16 @@ def open_frames(spec: "CameraSpec | str | os.PathLike", camera_id: str | None = 
                      f"or a glob such as 'left/*.png')")
 
 
-def open_rig(scene: "Scene") -> dict[str, FrameSource]:
+def open_rig(scene: Scene) -> dict[str, FrameSource]:
     """One :class:`FrameSource` per camera of ``scene``, keyed by camera id (scene order)."""
     return {c.id: open_frames(c) for c in scene.cameras}
 
 
-_RIG_SOURCES: "dict[int, tuple[object, dict]]" = {}
+_RIG_SOURCES: dict[int, tuple[object, dict]] = {}
 _RIG_LOCK = threading.Lock()
 
 
-def read_rig_frame(scene: "Scene", index: int,
+def read_rig_frame(scene: Scene, index: int,
                    sources: dict[str, FrameSource] | None = None) -> dict[str, np.ndarray]:
     """Frame ``index`` of every camera: ``{camera id: (H, W, 3) uint8 RGB}`` (scene order).
 

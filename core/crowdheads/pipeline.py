@@ -240,7 +240,7 @@ class FrameProcessor:
             self._rigs[ref] = self.rig.with_reference(ref)
         return self._rigs[ref]
 
-    def _estimator(self, ref: str | None) -> "HeightmapEstimator":
+    def _estimator(self, ref: str | None) -> HeightmapEstimator:
         rig = self._rig(ref)
         est = self._estimators.get(rig.reference)
         if est is None:
@@ -508,7 +508,8 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, proces
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError:
-        raise UserError("--workers / --scheduler need dask.distributed: pip install 'crowdheads[dask]'") from None
+        raise UserError("--workers / --scheduler need dask.distributed: "
+                        "pip install 'crowdheads[dask]'") from None
     if scheduler:
         try:
             return Client(scheduler, timeout="20s")
@@ -909,7 +910,8 @@ def plot_sweep(table: pd.DataFrame, path) -> Path:
         matplotlib.use("Agg", force=True)
         from matplotlib.figure import Figure
     except ImportError:
-        raise UserError("the sweep plot needs matplotlib: pip install matplotlib (or use --no-plot)") from None
+        raise UserError("the sweep plot needs matplotlib: pip install matplotlib "
+                        "(or use --no-plot)") from None
     import io as _io
 
     fig = Figure(figsize=(5.5, 4.5), dpi=120)

@@ -99,7 +99,7 @@ class Rig:
         """End points ``(p_min, p_max)`` (N, 2) in view ``j`` of reference pixels ``x`` (N, 2)."""
         return cm.epipolar_segment(self.H(j, h_min), self.H(j, h_max), x)
 
-    def with_reference(self, reference: str) -> "Rig":
+    def with_reference(self, reference: str) -> Rig:
         """The same rig seen from another reference camera (multi-reference detection).
 
         ``v, l, alpha`` of every camera are kept; the ground homographies are composed from
@@ -221,7 +221,8 @@ def load_rig(path) -> Rig:
     if d.get("format") != FORMAT:
         raise RigFileError(f"{path}: field 'format' is {d.get('format')!r}, expected {FORMAT!r}")
     if d.get("version") != VERSION:
-        raise RigFileError(f"{path}: field 'version' is {d.get('version')!r}, this crowdheads reads {VERSION}")
+        raise RigFileError(f"{path}: field 'version' is {d.get('version')!r}, "
+                           f"this crowdheads reads {VERSION}")
     ref = d.get("reference")
     cams = d.get("cameras")
     if not isinstance(cams, dict) or not cams:

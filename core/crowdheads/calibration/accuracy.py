@@ -73,7 +73,8 @@ def common_ground_pixels(cameras: dict, reference: str, neighbour: str, h: float
 
     def inside(cam, P):
         p = cam.project(P)
-        return (cam.depth(P) > 0) & (p[:, 0] >= 0) & (p[:, 0] <= cam.width - 1) & (p[:, 1] >= 0) & (p[:, 1] <= cam.height - 1)
+        return ((cam.depth(P) > 0) & (p[:, 0] >= 0) & (p[:, 0] <= cam.width - 1)
+                & (p[:, 1] >= 0) & (p[:, 1] <= cam.height - 1))
 
     ok &= inside(cameras[neighbour], X)
     for cam in cameras.values():
@@ -115,8 +116,10 @@ def rig_errors(rig, true_cameras: dict, heights=HEIGHTS, step: int = 10) -> dict
             px = common_ground_pixels(true_cameras, ref, j, h, step)
             Ht = cm.plane_homography(ti, true_cameras[j], h)
             He = rig.H(j, h)
-            e = np.linalg.norm(cm.apply_homography(He, px) - cm.apply_homography(Ht, px), axis=1) if len(px) else np.array([np.nan])
-            out["transfer"][j][float(h)] = {"median_px": float(np.median(e)), "p90_px": float(np.percentile(e, 90)),
+            e = (np.linalg.norm(cm.apply_homography(He, px) - cm.apply_homography(Ht, px), axis=1)
+                 if len(px) else np.array([np.nan]))
+            out["transfer"][j][float(h)] = {"median_px": float(np.median(e)),
+                                            "p90_px": float(np.percentile(e, 90)),
                                             "n_pixels": int(len(px))}
     return out
 

@@ -310,7 +310,7 @@ def refine_alphas(pairs: list, v_i, l_i, alpha_i: float, alpha_j: dict) -> tuple
 
     def fun(x):
         out = []
-        for k, (j, vt, inl, H0, vj, lj) in enumerate(pairs):
+        for k, (_j, vt, inl, H0, vj, lj) in enumerate(pairs):
             df, db = transfer_errors(np.exp(x[0]), np.exp(x[k + 1]), vt.Z[inl], vt.xi[inl], vt.xj[inl],
                                      H0, v_i, l_i, vj, lj, split=True)
             out.append(df.ravel())
@@ -320,4 +320,5 @@ def refine_alphas(pairs: list, v_i, l_i, alpha_i: float, alpha_j: dict) -> tuple
     sol = least_squares(fun, x0, loss="soft_l1", f_scale=1.0, method="trf")
     a = np.exp(sol.x)
     r = fun(sol.x)
-    return float(a[0]), {j: float(a[k + 1]) for k, j in enumerate(ids)}, float(np.sqrt(np.mean(r ** 2)) * np.sqrt(2))
+    rms = float(np.sqrt(np.mean(r ** 2)) * np.sqrt(2))
+    return float(a[0]), {j: float(a[k + 1]) for k, j in enumerate(ids)}, rms

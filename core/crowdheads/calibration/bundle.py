@@ -76,7 +76,8 @@ def propagate_scale(tracks: Tracks, inliers: dict, K: dict, poses: dict, baselin
     if first is None:
         raise UserError("calibration: no laser baseline is given; set `baseline = <metres>` (the "
                         "distance to the reference camera) for every non-reference [[camera]]")
-    out = {first: RelativePose(poses[first].R, baselines[first] * poses[first].t / np.linalg.norm(poses[first].t),
+    out = {first: RelativePose(poses[first].R,
+                               baselines[first] * poses[first].t / np.linalg.norm(poses[first].t),
                                poses[first].n_front, poses[first].n_used, poses[first].parallax_deg)}
     src, ntr, ratio = {first: "laser"}, {first: 0}, {first: float("nan")}
     todo = [j for j in order if j != first]

@@ -161,7 +161,7 @@ def robust_em(y: np.ndarray, n_components: int = 3, max_iter: int = 300, tol: fl
     w = np.full(K + 1, 1.0 / (K + 1))
     ll_old = -np.inf
     it = 0
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007  (the count is reported after the loop)
         g = np.exp(-0.5 * ((y[:, None] - mu) / sig) ** 2) / (np.sqrt(2 * np.pi) * sig)
         lik = np.hstack([g * w[:K], np.full((n, 1), u * w[K])])
         tot = lik.sum(axis=1, keepdims=True)

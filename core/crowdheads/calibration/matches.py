@@ -31,7 +31,7 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Iterable
+from collections.abc import Callable, Iterable
 
 import cv2
 import numpy as np
@@ -168,7 +168,8 @@ def merge_duplicates(x: dict, frame: np.ndarray, ids: tuple, dedupe_px: float = 
         q = np.where(np.isfinite(x[c]), np.round(np.nan_to_num(x[c], nan=0.0) / dedupe_px), -(2 ** 40))
         keys.append(q.astype(np.int64))
     keys = np.hstack(keys)
-    _, first, inv, counts = np.unique(keys, axis=0, return_index=True, return_inverse=True, return_counts=True)
+    _, first, inv, counts = np.unique(keys, axis=0, return_index=True, return_inverse=True,
+                                      return_counts=True)
     inv = inv.ravel()
     out = {}
     for c in ids:

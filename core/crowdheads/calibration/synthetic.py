@@ -43,7 +43,8 @@ def synthetic_rig(size=(960, 540), f: float = 900.0) -> tuple[dict, str]:
     K = cm.intrinsics(f, f, (w - 1) / 2.0, (h - 1) / 2.0)
     cams = {
         "left": cm.look_at(K, eye=(-9.0, -16.5, 6.4), target=(1.0, 6.0, 0.0), width=w, height=h, id="left"),
-        "center": cm.look_at(K, eye=(0.0, -19.0, 7.5), target=(0.0, 5.0, 0.0), width=w, height=h, id="center"),
+        "center": cm.look_at(K, eye=(0.0, -19.0, 7.5), target=(0.0, 5.0, 0.0), width=w, height=h,
+                             id="center"),
         "right": cm.look_at(K, eye=(9.5, -17.0, 6.8), target=(-1.0, 6.0, 0.0), width=w, height=h, id="right"),
     }
     return cams, "center"
@@ -72,7 +73,8 @@ def _visible(cams, X):
     ok = np.ones(len(X), bool)
     for c in cams.values():
         p = c.project(X)
-        ok &= (c.depth(X) > 0.5) & (p[:, 0] >= 0) & (p[:, 0] <= c.width - 1) & (p[:, 1] >= 0) & (p[:, 1] <= c.height - 1)
+        ok &= ((c.depth(X) > 0.5) & (p[:, 0] >= 0) & (p[:, 0] <= c.width - 1)
+               & (p[:, 1] >= 0) & (p[:, 1] <= c.height - 1))
     return ok
 
 
@@ -107,7 +109,8 @@ def synthetic_points(cams: dict, n_ground=400, n_person=600, n_facade=300, n_out
         X = np.zeros((m, 3))
         for f, (o, d, wdt, hgt) in enumerate(FACADES):
             s = k == f
-            X[s] = o + rng.uniform(0, wdt, s.sum())[:, None] * d + rng.uniform(0.2, hgt, s.sum())[:, None] * np.array([0, 0, 1.0])
+            X[s] = (o + rng.uniform(0, wdt, s.sum())[:, None] * d
+                    + rng.uniform(0.2, hgt, s.sum())[:, None] * np.array([0, 0, 1.0]))
         return X
 
     parts = [draw(n_ground, ground), draw(n_person, person), draw(n_facade, facade)]
@@ -119,7 +122,8 @@ def synthetic_points(cams: dict, n_ground=400, n_person=600, n_facade=300, n_out
         p = np.empty((len(X), 2))
         good = kinds != "outlier"
         p[good] = c.project(X[good]) + rng.normal(0, noise_px, (good.sum(), 2))
-        p[~good] = np.column_stack([rng.uniform(0, c.width - 1, n_outliers), rng.uniform(0, c.height - 1, n_outliers)])
+        p[~good] = np.column_stack([rng.uniform(0, c.width - 1, n_outliers),
+                                    rng.uniform(0, c.height - 1, n_outliers)])
         x[cid] = p
     return SyntheticPoints(X, kinds, x)
 

@@ -142,7 +142,7 @@ def _refine_frame(seg, length, K, R, threshold_px, refine_rounds, min_support):
     # (Cauchy) loss with a scale of half the threshold makes segments far from every direction
     # irrelevant; a direction supported by too few segments does not take part (its few
     # segments would only pull the others through the orthogonality)
-    for rnd in range(refine_rounds):
+    for _rnd in range(refine_rounds):
         r = segment_residuals(seg, R @ K.T)
         assign = np.argmin(r, axis=1)
         inl = r[np.arange(N), assign] < 3.0 * threshold_px
@@ -310,9 +310,9 @@ def fuse_vertical(views: list, D0: np.ndarray, threshold_px: float = 1.0, rounds
     D = _orthonormal(np.asarray(D0, float))
     segs = [np.asarray(s, float).reshape(-1, 4) for s, _, _ in views]
     lengths = [np.hypot(s[:, 2] - s[:, 0], s[:, 3] - s[:, 1]) for s in segs]
-    for rnd in range(rounds):
+    for _rnd in range(rounds):
         data = []
-        for (s, K, Rc), L in zip(views, lengths):
+        for (_s, K, Rc), L in zip(views, lengths):
             r = segment_residuals(segs[len(data)], (D @ Rc.T) @ K.T)
             a = np.argmin(r, axis=1)
             ra = r[np.arange(len(a)), a]
@@ -333,7 +333,7 @@ def fuse_vertical(views: list, D0: np.ndarray, threshold_px: float = 1.0, rounds
         D = Dn
     # covariance of the vertical from the Jacobian of the consistent segments' residuals
     sel = []
-    for k, (s, K, Rc) in enumerate(views):
+    for k, (_s, K, Rc) in enumerate(views):
         r = segment_residuals(segs[k], (D @ Rc.T) @ K.T)
         a = np.argmin(r, axis=1)
         ok = r[np.arange(len(a)), a] < threshold_px
@@ -341,7 +341,8 @@ def fuse_vertical(views: list, D0: np.ndarray, threshold_px: float = 1.0, rounds
 
     def res(w):
         Dw = D @ Rotation.from_rotvec(w).as_matrix().T
-        out = [segment_residuals(sg, (Dw @ Rc.T) @ K.T)[np.arange(len(sg)), asg] for sg, asg, K, Rc in sel if len(sg)]
+        out = [segment_residuals(sg, (Dw @ Rc.T) @ K.T)[np.arange(len(sg)), asg]
+               for sg, asg, K, Rc in sel if len(sg)]
         return np.concatenate(out) if out else np.zeros(0)
 
     r0 = res(np.zeros(3))
@@ -357,7 +358,7 @@ def fuse_vertical(views: list, D0: np.ndarray, threshold_px: float = 1.0, rounds
         except np.linalg.LinAlgError:
             pass
     info = {"up_cov": cov_up, "views": {}}
-    for k, (s, K, Rc) in enumerate(views):
+    for k, (_s, K, Rc) in enumerate(views):
         r = segment_residuals(segs[k], (D @ Rc.T) @ K.T)
         a = np.argmin(r, axis=1)
         ra = r[np.arange(len(a)), a]

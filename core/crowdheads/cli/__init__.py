@@ -19,8 +19,8 @@ from .. import __version__
 from ..errors import UserError
 
 # subcommand modules, in the order --help lists them
-COMMANDS = ["demo", "synth", "validate", "calibrate", "heightmap", "detect", "evaluate", "sweep", "import_wildtrack",
-            "export_wildtrack", "gui"]
+COMMANDS = ["demo", "synth", "validate", "calibrate", "heightmap", "detect", "evaluate", "sweep",
+            "import_wildtrack", "export_wildtrack", "gui"]
 
 
 def _user_errors() -> tuple:

@@ -106,9 +106,10 @@ def add_parameter_arguments(p, tracking: bool = True, lam: bool = True) -> None:
         g = p.add_argument_group("tracklets (override the scene's [tracking])")
         g.add_argument("--theta-d", type=float, help="max distance to the predicted position, m")
         g.add_argument("--theta-h", type=float, help="max difference to the mean height, m")
-        g.add_argument("--theta-l", type=int, help="drop tracklets of length <= theta_l, or <= theta_l + "
-                                                  "max_gap - 1 when max_gap > 1 (the default 3) (0 keeps every "
-                                                  "detection, --min-refs is then off too)")
+        g.add_argument("--theta-l", type=int,
+                       help="drop tracklets of length <= theta_l, or <= theta_l + max_gap - 1 when "
+                            "max_gap > 1 (the default 3) (0 keeps every detection, --min-refs is then "
+                            "off too)")
         g.add_argument("--min-refs", type=int, metavar="N",
                        help="with --references all and --theta-l > 0: keep a tracklet only if one of "
                             "its detections was seen by N references (default 2; 1 keeps all)")

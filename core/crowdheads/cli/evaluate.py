@@ -133,7 +133,8 @@ def run(args) -> int:
         from ..config import FrameRange
 
         fr = FrameRange.parse(args.frames)
-        stop = fr.stop if fr.stop is not None else int(max(annotated.max(initial=0), det["frame"].max() if len(det) else 0)) + 1
+        last = max(annotated.max(initial=0), det["frame"].max() if len(det) else 0)
+        stop = fr.stop if fr.stop is not None else int(last) + 1
         frames = list(range(fr.start, stop, fr.step))
     elif meta is not None and processed_frames(meta) is not None:
         processed = set(processed_frames(meta))

@@ -25,10 +25,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="sparse: about 15 people; dense: 80+ people with a transit band of >= 2 people/m2 "
                         "(default: sparse)")
     p.add_argument("--frames", type=int, default=50, metavar="N", help="number of frames (default 50)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed; same seed, same files (default 0)")
-    p.add_argument("--size", default="960x540", metavar="WxH", help="image size WIDTHxHEIGHT (default 960x540)")
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="random seed; same seed, same files (default 0)")
+    p.add_argument("--size", default="960x540", metavar="WxH",
+                   help="image size WIDTHxHEIGHT (default 960x540)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (new or empty)")
-    p.add_argument("--overwrite", action="store_true", help="replace a scene previously written into DIR by synth")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace a scene previously written into DIR by synth")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
     return p
@@ -47,7 +50,8 @@ def run(args) -> int:
         print(f"  frames     : {d}/000000.png .. {s['frames'] - 1:06d}.png  ({s['frames']} x {W}x{H}){ref}")
     print(f"  ground truth: {s['gt']}/ (cameras.json, heads.csv, people.csv, world.json, "
           f"height/ and person_id/ for '{s['reference']}')")
-    print(f"  people per frame: {ppf['min']}..{ppf['max']} (mean {ppf['mean']:.1f}); head rows {s['heads_rows']}, "
+    print(f"  people per frame: {ppf['min']}..{ppf['max']} (mean {ppf['mean']:.1f}); "
+          f"head rows {s['heads_rows']}, "
           f"seen by all 3 cameras {s['heads_seen_by_all']}")
     bl = ", ".join(f"{c} {b:.3f} m" for c, b in s["baselines_scene_toml"].items())
     print(f"  baselines in scene.toml: {bl}; ground seen by all cameras: {s['overlap_area_m2']:.0f} m2")

@@ -1,4 +1,4 @@
-"""Import a WILDTRACK-layout dataset: known cameras, frames in place, ground annotations.
+r"""Import a WILDTRACK-layout dataset: known cameras, frames in place, ground annotations.
 
 ``crowdheads import-wildtrack DATASET --cameras C1,C2,C3 --reference C2 -o scene.toml``
 writes a scene file (the format of ``sample_configs/real_rig_template.toml``), a
@@ -28,7 +28,7 @@ The layout
   parsed here with :mod:`xml.etree.ElementTree` (YAML FileStorage files fall back to
   ``cv2.FileStorage``).  ``R = Rodrigues(rvec)``; ``tvec`` is in centimetres (WILDTRACK,
   ``--unit cm``, the default) or metres (``--unit m``), converted to metres.
-* **Camera names.**  The calibration ``<name>``\\ s need not be the image folder names
+* **Camera names.**  The calibration ``<name>``\ s need not be the image folder names
   (WILDTRACK pairs C1..C7 with CVLab1..4, IDIAP1..3): both lists are put in natural sorted
   order and paired one to one.  That order is also the order of ``viewNum`` in the
   annotations: view ``k`` is the ``k``-th image folder.  ``--calibration-names`` overrides
@@ -154,7 +154,7 @@ class Grid:
         object.__setattr__(self, "width", int(self.width))
 
     @classmethod
-    def parse(cls, text: str) -> "Grid":
+    def parse(cls, text: str) -> Grid:
         """``"ORIGIN_X,ORIGIN_Y,CELL,WIDTH"`` (metres, metres, metres, cells)."""
         parts = [p.strip() for p in str(text).split(",")]
         if len(parts) != 4:

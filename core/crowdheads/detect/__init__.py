@@ -17,15 +17,17 @@
 
 from .body import body_samples, ground_seen_fraction
 from .ground import GroundPoints, ground_points, head_pixels, project_heightmap
-from .maxima import DETECTION_COLUMNS, DetectParams, cluster_points, detect_heads, empty_detections, local_maxima
+from .maxima import (DETECTION_COLUMNS, DetectParams, cluster_points, detect_heads, empty_detections,
+                     local_maxima)
 from .freespace import free_space_filter
 from .fuse import FUSED_COLUMNS, empty_fused, fuse_detections, fuse_references
 from .frame import crowd_density, density_region, frame_detections
 from .tracklets import (TRACKLET_COLUMNS, filter_refs, filter_tracklets, length_threshold,
                         link_tracklets, select_tracklets, track, tracklets_table)
 
-__all__ = ["body_samples", "ground_seen_fraction", "GroundPoints", "ground_points", "head_pixels", "project_heightmap", "DETECTION_COLUMNS",
-           "DetectParams", "cluster_points", "detect_heads", "empty_detections", "local_maxima",
+__all__ = ["body_samples", "ground_seen_fraction", "GroundPoints", "ground_points", "head_pixels",
+           "project_heightmap", "DETECTION_COLUMNS", "DetectParams", "cluster_points", "detect_heads",
+           "empty_detections", "local_maxima",
            "FUSED_COLUMNS", "empty_fused", "fuse_detections", "fuse_references", "free_space_filter",
            "crowd_density", "density_region", "frame_detections",
            "TRACKLET_COLUMNS", "filter_refs", "filter_tracklets", "length_threshold", "link_tracklets",

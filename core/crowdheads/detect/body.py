@@ -16,10 +16,11 @@ and a detection with ``f > max_ground_seen`` is dropped.  Which neighbours must 
 (``DetectParams.body_evidence``):
 
 * above ``legs_top`` (0.4 m) *one* is enough: ``G_p^min``, the best neighbour's distance.
-  The mean over the neighbours (the unknown label's ``G_p``) calls a ground pixel hidden as soon as one neighbour sees a person there instead, and in a crowd one
-  side camera or the other nearly always does: the phantoms in front of a dense crowd (crowd
-  bodies given a head height, projected to the free ground before it) kept their ground
-  "hidden" and their detections;
+  The mean over the neighbours (the unknown label's ``G_p``) calls a ground pixel hidden as
+  soon as one neighbour sees a person there instead, and in a crowd one side camera or the
+  other nearly always does: the phantoms in front of a dense crowd (crowd bodies given a head
+  height, projected to the free ground before it) would keep their ground "hidden" and
+  their detections;
 * below ``legs_top`` *both* must (the mean): between the legs of a lone walker one side camera
   may see the ground behind the person.
 

@@ -131,10 +131,11 @@ class DetectParams:
     free_space_tol : float
         Height tolerance of a confirmation in another camera, metres.
     dense_density : float
-        Crowd-density switch (an extension, :mod:`.frame`; on by default, 0 turns it off): a frame whose detections with these parameters number at least
-        ``dense_density`` people per square metre of the evaluation region
-        (:func:`crowdheads.evaluate.evaluation_region`) is detected again with ``ground_G =
-        dense_ground_G`` and ``free_space_window = dense_free_space_window`` (:meth:`dense`):
+        Crowd-density switch (an extension, :mod:`.frame`; on by default, 0 turns it off): a
+        frame whose detections with these parameters number at least ``dense_density``
+        people per square metre of the evaluation region
+        (:func:`crowdheads.evaluate.evaluation_region`) is detected again with
+        ``ground_G = dense_ground_G`` and ``free_space_window = dense_free_space_window`` (:meth:`dense`):
         in a dense crowd phantoms are many and a stricter body check pays, in a sparse one
         it drops people (``docs/method.md``).  The synthetic dense scenes have 0.29-0.33
         detections per m^2, the sparse ones 0.015-0.021.
@@ -214,7 +215,7 @@ class DetectParams:
     def to_dict(self) -> dict:
         return asdict(self)
 
-    def dense(self) -> "DetectParams":
+    def dense(self) -> DetectParams:
         """The parameters of a frame the density switch calls dense (``dense_density``):
         ``ground_G`` and ``free_space_window`` from their ``dense_`` fields, the switch off."""
         return replace(self, ground_G=self.dense_ground_G,
@@ -447,7 +448,8 @@ def detect_heads(heights: np.ndarray, geom, params: DetectParams | None = None, 
     width = np.asarray(heights).shape[1] if np.ndim(heights) == 2 else (cam.width or 960)
     head_px = params.head_diameter * f / np.maximum(depth, 1e-6)
     big = head_px >= params.min_head_px * width / 960.0
-    keep = (df["support"].to_numpy() >= params.min_support) & (df["score"].to_numpy() >= params.min_score) & big
+    keep = ((df["support"].to_numpy() >= params.min_support)
+            & (df["score"].to_numpy() >= params.min_score) & big)
     if ground_evidence is not None and params.max_ground_seen < 1.0 and len(df):
         G, G_low, legs = body_evidence(ground_evidence, params.body_evidence, params.legs_top)
         f = ground_seen_fraction(geom, np.column_stack([cx, cy]), G, params.body_top,

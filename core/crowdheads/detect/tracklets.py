@@ -50,15 +50,15 @@ Gap bridging (``max_gap``, an extension; ``max_gap = 0`` is exactly the paper)
 Length threshold with gaps (:func:`length_threshold`)
     Bridging lets a tracklet collect its detections from ``g + 1`` frames instead of one, so
     scattered phantoms (a second peak on a shoulder, a mismatch) chain into tracklets more
-    easily: with ``g = 3`` and the paper's rule ``length > theta_l = 1`` precision fell from
-    0.872 to 0.822 on the dense tuning scene (recall 0.902 -> 0.923).  A tracklet that may bridge gaps of ``g`` frames must
-    hold more than ``theta_l + g - 1`` detections (``theta_l > 0``; ``theta_l = 0`` still
-    keeps everything), which is the paper's rule for ``g <= 1``.  It lets the tracker follow
-    people seen intermittently (short people behind taller ones) without admitting the
-    phantoms: measured on the dense tuning scene (seed 0, frames 0-19, every reference, the
-    defaults otherwise) ``g = 1, 2, 3, 4`` gave F1 0.887, 0.894, 0.897, 0.896 (precision /
-    recall 0.872 / 0.902 for ``g = 1``, 0.911 / 0.884 for ``g = 3``, the default;
-    ``docs/method.md``).
+    easily: with ``g = 3`` and the paper's rule ``length > theta_l = 1`` precision is 0.822
+    against 0.872 with ``g = 1`` on the dense tuning scene (recall 0.923 against 0.902).  A
+    tracklet that may bridge gaps of ``g`` frames must hold more than ``theta_l + g - 1``
+    detections (``theta_l > 0``; ``theta_l = 0`` still keeps everything), which is the paper's
+    rule for ``g <= 1``.  It lets the tracker follow people seen intermittently (short people
+    behind taller ones) without admitting the phantoms: measured on the dense tuning scene
+    (seed 0, frames 0-19, every reference, the defaults otherwise) ``g = 1, 2, 3, 4`` gave F1
+    0.887, 0.894, 0.897, 0.896 (precision / recall 0.872 / 0.902 for ``g = 1``, 0.911 / 0.884
+    for ``g = 3``, the default; ``docs/method.md``).
 
 Track ids are ``1, 2, ...`` in order of creation (first frame, then the row order of the
 detections table), so they do not change when only ``theta_l`` changes.
@@ -70,8 +70,8 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
-__all__ = ["link_tracklets", "length_threshold", "filter_tracklets", "filter_refs", "fill_gaps", "select_tracklets",
-           "tracklets_table", "track", "TRACKLET_COLUMNS"]
+__all__ = ["link_tracklets", "length_threshold", "filter_tracklets", "filter_refs", "fill_gaps",
+           "select_tracklets", "tracklets_table", "track", "TRACKLET_COLUMNS"]
 
 TRACKLET_COLUMNS = ["track_id", "frame", "x", "y", "height"]
 

@@ -4,9 +4,9 @@ Energy (Eq. 2)::
 
     E(l) = sum_p D_p(l_p) + lam sum_{(p,q)} V_pq(l_p, l_q)
 
-with labels ``0 .. L-1`` (heights ``h_floor + k dh``, body band included) and ``L`` = unknown.  For an edge ``p -> q``
-(``q`` the right or lower neighbour of ``p``) the pairwise term of Eqs. (5)-(7) is, in label
-units (see :mod:`.pairwise`),
+with labels ``0 .. L-1`` (heights ``h_floor + k dh``, body band included) and ``L`` = unknown.
+For an edge ``p -> q`` (``q`` the right or lower neighbour of ``p``) the pairwise term of
+Eqs. (5)-(7) is, in label units (see :mod:`.pairwise`),
 
     V(a, b) = min(|a - b - m_pq| + g_pq, K_pq)     a, b known
     V(a, u) = V(u, b) = K_vu,   V(u, u) = 0

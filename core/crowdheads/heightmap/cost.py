@@ -564,8 +564,10 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
         if fine is None:
             raise ValueError("fine_weight > 0 needs the fine descriptors (fine=(ref, [neighbours]))")
         fref, fnbs = fine
-        if len(fnbs) != J or fref.shape != ref.shape or any(a.shape != b.shape for a, b in zip(fnbs, neighbours)):
-            raise ValueError("fine descriptors must cover the reference and every neighbour, same image sizes")
+        if (len(fnbs) != J or fref.shape != ref.shape
+                or any(a.shape != b.shape for a, b in zip(fnbs, neighbours))):
+            raise ValueError("fine descriptors must cover the reference and every neighbour, "
+                             "same image sizes")
         f_rows, f_off, fneigh, frow_off_nb, fneigh_wp, fneigh_pad = _descriptor_set(fref, fnbs)
         fpad = int(fref.pad)
     else:   # typed placeholders (never read)

@@ -15,8 +15,9 @@ weighting, Gaussian smoothing, ring layout and per-histogram normalisation
   (skimage rounds the ring positions to whole pixels, so a histogram of the descriptor at
   pixel ``p`` *is* ``layers[level, p + offset]``).
 
-Storing the centre and the first ring in one level (they have the same smoothing) saves a third of the memory and of the cache footprint of the cost kernel, which
-reads the same numbers from one place.
+Storing the centre and the first ring in one level (they have the same smoothing) saves a
+third of the memory and of the cache footprint of the cost kernel, which reads the same
+numbers from one place.
 
 Hence the ``k``-th histogram of the descriptor at ``(y, x)`` is
 ``layers[offsets[k, 0], y + r + offsets[k, 1], x + r + offsets[k, 2]]``; :func:`expand`

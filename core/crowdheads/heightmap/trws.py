@@ -67,7 +67,8 @@ def _sweep(D, msg, mr, gr, md, gd, kr, kd, lam, Kvu, Kdu, labels, forward):
         y = idx // W
         x = idx - y * W
         for k in range(L):
-            theta[k] = D[y, x, k] + ((msg[0, y, x, k] + msg[1, y, x, k]) + (msg[2, y, x, k] + msg[3, y, x, k]))
+            theta[k] = D[y, x, k] + ((msg[0, y, x, k] + msg[1, y, x, k])
+                                     + (msg[2, y, x, k] + msg[3, y, x, k]))
         theta[L] = Kdu + ((msg[0, y, x, L] + msg[1, y, x, L]) + (msg[2, y, x, L] + msg[3, y, x, L]))
         n_fwd = (1 if x + 1 < W else 0) + (1 if y + 1 < H else 0)
         n_bwd = (1 if x > 0 else 0) + (1 if y > 0 else 0)
