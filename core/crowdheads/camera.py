@@ -41,6 +41,7 @@ __all__ = [
     "from_homogeneous",
     "apply_homography",
     "triangulate",
+    "skew_matrix",
     "fundamental_matrix",
     "vertical_vanishing_point",
     "vanishing_line",
@@ -232,15 +233,22 @@ def triangulate(P1: np.ndarray, P2: np.ndarray, x1: np.ndarray, x2: np.ndarray) 
     return Xh[:, :3] / Xh[:, 3:4]
 
 
-def _skew(t: np.ndarray) -> np.ndarray:
-    return np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]], dtype=np.float64)
+def skew_matrix(t: np.ndarray) -> np.ndarray:
+    """Cross-product matrix ``[t]_x`` (3, 3) of a 3-vector: ``skew_matrix(t) @ x == cross(t, x)``.
+
+    Examples
+    --------
+    >>> skew_matrix(np.array([1.0, 2.0, 3.0])) @ np.array([4.0, 5.0, 6.0])
+    array([-3.,  6., -3.])
+    """
+    return np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]], dtype=np.float64)
 
 
 def fundamental_matrix(cam_i: Camera, cam_j: Camera) -> np.ndarray:
     """Fundamental matrix ``F_ij`` (3, 3) with ``x_j^T F_ij x_i = 0``, normalised to unit norm."""
     R = cam_j.R @ cam_i.R.T
     t = cam_j.t - R @ cam_i.t
-    F = np.linalg.inv(cam_j.K).T @ _skew(t) @ R @ np.linalg.inv(cam_i.K)
+    F = np.linalg.inv(cam_j.K).T @ skew_matrix(t) @ R @ np.linalg.inv(cam_i.K)
     return F / np.linalg.norm(F)
 
 

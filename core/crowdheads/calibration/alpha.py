@@ -36,16 +36,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
+from ..camera import to_homogeneous
 from ..errors import UserError
 from .pose import triangulate_pair
 
 __all__ = ["ground_projection", "alpha_from_points", "Votes", "alpha_votes",
            "transfer_errors", "AlphaEstimate", "lmeds_alpha", "refine_alphas"]
-
-
-def _h(x):
-    x = np.atleast_2d(np.asarray(x, np.float64))
-    return np.hstack([x, np.ones((len(x), 1))])
 
 
 def _eq1_point(s, r_i, by_y):
@@ -125,7 +121,7 @@ def alpha_from_points(x_top: np.ndarray, x_bottom: np.ndarray, Z: np.ndarray, v,
     ``alpha = -((x_t x x_b) . (x_t x v)) / (Z (l . x_b) |x_t x v|^2)`` with the unit ``v, l``
     of the rig.
     """
-    xt, xb = _h(x_top), _h(x_bottom)
+    xt, xb = to_homogeneous(x_top), to_homogeneous(x_bottom)
     v, l = np.asarray(v, float), np.asarray(l, float)
     a = np.cross(xt, xb)
     c = np.cross(xt, v[None, :])
@@ -213,7 +209,7 @@ def transfer_errors(alpha_i, alpha_j, Z, xi, xj, H0, v_i, l_i, v_j, l_j, split: 
     ai = np.atleast_1d(np.asarray(alpha_i, float))[:, None, None]
     aj = np.atleast_1d(np.asarray(alpha_j, float))[:, None, None]
     Z = np.asarray(Z, float)[None, :, None]
-    a, b = _h(xi)[None], _h(xj)[None]
+    a, b = to_homogeneous(xi)[None], to_homogeneous(xj)[None]
     v_i, l_i, v_j, l_j = (np.asarray(q, float) for q in (v_i, l_i, v_j, l_j))
     H0 = np.asarray(H0, float)
     H0inv = np.linalg.inv(H0)

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..camera import to_homogeneous
 from ..errors import UserError
 
 __all__ = ["FundamentalEstimate", "estimate_fundamental", "sampson_distance",
@@ -38,14 +39,9 @@ class FundamentalEstimate:
     homography_fraction: float  # fraction of the inliers a single homography explains
 
 
-def _h(x):
-    x = np.atleast_2d(np.asarray(x, np.float64))
-    return np.hstack([x, np.ones((len(x), 1))])
-
-
 def sampson_distance(F: np.ndarray, xi: np.ndarray, xj: np.ndarray) -> np.ndarray:
     """First-order geometric (Sampson) distance (N,) in pixels of matches (N, 2) to ``F``."""
-    a, b = _h(xi), _h(xj)
+    a, b = to_homogeneous(xi), to_homogeneous(xj)
     Fx = a @ F.T          # epipolar lines in j
     Ftx = b @ F           # epipolar lines in i
     e = np.sum(b * Fx, axis=1)
@@ -55,7 +51,7 @@ def sampson_distance(F: np.ndarray, xi: np.ndarray, xj: np.ndarray) -> np.ndarra
 
 def symmetric_epipolar_distance(F: np.ndarray, xi: np.ndarray, xj: np.ndarray) -> np.ndarray:
     """Max of the point-to-epipolar-line distances (N,) in both images, pixels."""
-    a, b = _h(xi), _h(xj)
+    a, b = to_homogeneous(xi), to_homogeneous(xj)
     Fx = a @ F.T
     Ftx = b @ F
     e = np.abs(np.sum(b * Fx, axis=1))

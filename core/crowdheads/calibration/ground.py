@@ -45,15 +45,10 @@ __all__ = ["camera_height_labels", "below_horizon", "EMResult", "robust_em", "Gr
            "identify_ground", "fit_ground_homography"]
 
 
-def _h(x):
-    x = np.atleast_2d(np.asarray(x, np.float64))
-    return np.hstack([x, np.ones((len(x), 1))])
-
-
 def below_horizon(x: np.ndarray, l: np.ndarray, margin_px: float = 0.0) -> np.ndarray:
     """(N,) bool: pixels (N, 2) on the ground side of the vanishing line ``l`` (by ``margin_px``)."""
     l = np.asarray(l, float)
-    return (_h(x) @ l) / np.hypot(l[0], l[1]) > margin_px
+    return (cm.to_homogeneous(x) @ l) / np.hypot(l[0], l[1]) > margin_px
 
 
 def camera_height_labels(xi: np.ndarray, xj: np.ndarray, F: np.ndarray, v_i, l_i, v_j,
@@ -77,7 +72,7 @@ def camera_height_labels(xi: np.ndarray, xj: np.ndarray, F: np.ndarray, v_i, l_i
         ``|P - P~|`` signed by ``(P~ - P) . up`` (``up = K_i^-1 v_i`` normalised); NaN where the
         construction is degenerate.
     """
-    a, b = _h(xi), _h(xj)
+    a, b = cm.to_homogeneous(xi), cm.to_homogeneous(xj)
     v_i, l_i, v_j = (np.asarray(q, float) for q in (v_i, l_i, v_j))
     r_i = np.cross(a, v_i)
     r_j = np.cross(b, v_j)

@@ -36,6 +36,8 @@ from collections.abc import Callable, Iterable
 import cv2
 import numpy as np
 
+from ..camera import to_homogeneous
+
 __all__ = ["Tracks", "to_gray", "detect_features", "match_descriptors", "accumulate_matches",
            "merge_duplicates", "ground_rectifier", "match_ground_views", "concat_tracks"]
 
@@ -264,7 +266,7 @@ def match_ground_views(images: dict, K: dict, up: dict, reference: str, max_feat
             feats[c] = (np.zeros((0, 2)), np.zeros((0, 128), np.float32))
             continue
         p = np.array([k.pt for k in kps], dtype=np.float64)
-        ph = np.column_stack([p, np.ones(len(p))]) @ np.linalg.inv(H).T
+        ph = to_homogeneous(p) @ np.linalg.inv(H).T
         feats[c] = (ph[:, :2] / ph[:, 2:3], desc.astype(np.float32))
     pr, dr = feats[reference]
     blk = {c: np.full((len(pr), 2), np.nan) for c in ids}

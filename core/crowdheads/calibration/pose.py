@@ -81,10 +81,6 @@ def parallax_angles(X: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=1), -1.0, 1.0)))
 
 
-def _skew(t):
-    return np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
-
-
 def refine_pose(R: np.ndarray, t: np.ndarray, K_i: np.ndarray, K_j: np.ndarray, xi: np.ndarray,
                 xj: np.ndarray, loss: str = "soft_l1", f_scale: float = 1.0,
                 max_points: int = 5000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -118,7 +114,7 @@ def refine_pose(R: np.ndarray, t: np.ndarray, K_i: np.ndarray, K_j: np.ndarray, 
 
     def fun(p):
         Rr, tt = unpack(p)
-        F = Kji.T @ _skew(tt) @ Rr @ Kii
+        F = Kji.T @ cm.skew_matrix(tt) @ Rr @ Kii
         Fx = hi @ F.T
         Ftx = hj @ F
         e = np.sum(hj * Fx, axis=1)

@@ -50,6 +50,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
+from ..camera import to_homogeneous
 from ..errors import UserError
 from .matches import to_gray
 
@@ -105,8 +106,8 @@ def detect_segments(image: np.ndarray, min_length: float = 25.0) -> np.ndarray:
 
 
 def _normals(seg, Kinv):
-    a = np.column_stack([seg[:, 0:2], np.ones(len(seg))]) @ Kinv.T
-    b = np.column_stack([seg[:, 2:4], np.ones(len(seg))]) @ Kinv.T
+    a = to_homogeneous(seg[:, 0:2]) @ Kinv.T
+    b = to_homogeneous(seg[:, 2:4]) @ Kinv.T
     n = np.cross(a, b)
     return n / np.linalg.norm(n, axis=1, keepdims=True)
 
@@ -120,8 +121,8 @@ def segment_residuals(seg: np.ndarray, vps: np.ndarray) -> np.ndarray:
     vps : (M, 3) array
         Homogeneous vanishing points (any scale, third coordinate may be 0).
     """
-    m = np.column_stack([(seg[:, 0:2] + seg[:, 2:4]) / 2.0, np.ones(len(seg))])
-    e = np.column_stack([seg[:, 0:2], np.ones(len(seg))])
+    m = to_homogeneous((seg[:, 0:2] + seg[:, 2:4]) / 2.0)
+    e = to_homogeneous(seg[:, 0:2])
     L = np.cross(m[:, None, :], vps[None, :, :])                          # (N, M, 3)
     nrm = np.hypot(L[..., 0], L[..., 1])
     return np.abs(np.einsum("nmk,nk->nm", L, e)) / np.maximum(nrm, 1e-12)
