@@ -99,6 +99,13 @@ Stopping rule and output
     stops after 17-20 iterations; the energy then still drops by < 0.1 % in 10 more
     iterations and the head / ground scores move by < 1 point.
     The labelling returned is the one of lowest energy seen (loopy BP is not monotone).
+
+Kernels shared with :mod:`.icm` and :mod:`.trws`
+    :func:`message_kernel`, :func:`v_pq`, :func:`energy_kernel` and :func:`grid_inputs` are
+    public so that the other solvers of Eq. (2) compute the same message, pairwise cost and
+    energy.  Numba compiles them into the callers' kernels and caches those per source file:
+    an edit here does not invalidate the cached ICM and TRW-S kernels, so clear the numba
+    cache (``NUMBA_CACHE_DIR``) after one.
 """
 
 from __future__ import annotations
@@ -109,7 +116,8 @@ from numba import njit, prange
 from ._jit import compile_vectorized, run_vectorized
 
 __all__ = ["message", "message_reference", "pairwise_matrix", "bp_solve", "energy", "beliefs",
-           "map_labels", "FROM_LEFT", "FROM_RIGHT", "FROM_UP", "FROM_DOWN"]
+           "map_labels", "FROM_LEFT", "FROM_RIGHT", "FROM_UP", "FROM_DOWN",
+           "message_kernel", "v_pq", "energy_kernel", "grid_inputs"]
 
 #: message array index: message received by pixel (y, x) from its left / right / upper / lower neighbour
 FROM_LEFT, FROM_RIGHT, FROM_UP, FROM_DOWN = 0, 1, 2, 3
@@ -125,8 +133,11 @@ def _floor(m):
 
 
 @njit(cache=True, inline="always", fastmath=True)
-def _message(h, L, m, g, lam, K, Kvu, F, B, out):
-    """O(L) min-sum message (see module docstring); ``h`` (L+1,), writes ``out`` (L+1,) normalised."""
+def message_kernel(h, L, m, g, lam, K, Kvu, F, B, out):
+    """O(L) min-sum message (see module docstring); ``h`` (L+1,), writes ``out`` (L+1,) normalised.
+
+    Numba kernel (float32 arguments, ``F, B`` (L,) scratch), inlined by BP and TRW-S.
+    """
     F[0] = h[0]
     minh = h[0]
     for i in range(1, L):
@@ -185,7 +196,7 @@ def _message_py(h, m, g, lam, K, Kvu):
     F = np.empty(L, np.float32)
     B = np.empty(L, np.float32)
     out = np.empty(L + 1, np.float32)
-    _message(h, L, np.float32(m), np.float32(g), np.float32(lam), np.float32(K), np.float32(Kvu),
+    message_kernel(h, L, np.float32(m), np.float32(g), np.float32(lam), np.float32(K), np.float32(Kvu),
              F, B, out)
     return out
 
@@ -433,7 +444,8 @@ def _half_step(D, msg, mr, gr, md, gd, kr, kd, colour, lam, Kvu, Kdu, labels, di
 
 
 @njit(cache=True, inline="always")
-def _pair(a, b, L, m, g, K, Kvu):
+def v_pq(a, b, L, m, g, K, Kvu):
+    """Pairwise cost ``V(a, b)`` of Eqs. (5)-(7) of one edge, labels (``L`` = unknown; numba)."""
     if a == L:
         return 0.0 if b == L else Kvu
     if b == L:
@@ -443,7 +455,8 @@ def _pair(a, b, L, m, g, K, Kvu):
 
 
 @njit(cache=True, parallel=True, nogil=True)
-def _energy_kernel(D, labels, mr, gr, md, gd, kr, kd, lam, Kvu, Kdu):
+def energy_kernel(D, labels, mr, gr, md, gd, kr, kd, lam, Kvu, Kdu):
+    """Energy of Eq. (2) of ``labels`` in float64 (numba; arguments from :func:`grid_inputs`)."""
     H, W, L1 = D.shape
     L = L1 - 1
     rows = np.zeros(H, np.float64)
@@ -453,9 +466,9 @@ def _energy_kernel(D, labels, mr, gr, md, gd, kr, kd, lam, Kvu, Kdu):
             a = labels[y, x]
             e += Kdu if a == L else D[y, x, a]
             if x + 1 < W:
-                e += lam * _pair(a, labels[y, x + 1], L, mr[y, x], gr[y, x], kr[y, x], Kvu)
+                e += lam * v_pq(a, labels[y, x + 1], L, mr[y, x], gr[y, x], kr[y, x], Kvu)
             if y + 1 < H:
-                e += lam * _pair(a, labels[y + 1, x], L, md[y, x], gd[y, x], kd[y, x], Kvu)
+                e += lam * v_pq(a, labels[y + 1, x], L, md[y, x], gd[y, x], kd[y, x], Kvu)
         rows[y] = e
     return rows.sum()
 
@@ -466,7 +479,7 @@ def _energy_delta_kernel(D, labels, prev, mr, gr, md, gd, kr, kd, lam, Kvu, Kdu)
 
     Only the pixels that changed and their four edges are visited: an edge is counted by
     its changed endpoint, by the upper / left one when both changed.  Every term is added
-    (or subtracted) in float64 exactly as :func:`_energy_kernel` adds it, so a running sum
+    (or subtracted) in float64 exactly as :func:`energy_kernel` adds it, so a running sum
     of these differences follows the full energy to float64 round-off.
     """
     H, W, L1 = D.shape
@@ -485,19 +498,19 @@ def _energy_delta_kernel(D, labels, prev, mr, gr, md, gd, kr, kd, lam, Kvu, Kdu)
             e += Kdu if a == L else D[y, x, a]
             e -= Kdu if b == L else D[y, x, b]
             if x + 1 < W:
-                e += lam * _pair(a, labels[y, x + 1], L, mr[y, x], gr[y, x], kr[y, x], Kvu)
-                e -= lam * _pair(b, prev[y, x + 1], L, mr[y, x], gr[y, x], kr[y, x], Kvu)
+                e += lam * v_pq(a, labels[y, x + 1], L, mr[y, x], gr[y, x], kr[y, x], Kvu)
+                e -= lam * v_pq(b, prev[y, x + 1], L, mr[y, x], gr[y, x], kr[y, x], Kvu)
             if y + 1 < H:
-                e += lam * _pair(a, labels[y + 1, x], L, md[y, x], gd[y, x], kd[y, x], Kvu)
-                e -= lam * _pair(b, prev[y + 1, x], L, md[y, x], gd[y, x], kd[y, x], Kvu)
+                e += lam * v_pq(a, labels[y + 1, x], L, md[y, x], gd[y, x], kd[y, x], Kvu)
+                e -= lam * v_pq(b, prev[y + 1, x], L, md[y, x], gd[y, x], kd[y, x], Kvu)
             if x > 0 and labels[y, x - 1] == prev[y, x - 1]:
                 q = labels[y, x - 1]
-                e += lam * _pair(q, a, L, mr[y, x - 1], gr[y, x - 1], kr[y, x - 1], Kvu)
-                e -= lam * _pair(q, b, L, mr[y, x - 1], gr[y, x - 1], kr[y, x - 1], Kvu)
+                e += lam * v_pq(q, a, L, mr[y, x - 1], gr[y, x - 1], kr[y, x - 1], Kvu)
+                e -= lam * v_pq(q, b, L, mr[y, x - 1], gr[y, x - 1], kr[y, x - 1], Kvu)
             if y > 0 and labels[y - 1, x] == prev[y - 1, x]:
                 q = labels[y - 1, x]
-                e += lam * _pair(q, a, L, md[y - 1, x], gd[y - 1, x], kd[y - 1, x], Kvu)
-                e -= lam * _pair(q, b, L, md[y - 1, x], gd[y - 1, x], kd[y - 1, x], Kvu)
+                e += lam * v_pq(q, a, L, md[y - 1, x], gd[y - 1, x], kd[y - 1, x], Kvu)
+                e -= lam * v_pq(q, b, L, md[y - 1, x], gd[y - 1, x], kd[y - 1, x], Kvu)
         rows[y] = e
         counts[y] = c
     return rows.sum(), counts.sum()
@@ -507,7 +520,7 @@ def _f32(a):
     return np.ascontiguousarray(a, dtype=np.float32)
 
 
-def _grid_inputs(D, edges, K):
+def grid_inputs(D, edges, K):
     """``(D, (m_right, g_right, m_down, g_down, K_right, K_down))`` as contiguous float32.
 
     ``edges`` has 4 arrays (the truncation is the scalar ``K`` on every edge) or 6, the
@@ -541,8 +554,8 @@ def energy(D, labels, edges, lam, K, K_vu, K_du) -> float:
     lam, K, K_vu, K_du : float
         ``K`` is the truncation of every edge when ``edges`` has no per-edge one.
     """
-    D, g = _grid_inputs(D, edges, K)
-    return float(run_vectorized(_energy_kernel, D, np.ascontiguousarray(labels, dtype=np.int32),
+    D, g = grid_inputs(D, edges, K)
+    return float(run_vectorized(energy_kernel, D, np.ascontiguousarray(labels, dtype=np.int32),
                                 *g, np.float32(lam), np.float32(K_vu), np.float32(K_du)))
 
 
@@ -598,7 +611,7 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
     converged : bool
     messages : (4, H, W, L + 1) float32
     """
-    D, g = _grid_inputs(D, edges, K)
+    D, g = grid_inputs(D, edges, K)
     H, W, L1 = D.shape
     if messages is None:
         msg = np.zeros((4, H, W, L1), np.float32)
@@ -619,13 +632,13 @@ def bp_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, energ
     n = H * W
     # compiled (or loaded) once with SLP vectorisation; the loop runs without the global flags
     compile_vectorized(_half_step, D, msg, *g, 0, lam32, Kvu32, Kdu32, labels, dirty, skip, tol32)
-    compile_vectorized(_energy_kernel, D, labels, *g, lam32, Kvu32, Kdu32)
+    compile_vectorized(energy_kernel, D, labels, *g, lam32, Kvu32, Kdu32)
     compile_vectorized(_energy_delta_kernel, D, labels, prev, *g, lam32, Kvu32, Kdu32)
     for it in range(int(iterations)):
         _half_step(D, msg, *g, 0, lam32, Kvu32, Kdu32, labels, dirty, skip, tol32)
         _half_step(D, msg, *g, 1, lam32, Kvu32, Kdu32, labels, dirty, skip, tol32)
         if it == 0:
-            e = float(_energy_kernel(D, labels, *g, lam32, Kvu32, Kdu32))
+            e = float(energy_kernel(D, labels, *g, lam32, Kvu32, Kdu32))
             changed = n
         else:   # only the pixels that changed label (few after the first iterations)
             de, changed = _energy_delta_kernel(D, labels, prev, *g, lam32, Kvu32, Kdu32)

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit, prange
 
 from ._jit import compile_vectorized
-from .bp import _energy_kernel, _grid_inputs, _pair
+from .bp import energy_kernel, grid_inputs, v_pq
 
 __all__ = ["icm_solve", "winner_take_all"]
 
@@ -40,13 +40,13 @@ def _icm_half_step(D, labels, mr, gr, md, gd, kr, kd, colour, lam, Kvu, Kdu, cha
                     continue
                 e = Kdu if a == L else D[y, x, a]
                 if x + 1 < W:
-                    e += lam * _pair(a, labels[y, x + 1], L, mr[y, x], gr[y, x], kr[y, x], Kvu)
+                    e += lam * v_pq(a, labels[y, x + 1], L, mr[y, x], gr[y, x], kr[y, x], Kvu)
                 if x > 0:
-                    e += lam * _pair(labels[y, x - 1], a, L, mr[y, x - 1], gr[y, x - 1], kr[y, x - 1], Kvu)
+                    e += lam * v_pq(labels[y, x - 1], a, L, mr[y, x - 1], gr[y, x - 1], kr[y, x - 1], Kvu)
                 if y + 1 < H:
-                    e += lam * _pair(a, labels[y + 1, x], L, md[y, x], gd[y, x], kd[y, x], Kvu)
+                    e += lam * v_pq(a, labels[y + 1, x], L, md[y, x], gd[y, x], kd[y, x], Kvu)
                 if y > 0:
-                    e += lam * _pair(labels[y - 1, x], a, L, md[y - 1, x], gd[y - 1, x], kd[y - 1, x], Kvu)
+                    e += lam * v_pq(labels[y - 1, x], a, L, md[y - 1, x], gd[y - 1, x], kd[y - 1, x], Kvu)
                 if e < best:
                     best = e
                     bk = a
@@ -88,14 +88,14 @@ def icm_solve(D, edges, lam, K, K_vu, K_du, iterations=30, init=None):
     converged : bool
         No label changed in the last iteration.
     """
-    D, g = _grid_inputs(D, edges, K)
+    D, g = grid_inputs(D, edges, K)
     H, W, L1 = D.shape
     lab = winner_take_all(D, K_du) if init is None else np.array(init, dtype=np.int32, copy=True)
     if lab.shape != (H, W) or lab.min(initial=0) < 0 or lab.max(initial=0) > L1 - 1:
         raise ValueError(f"init must be an (H, W) = {(H, W)} labelling in 0..{L1 - 1}")
     a = tuple(np.float32(v) for v in (lam, K_vu, K_du))
-    compile_vectorized(_energy_kernel, D, lab, *g, *a)   # built as bp_solve builds it
-    energies = [float(_energy_kernel(D, lab, *g, *a))]
+    compile_vectorized(energy_kernel, D, lab, *g, *a)   # built as bp_solve builds it
+    energies = [float(energy_kernel(D, lab, *g, *a))]
     changed = np.zeros(H, np.int64)
     converged = False
     for _ in range(int(iterations)):
@@ -103,7 +103,7 @@ def icm_solve(D, edges, lam, K, K_vu, K_du, iterations=30, init=None):
         for colour in (0, 1):
             _icm_half_step(D, lab, *g, colour, *a, changed)
             n += int(changed.sum())
-        energies.append(float(_energy_kernel(D, lab, *g, *a)))
+        energies.append(float(energy_kernel(D, lab, *g, *a)))
         if n == 0:
             converged = True
             break

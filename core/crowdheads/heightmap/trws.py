@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 
 from ._jit import compile_vectorized
-from .bp import FROM_DOWN, FROM_LEFT, FROM_RIGHT, FROM_UP, _energy_kernel, _grid_inputs, _message, _pair
+from .bp import FROM_DOWN, FROM_LEFT, FROM_RIGHT, FROM_UP, energy_kernel, grid_inputs, message_kernel, v_pq
 
 __all__ = ["trws_solve"]
 
@@ -45,7 +45,7 @@ def _send(theta, gamma, incoming, L, m, g, lam, K, Kvu, h, F, B, out, dst):
     """``dst = min_a gamma theta(a) - incoming(a) + lam V(a, .)`` (normalised to minimum 0)."""
     for k in range(L + 1):
         h[k] = gamma * theta[k] - incoming[k]
-    _message(h, L, m, g, lam, K, Kvu, F, B, out)
+    message_kernel(h, L, m, g, lam, K, Kvu, F, B, out)
     for k in range(L + 1):
         dst[k] = out[k]
 
@@ -81,9 +81,9 @@ def _sweep(D, msg, mr, gr, md, gd, kr, kd, lam, Kvu, Kdu, labels, forward):
             for a in range(L1):
                 v = (D[y, x, a] if a < L else Kdu) + msg[FROM_RIGHT, y, x, a] + msg[FROM_DOWN, y, x, a]
                 if x > 0:
-                    v += lam * _pair(labels[y, x - 1], a, L, mr[y, x - 1], gr[y, x - 1], kr[y, x - 1], Kvu)
+                    v += lam * v_pq(labels[y, x - 1], a, L, mr[y, x - 1], gr[y, x - 1], kr[y, x - 1], Kvu)
                 if y > 0:
-                    v += lam * _pair(labels[y - 1, x], a, L, md[y - 1, x], gd[y - 1, x], kd[y - 1, x], Kvu)
+                    v += lam * v_pq(labels[y - 1, x], a, L, md[y - 1, x], gd[y - 1, x], kd[y - 1, x], Kvu)
                 if v < best or (v == best and a == L):
                     best = v
                     bk = a
@@ -138,20 +138,20 @@ def trws_solve(D, edges, lam, K, K_vu, K_du, iterations=30, change_tol=5e-3, ene
     >>> lab.tolist(), round(float(E[0]), 3)
     ([[0, 1, 0]], 0.6)
     """
-    D, ge = _grid_inputs(D, edges, K)
+    D, ge = grid_inputs(D, edges, K)
     H, W, L1 = D.shape
     msg = np.zeros((4, H, W, L1), np.float32)
     a = tuple(np.float32(v) for v in (lam, K_vu, K_du))
     labels = np.full((H, W), L1 - 1, np.int32)
     prev = labels.copy()
-    compile_vectorized(_energy_kernel, D, labels, *ge, *a)
+    compile_vectorized(energy_kernel, D, labels, *ge, *a)
     best, best_e = labels.copy(), np.inf
     energies = []
     converged = False
     for it in range(int(iterations)):
         _sweep(D, msg, *ge, *a, labels, False)   # backward: messages to the left / up
         _sweep(D, msg, *ge, *a, labels, True)    # forward: labels, messages right / down
-        e = float(_energy_kernel(D, labels, *ge, *a))
+        e = float(energy_kernel(D, labels, *ge, *a))
         energies.append(e)
         if callback is not None:
             callback(it, labels, e)
