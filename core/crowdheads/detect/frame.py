@@ -24,6 +24,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ..errors import UserError
+from ..evaluate import evaluation_region
+from ..groundplane import points_in_polygon, polygon_area
 from .fuse import fuse_references
 from .ground import project_heightmap
 from .maxima import DetectParams, detect_heads
@@ -52,9 +55,6 @@ def density_region(scene_path, rig, h_max: float) -> tuple:
     area : float or None
         Its area, m^2.
     """
-    from ..errors import UserError
-    from ..evaluate import evaluation_region, polygon_area
-
     try:
         region, _ = evaluation_region(scene_path, rig, float(h_max))
     except UserError:
@@ -90,8 +90,6 @@ def crowd_density(detections: pd.DataFrame, region: np.ndarray, area: float | No
     >>> crowd_density(det, square)     # 2 inside 100 m^2
     0.02
     """
-    from ..evaluate import points_in_polygon, polygon_area
-
     if area is None:
         area = abs(polygon_area(region))
     if len(detections) == 0 or not area > 0:
