@@ -1,8 +1,8 @@
-"""Who is missed: recall of the detections broken down by what the annotations say of each head.
+r"""Who is missed: recall of the detections broken down by what the annotations say of each head.
 
 Usage::
 
-    NUMBA_CACHE_DIR=.numba_cache python benchmarks/bench_recall_breakdown.py SC --frames 0:60 \\
+    NUMBA_CACHE_DIR=.numba_cache python benchmarks/bench_recall_breakdown.py SC --frames 0:60 \
         --dump DIR [--variant '{"theta_l": 0}']
 
 ``SC`` and ``--dump`` as for ``benchmarks/bench_detect_params.py`` (the dumped height maps and
@@ -18,8 +18,8 @@ then the recall of the annotated heads inside the region is printed by
 * the ground distance to the nearest other annotated head of the frame (m),
 
 and the people missed in at least half of the frames with their head heights.  Only the
-scoring reads ``gt/``.  Session 15 used it for the README's *Who is missed* note (dense seed
-7: recall 0.43-0.75 for heads under 1.65 m, 0.90-0.99 above).
+scoring reads ``gt/``.  It gives the *Who is missed* figures of ``docs/method.md`` (dense
+seed 7: recall 0.43-0.75 for heads under 1.65 m, 0.90-0.99 above).
 """
 
 from __future__ import annotations

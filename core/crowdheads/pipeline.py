@@ -241,7 +241,7 @@ class FrameProcessor:
             self._rigs[ref] = self.rig.with_reference(ref)
         return self._rigs[ref]
 
-    def _estimator(self, ref: str | None) -> "HeightmapEstimator":
+    def _estimator(self, ref: str | None) -> HeightmapEstimator:
         rig = self._rig(ref)
         est = self._estimators.get(rig.reference)
         if est is None:
@@ -480,11 +480,12 @@ def _sha256_json(obj) -> str:
 
 def _detect_key(p) -> dict:
     """Detector parameters of the key: ``references``, ``fuse_radius`` and the ``free_space*``
-    fields only when several references are used, ``body_evidence`` only when it is not the
-    earlier ``"mean"``, the ``dense_*`` fields only when the density switch is on (a run keeps
-    the key it had before they existed)."""
+    fields only when several references are used, ``body_evidence`` only when it is not
+    ``"mean"``, the ``dense_*`` fields only when the density switch is on: a setting that
+    switches an option off keeps the key the run had before the option existed, so its
+    output folder can still be resumed."""
     d = _params_dict(p)
-    if d.get("body_evidence") == "mean":   # the body check of sessions 1-9: the key it had
+    if d.get("body_evidence") == "mean":   # the key without the option means the mean
         d.pop("body_evidence", None)
         d.pop("legs_top", None)
     elif d.get("body_evidence") == "min":
@@ -553,7 +554,8 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, proces
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError:
-        raise UserError("--workers / --scheduler need dask.distributed: pip install 'crowdheads[dask]'") from None
+        raise UserError("--workers / --scheduler need dask.distributed: "
+                        "pip install 'crowdheads[dask]'") from None
     if scheduler:
         try:
             return Client(scheduler, timeout="20s")
@@ -1017,7 +1019,8 @@ def plot_sweep(table: pd.DataFrame, path) -> Path:
         matplotlib.use("Agg", force=True)
         from matplotlib.figure import Figure
     except ImportError:
-        raise UserError("the sweep plot needs matplotlib: pip install matplotlib (or use --no-plot)") from None
+        raise UserError("the sweep plot needs matplotlib: pip install matplotlib "
+                        "(or use --no-plot)") from None
     import io as _io
 
     fig = Figure(figsize=(5.5, 4.5), dpi=120)

@@ -50,6 +50,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
+from ..camera import to_homogeneous
 from ..errors import UserError
 from .matches import to_gray
 
@@ -105,8 +106,8 @@ def detect_segments(image: np.ndarray, min_length: float = 25.0) -> np.ndarray:
 
 
 def _normals(seg, Kinv):
-    a = np.column_stack([seg[:, 0:2], np.ones(len(seg))]) @ Kinv.T
-    b = np.column_stack([seg[:, 2:4], np.ones(len(seg))]) @ Kinv.T
+    a = to_homogeneous(seg[:, 0:2]) @ Kinv.T
+    b = to_homogeneous(seg[:, 2:4]) @ Kinv.T
     n = np.cross(a, b)
     return n / np.linalg.norm(n, axis=1, keepdims=True)
 
@@ -120,8 +121,8 @@ def segment_residuals(seg: np.ndarray, vps: np.ndarray) -> np.ndarray:
     vps : (M, 3) array
         Homogeneous vanishing points (any scale, third coordinate may be 0).
     """
-    m = np.column_stack([(seg[:, 0:2] + seg[:, 2:4]) / 2.0, np.ones(len(seg))])
-    e = np.column_stack([seg[:, 0:2], np.ones(len(seg))])
+    m = to_homogeneous((seg[:, 0:2] + seg[:, 2:4]) / 2.0)
+    e = to_homogeneous(seg[:, 0:2])
     L = np.cross(m[:, None, :], vps[None, :, :])                          # (N, M, 3)
     nrm = np.hypot(L[..., 0], L[..., 1])
     return np.abs(np.einsum("nmk,nk->nm", L, e)) / np.maximum(nrm, 1e-12)
@@ -142,7 +143,7 @@ def _refine_frame(seg, length, K, R, threshold_px, refine_rounds, min_support):
     # (Cauchy) loss with a scale of half the threshold makes segments far from every direction
     # irrelevant; a direction supported by too few segments does not take part (its few
     # segments would only pull the others through the orthogonality)
-    for rnd in range(refine_rounds):
+    for _rnd in range(refine_rounds):
         r = segment_residuals(seg, R @ K.T)
         assign = np.argmin(r, axis=1)
         inl = r[np.arange(N), assign] < 3.0 * threshold_px
@@ -310,9 +311,9 @@ def fuse_vertical(views: list, D0: np.ndarray, threshold_px: float = 1.0, rounds
     D = _orthonormal(np.asarray(D0, float))
     segs = [np.asarray(s, float).reshape(-1, 4) for s, _, _ in views]
     lengths = [np.hypot(s[:, 2] - s[:, 0], s[:, 3] - s[:, 1]) for s in segs]
-    for rnd in range(rounds):
+    for _rnd in range(rounds):
         data = []
-        for (s, K, Rc), L in zip(views, lengths):
+        for (_s, K, Rc), L in zip(views, lengths):
             r = segment_residuals(segs[len(data)], (D @ Rc.T) @ K.T)
             a = np.argmin(r, axis=1)
             ra = r[np.arange(len(a)), a]
@@ -333,7 +334,7 @@ def fuse_vertical(views: list, D0: np.ndarray, threshold_px: float = 1.0, rounds
         D = Dn
     # covariance of the vertical from the Jacobian of the consistent segments' residuals
     sel = []
-    for k, (s, K, Rc) in enumerate(views):
+    for k, (_s, K, Rc) in enumerate(views):
         r = segment_residuals(segs[k], (D @ Rc.T) @ K.T)
         a = np.argmin(r, axis=1)
         ok = r[np.arange(len(a)), a] < threshold_px
@@ -341,7 +342,8 @@ def fuse_vertical(views: list, D0: np.ndarray, threshold_px: float = 1.0, rounds
 
     def res(w):
         Dw = D @ Rotation.from_rotvec(w).as_matrix().T
-        out = [segment_residuals(sg, (Dw @ Rc.T) @ K.T)[np.arange(len(sg)), asg] for sg, asg, K, Rc in sel if len(sg)]
+        out = [segment_residuals(sg, (Dw @ Rc.T) @ K.T)[np.arange(len(sg)), asg]
+               for sg, asg, K, Rc in sel if len(sg)]
         return np.concatenate(out) if out else np.zeros(0)
 
     r0 = res(np.zeros(3))
@@ -357,7 +359,7 @@ def fuse_vertical(views: list, D0: np.ndarray, threshold_px: float = 1.0, rounds
         except np.linalg.LinAlgError:
             pass
     info = {"up_cov": cov_up, "views": {}}
-    for k, (s, K, Rc) in enumerate(views):
+    for k, (_s, K, Rc) in enumerate(views):
         r = segment_residuals(segs[k], (D @ Rc.T) @ K.T)
         a = np.argmin(r, axis=1)
         ra = r[np.arange(len(a)), a]

@@ -10,7 +10,7 @@ the evaluation region) decides whether it is detected again with the dense param
 (:meth:`crowdheads.detect.DetectParams.dense`: ``dense_ground_G`` and
 ``dense_free_space_window``).  The switch reads only the detections, never annotations.
 
-Why a switch: on the synthetic scenes (README, *Method notes*) ``ground_G = 0.35`` with
+Why a switch: on the synthetic scenes (``docs/method.md``) ``ground_G = 0.35`` with
 ``free_space_window = 4`` raises precision and recall on every dense scene and costs a sparse
 one 6.5 points of recall; detections per m^2 of the region are 0.29-0.33 on the dense scenes
 and 0.015-0.021 on the sparse ones, and the default ``dense_density = 0.1`` lies between.
@@ -24,6 +24,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ..errors import UserError
+from ..evaluate import evaluation_region
+from ..groundplane import points_in_polygon, polygon_area
 from .fuse import fuse_references
 from .ground import project_heightmap
 from .maxima import DetectParams, detect_heads
@@ -52,9 +55,6 @@ def density_region(scene_path, rig, h_max: float) -> tuple:
     area : float or None
         Its area, m^2.
     """
-    from ..errors import UserError
-    from ..evaluate import evaluation_region, polygon_area
-
     try:
         region, _ = evaluation_region(scene_path, rig, float(h_max))
     except UserError:
@@ -90,8 +90,6 @@ def crowd_density(detections: pd.DataFrame, region: np.ndarray, area: float | No
     >>> crowd_density(det, square)     # 2 inside 100 m^2
     0.02
     """
-    from ..evaluate import points_in_polygon, polygon_area
-
     if area is None:
         area = abs(polygon_area(region))
     if len(detections) == 0 or not area > 0:
