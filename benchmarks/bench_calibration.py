@@ -44,7 +44,10 @@ def _scene_dir(args) -> list[Path]:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    from crowdheads.synth.randomize import PROTOCOL
+
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog=PROTOCOL)
     p.add_argument("scenes", nargs="*", help="rendered scene folders (scene.toml + gt/cameras.json)")
     p.add_argument("--render", nargs="+", choices=["sparse", "dense"], help="render these presets first")
     p.add_argument("--frames", type=int, default=60)

@@ -62,7 +62,9 @@ def _child(scene: str, repeat: int, guard: float, body: float) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    from crowdheads.synth.randomize import PROTOCOL
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0], epilog=PROTOCOL)
     ap.add_argument("--size", default="960x540")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--guard", type=float, default=0.0, help="h_guard, m (0: the paper's 25 heights)")

@@ -144,7 +144,9 @@ def pipeline(rows, scene, frames):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from crowdheads.synth.randomize import PROTOCOL
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], epilog=PROTOCOL)
     ap.add_argument("--scene", help="scene file for the pipeline throughput")
     ap.add_argument("--frames", default="0:10")
     ap.add_argument("--skip-stages", action="store_true")

@@ -123,7 +123,9 @@ def save_stream(out: Path, det: pd.DataFrame, ann: pd.DataFrame, region, frames)
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from crowdheads.synth.randomize import PROTOCOL
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], epilog=PROTOCOL)
     ap.add_argument("scene", type=Path, help="a crowdheads synth folder")
     ap.add_argument("--calibration", type=Path, default=None,
                     help="calibration (default SC/calibration.json)")

@@ -65,7 +65,9 @@ def main(argv=None) -> int:
 
     from crowdheads.evaluate import evaluate
 
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    from crowdheads.synth.randomize import PROTOCOL
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0], epilog=PROTOCOL)
     ap.add_argument("out", help="a crowdheads detect output folder")
     ap.add_argument("--annotations", help="default: the scene's gt/heads.csv")
     ap.add_argument("--radius", type=float, default=0.5)

@@ -117,7 +117,9 @@ def _child(scene: str, iterations: int, guard: float, body: float, data_term=Non
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from crowdheads.synth.randomize import PROTOCOL
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], epilog=PROTOCOL)
     ap.add_argument("--sizes", default="960x540,1920x1080")
     ap.add_argument("--iterations", type=int, default=30)
     ap.add_argument("--preset", default="dense")

@@ -29,7 +29,9 @@ CONTRAST = {"contrast_sigma": 6.0, "K_min": 0.5, "K_vu": 0.8}
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from crowdheads.synth.randomize import PROTOCOL
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], epilog=PROTOCOL)
     ap.add_argument("--seeds", default="0,1,2", help="dense seeds (default 0,1,2)")
     ap.add_argument("--filters", default="none,fill:1,fill:2,speckle:20:2",
                     help="comma-separated filters of map_filters.py "

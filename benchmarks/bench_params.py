@@ -85,7 +85,9 @@ def run_scene(d: Path, frames: int, settings, theta_ls, fine_weight=None,
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from crowdheads.synth.randomize import PROTOCOL
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], epilog=PROTOCOL)
     ap.add_argument("--scene", action="append", required=True, help="a synth folder (repeatable)")
     ap.add_argument("--frames", type=int, default=6, help="frames 0..N-1 (default 6)")
     ap.add_argument("--setting", action="append", required=True, metavar="LAM,K_VU,GM,K_DU[,K]",

@@ -1,4 +1,4 @@
-"""Quality on randomized scenes (``crowdheads synth --preset random``), one row per scene.
+r"""Quality on randomized scenes (``crowdheads synth --preset random``), one row per scene.
 
 Protocol: seeds 0-99 are the tuning set; seeds 1000 and up are the validation set and are
 never used to choose a default, a threshold or a design. Report on validation seeds; tune on
@@ -41,8 +41,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
 
-PROTOCOL = ("Seeds 0-99 are the tuning set; seeds 1000 and up are the validation set, never used to choose "
-            "a default, a threshold or a design.")
+from crowdheads.synth.randomize import PROTOCOL  # noqa: E402
 
 
 def _run(args, log: Path) -> tuple[int, str]:
@@ -92,16 +91,18 @@ def bench_seed(seed: int, frames: int, size: str, work: Path, references: str, d
     info = json.loads((d / "gt" / "world.json").read_text())
     dr = info["drawn"]
     cams = dr["rig"]["cameras"]
+    hs = [c["height_m"] for c in cams.values()]
+    ps = [c["pitch_deg"] for c in cams.values()]
     row.update({
-        "cams": len(info["camera_ids"]), "height_m": "%.0f-%.0f" % (min(c["height_m"] for c in cams.values()),
-                                                                    max(c["height_m"] for c in cams.values())),
-        "pitch_deg": "%.0f-%.0f" % (min(c["pitch_deg"] for c in cams.values()), max(c["pitch_deg"] for c in cams.values())),
+        "cams": len(info["camera_ids"]), "height_m": f"{min(hs):.0f}-{max(hs):.0f}",
+        "pitch_deg": f"{min(ps):.0f}-{max(ps):.0f}",
         "distorted": sum(c["k1"] < 0 for c in cams.values()), "area_m2": round(dr["overlap_area_m2"]),
         "facades": len(dr["facades"]), "ground": dr["ground_style"], "people": dr["people"]["n_free"],
         "fps": round(dr["fps"], 1), "jpeg": any(v for v in dr["jpeg"].values()),
     })
     if not (d / "cal_known.json").is_file():
-        _run(["calibrate", d / "scene.toml", "--known", d / "gt" / "cameras.json", "-o", d / "cal_known.json"], log)
+        _run(["calibrate", d / "scene.toml", "--known", d / "gt" / "cameras.json",
+              "-o", d / "cal_known.json"], log)
     t0 = time.perf_counter()
     fail = d / "cal_video.failed"
     if not (d / "cal_video.json").is_file() and not fail.is_file():
@@ -117,7 +118,8 @@ def bench_seed(seed: int, frames: int, size: str, work: Path, references: str, d
             row["calib"] = f"ok (compare failed: {e})"
     if not detect:
         return row
-    for tag, cal, from_image in (("known", d / "cal_known.json", False), ("video", d / "cal_video.json", True)):
+    runs = (("known", d / "cal_known.json", False), ("video", d / "cal_video.json", True))
+    for tag, cal, from_image in runs:
         if not cal.is_file():
             continue
         det = d / f"det_{tag}_{references}"
@@ -144,8 +146,9 @@ def _pooled(rows: list, tag: str) -> str:
     return f"{tag} cameras: {len(rs)} scenes, pooled precision {p:.3f}, recall {rcl:.3f}, MODA {moda:.3f}"
 
 
-COLUMNS = ["seed", "cams", "height_m", "pitch_deg", "distorted", "area_m2", "facades", "ground", "people", "fps",
-           "jpeg", "calib", "rot_deg", "tdir_deg", "baseline_pct", "H17_px", "known_precision", "known_recall",
+COLUMNS = ["seed", "cams", "height_m", "pitch_deg", "distorted", "area_m2", "facades", "ground", "people",
+           "fps", "jpeg", "calib", "rot_deg", "tdir_deg", "baseline_pct", "H17_px", "known_precision",
+           "known_recall",
            "known_moda", "video_precision", "video_recall", "video_moda"]
 
 
@@ -165,11 +168,13 @@ def markdown(rows: list) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] + " " + PROTOCOL,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seeds", default="1000:1020", help="A:B (B exclusive) or a comma list (default 1000:1020, "
+    ap.add_argument("--seeds", default="1000:1020",
+                    help="A:B (B exclusive) or a comma list (default 1000:1020, "
                                                           "the validation set)")
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--size", default="960x540")
-    ap.add_argument("--workdir", default="/tmp/random_scenes", help="renders, calibrations and detections (cache)")
+    ap.add_argument("--workdir", default="/tmp/random_scenes",
+                    help="renders, calibrations and detections (cache)")
     ap.add_argument("--references", default="all", choices=["all", "reference"],
                     help="detect's --references (default all, the library default)")
     ap.add_argument("--no-detect", action="store_true", help="calibration only")
@@ -191,7 +196,8 @@ def main(argv=None) -> int:
         if args.json:
             Path(args.json).write_text(json.dumps(rows, indent=1, default=str))
     ok = sum(r.get("calib") == "ok" for r in rows)
-    print(f"{len(rows)} scenes, {args.size}, {args.frames} frames, detect --references {args.references}. {PROTOCOL}\n")
+    print(f"{len(rows)} scenes, {args.size}, {args.frames} frames, detect --references {args.references}. "
+          f"{PROTOCOL}\n")
     print(markdown(rows))
     print()
     print(f"calibration from video: {ok} of {len(rows)} succeeded")

@@ -55,7 +55,9 @@ def _table(missed: pd.Series, key: pd.Series, bins=None) -> pd.DataFrame:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from crowdheads.synth.randomize import PROTOCOL
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], epilog=PROTOCOL)
     ap.add_argument("scene", type=Path, help="a crowdheads synth folder")
     ap.add_argument("--calibration", type=Path, default=None, help="default SC/calibration.json")
     ap.add_argument("--frames", default="0:20", help="A:B (default 0:20)")

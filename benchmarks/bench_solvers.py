@@ -30,7 +30,9 @@ from pathlib import Path
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from crowdheads.synth.randomize import PROTOCOL
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], epilog=PROTOCOL)
     ap.add_argument("--preset", default="dense", choices=("dense", "sparse"))
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--size", default="960x540", help="WxH (default 960x540)")

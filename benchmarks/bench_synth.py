@@ -75,7 +75,9 @@ def bench(preset: str, size: tuple[int, int], frames: int, seed: int = 0) -> dic
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from crowdheads.synth.randomize import PROTOCOL
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], epilog=PROTOCOL)
     ap.add_argument("--frames", type=int, default=5)
     ap.add_argument("--sizes", default="480x270,960x540")
     ap.add_argument("--presets", default="sparse,dense")

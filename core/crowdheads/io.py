@@ -161,7 +161,7 @@ class folder_lock:
         self.command = command
         self._fd = None
 
-    def __enter__(self) -> "folder_lock":
+    def __enter__(self) -> folder_lock:
         try:
             import fcntl
         except ImportError:  # pragma: no cover - not POSIX

@@ -18,8 +18,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "synth",
         help="render a synthetic three-camera crowd scene with ground truth",
         description=("Render a synthetic scene into DIR: DIR/scene.toml (the scene file a user writes), "
-                     "DIR/frames/<camera>/NNNNNN.png (or .jpg), and the ground truth apart in DIR/gt/. The presets "
-                     f"have cameras 'left', 'center' = reference, 'right' and {FPS:g} frames per second; 'random' "
+                     "DIR/frames/<camera>/NNNNNN.png (or .jpg), and the ground truth apart in DIR/gt/. "
+                     f"The presets have cameras 'left', 'center' = reference, 'right' and {FPS:g} frames "
+                     "per second; 'random' "
                      "draws the whole scene from the seed (3-5 cameras, facades, ground, people, photometry, "
                      "5-25 fps; every drawn value in DIR/gt/world.json). Seeds 0-99 are the tuning set, 1000 "
                      "and up the validation set: never choose a default, threshold or design on a validation "

@@ -52,9 +52,13 @@ from .render import undistort_pixels
 from .world import (N_PCOLS, P_A, P_B, P_COS, P_NOISE, P_PART, P_PERSON, P_R, P_ROW0, P_ROW1, P_SIN,
                     P_TEXEL, P_TYPE, PRIM_CAPSULE, PRIM_ELLIPSOID, World, _poisson, _simulate, in_region)
 
-__all__ = ["RANGES", "RandomScene", "draw_rig", "make_random_scene", "footprint", "common_polygon",
+__all__ = ["PROTOCOL", "RANGES", "RandomScene", "draw_rig", "make_random_scene", "footprint", "common_polygon",
            "TUNING_SEEDS", "VALIDATION_SEEDS"]
 
+#: the validation protocol, as every benchmark's help states it
+PROTOCOL = ("Protocol: randomized scenes of seeds 0-99 (crowdheads synth --preset random --seed S) are the "
+            "tuning set; seeds 1000 and up are the validation set and are never used to choose a default, a "
+            "threshold or a design. Tune on tuning seeds, report on validation seeds.")
 #: seeds whose scenes may be used to choose a default, a threshold or a design
 TUNING_SEEDS = range(0, 100)
 #: seeds never used for a choice: only to report (1000 and up)

@@ -40,7 +40,7 @@ from ..io import atomic_save_npy, atomic_write_bytes, atomic_write_csv, atomic_w
 from ..rig import save_cameras_json
 from .render import camera_response, frame_geometry, render_view
 from .rigs import CAMERA_IDS, baselines, make_rig, pitch_deg
-from .world import FPS, PRESETS, World, make_world, people_state
+from .world import PRESETS, World, make_world, people_state
 
 __all__ = ["render_scene", "scene_toml", "sample_config_text", "overlap_area", "parse_size",
            "measured_baselines", "GENERATOR"]
@@ -61,7 +61,7 @@ def _parameter_tables() -> str:
     lines += [f"{f.name} = {getattr(hm, f.name)!r}" for f in dataclasses.fields(hm)
               if getattr(hm, f.name) is not None]
     lines += ["", "[tracking]                      # paper defaults (theta_*), crowdheads' gap bridging"]
-    # min_refs (every-reference detection, the default since session 11) is left to its
+    # min_refs (every-reference detection, the default) is left to its
     # default 2, as in the scene files written before it existed
     lines += [f"{f.name} = {_toml_value(getattr(tr, f.name))}" for f in dataclasses.fields(tr)
               if f.name != "min_refs"]
