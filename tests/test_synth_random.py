@@ -67,25 +67,30 @@ class TestDraw:
                 fp = footprint(c, dist[cid])
                 assert in_region(inner, fp[::-1] if _cw(fp) else fp, -1e-3).all()
 
-    def test_seeds_differ_and_people_within_ranges(self):
+    def test_seeds_differ_every_scene_validates(self, tmp_path):
         heights, pitches, n_cams, facades, grounds = set(), set(), set(), set(), set()
         for s in SEEDS:
-            sc = make_random_scene(s, SIZE, n_frames=2)
-            heights.add(round(sc.cameras[sc.reference].center[2], 2))
-            pitches.add(round(pitch_deg(sc.cameras[sc.reference]), 1))
-            n_cams.add(len(sc.cameras))
-            facades.add(len(sc.record["facades"]))
-            grounds.add(sc.record["ground_style"])
-            w = sc.world
-            assert np.all((w.slot_height >= 1.45) & (w.slot_height <= 2.0))
-            assert np.all((w.slot_bulk >= 0.8) & (w.slot_bulk <= 1.3))
-            assert 0 <= len(w.walls) <= 3 and np.all((w.walls[:, 7] >= 4.0) & (w.walls[:, 7] <= 25.0))
-            assert 5.0 <= w.fps <= 25.0
+            out = tmp_path / str(s)
+            summary = render_scene("random", 2, seed=s, size=(96, 54), out=out, progress=False)
+            scene = load_scene(out / "scene.toml")  # every drawn scene is a valid scene file
+            assert [c.id for c in scene.cameras] == summary["cameras"] and scene.reference == summary["reference"]
+            info = json.loads((out / "gt" / "world.json").read_text())
+            drawn = info["drawn"]
+            ref = drawn["rig"]["cameras"][info["reference"]]
+            heights.add(round(ref["height_m"], 2))
+            pitches.add(round(ref["pitch_deg"], 1))
+            n_cams.add(len(info["camera_ids"]))
+            facades.add(len(drawn["facades"]))
+            grounds.add(drawn["ground_style"])
+            people = pd.read_csv(out / "gt" / "people.csv")
+            assert people.height.between(1.45, 2.0).all()
+            assert len(info["walls"]) == len(drawn["facades"]) <= 3
+            assert all(4.0 <= w["height"] <= 25.0 for w in info["walls"])
+            assert 5.0 <= info["fps"] <= 25.0
             # walkers keep the hard core (0.55 m) from each other
-            st = people_state(w, 1)
-            walk = ~st.standing
-            P = np.column_stack([st.x, st.y])
-            dd = np.linalg.norm(P[walk, None] - P[None, walk], axis=2) + np.eye(walk.sum()) * 9
+            f1 = people[(people.frame == 1) & ~people.standing]
+            P = f1[["x", "y"]].to_numpy()
+            dd = np.linalg.norm(P[:, None] - P[None], axis=2) + np.eye(len(P)) * 9
             assert dd.min() > 0.5
         assert len(heights) == len(SEEDS) and len(pitches) == len(SEEDS)
         assert len(n_cams) >= 2 and len(facades) >= 2 and len(grounds) >= 2
