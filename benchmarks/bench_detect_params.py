@@ -1,4 +1,4 @@
-"""Detection, fusion and tracking parameters replayed on dumped height maps (no height map re-run).
+r"""Detection, fusion and tracking parameters replayed on dumped height maps (no height map re-run).
 
 The height maps are most of the cost of ``crowdheads detect`` (about 14 s per 960x540 frame
 with every camera as the reference on this 2-core machine); the detector, the free-space
@@ -15,24 +15,23 @@ placed from their reference-image ``u, v``, the default evaluation region, radiu
 
 Usage::
 
-    NUMBA_CACHE_DIR=.numba_cache python benchmarks/bench_detect_params.py SC --frames 0:20 \\
+    NUMBA_CACHE_DIR=.numba_cache python benchmarks/bench_detect_params.py SC --frames 0:20 \
         --dump /tmp/dump_SC --variant '{}' --variant '{"ground_G": 0.35}' [--check]
 
 ``--map-filter fill:1`` (or ``speckle:20:2``) post-filters every dumped height map before the
-replay (``benchmarks/map_filters.py``; session 19: how the detector reacts to more complete
-maps).
+replay (``benchmarks/map_filters.py``: how the detector reacts to more complete maps).
 
 ``SC`` is a folder written by ``crowdheads synth`` with ``SC/calibration.json`` (from
 ``crowdheads calibrate``; ``--calibration`` for another).  ``--check`` also runs
 ``FrameProcessor.process`` on the first frame and asserts that the replay of the defaults
-gives the same fused table, column for column (it does: session 13, dense seed 3).  The
+gives the same fused table, column for column (it does on dense seed 3).  The
 dump reflects the height-map parameters of the scene file when it was made; delete it after
 changing them (or the code of the height map).
 
 Prints one row per variant: precision, recall, F1, the counts, and the seconds of the
-replay.  ``gt/`` is read only for the scoring.  Session 13 used it for the ``ground_G`` /
-``free_space_window`` study of the README's *Method notes* (dense seed 3: defaults 0.865 /
-0.875, the README's *Quality with the defaults* numbers to three digits).
+replay.  ``gt/`` is read only for the scoring.  It gives the detection tables of
+``docs/method.md``; its replay of the defaults gives ``crowdheads detect`` + ``crowdheads
+evaluate``'s numbers to three digits.
 """
 
 from __future__ import annotations
@@ -124,7 +123,9 @@ def save_stream(out: Path, det: pd.DataFrame, ann: pd.DataFrame, region, frames)
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from crowdheads.synth.randomize import PROTOCOL
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], epilog=PROTOCOL)
     ap.add_argument("scene", type=Path, help="a crowdheads synth folder")
     ap.add_argument("--calibration", type=Path, default=None,
                     help="calibration (default SC/calibration.json)")
@@ -173,7 +174,7 @@ def main(argv=None) -> int:
         try:
             parse_filter(a.map_filter)
         except ValueError as e:
-            raise SystemExit(str(e))
+            raise SystemExit(str(e)) from None
     dump_frames(scene, rig, cal_path, idx, a.dump)
     data = [(i, dict(np.load(a.dump / f"{i:06d}.npz"))) for i in idx]
     if a.map_filter != "none":

@@ -36,16 +36,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
+from ..camera import to_homogeneous
 from ..errors import UserError
 from .pose import triangulate_pair
 
 __all__ = ["ground_projection", "alpha_from_points", "Votes", "alpha_votes",
            "transfer_errors", "AlphaEstimate", "lmeds_alpha", "refine_alphas"]
-
-
-def _h(x):
-    x = np.atleast_2d(np.asarray(x, np.float64))
-    return np.hstack([x, np.ones((len(x), 1))])
 
 
 def _eq1_point(s, r_i, by_y):
@@ -125,7 +121,7 @@ def alpha_from_points(x_top: np.ndarray, x_bottom: np.ndarray, Z: np.ndarray, v,
     ``alpha = -((x_t x x_b) . (x_t x v)) / (Z (l . x_b) |x_t x v|^2)`` with the unit ``v, l``
     of the rig.
     """
-    xt, xb = _h(x_top), _h(x_bottom)
+    xt, xb = to_homogeneous(x_top), to_homogeneous(x_bottom)
     v, l = np.asarray(v, float), np.asarray(l, float)
     a = np.cross(xt, xb)
     c = np.cross(xt, v[None, :])
@@ -213,7 +209,7 @@ def transfer_errors(alpha_i, alpha_j, Z, xi, xj, H0, v_i, l_i, v_j, l_j, split: 
     ai = np.atleast_1d(np.asarray(alpha_i, float))[:, None, None]
     aj = np.atleast_1d(np.asarray(alpha_j, float))[:, None, None]
     Z = np.asarray(Z, float)[None, :, None]
-    a, b = _h(xi)[None], _h(xj)[None]
+    a, b = to_homogeneous(xi)[None], to_homogeneous(xj)[None]
     v_i, l_i, v_j, l_j = (np.asarray(q, float) for q in (v_i, l_i, v_j, l_j))
     H0 = np.asarray(H0, float)
     H0inv = np.linalg.inv(H0)
@@ -310,7 +306,7 @@ def refine_alphas(pairs: list, v_i, l_i, alpha_i: float, alpha_j: dict) -> tuple
 
     def fun(x):
         out = []
-        for k, (j, vt, inl, H0, vj, lj) in enumerate(pairs):
+        for k, (_j, vt, inl, H0, vj, lj) in enumerate(pairs):
             df, db = transfer_errors(np.exp(x[0]), np.exp(x[k + 1]), vt.Z[inl], vt.xi[inl], vt.xj[inl],
                                      H0, v_i, l_i, vj, lj, split=True)
             out.append(df.ravel())
@@ -320,4 +316,5 @@ def refine_alphas(pairs: list, v_i, l_i, alpha_i: float, alpha_j: dict) -> tuple
     sol = least_squares(fun, x0, loss="soft_l1", f_scale=1.0, method="trf")
     a = np.exp(sol.x)
     r = fun(sol.x)
-    return float(a[0]), {j: float(a[k + 1]) for k, j in enumerate(ids)}, float(np.sqrt(np.mean(r ** 2)) * np.sqrt(2))
+    rms = float(np.sqrt(np.mean(r ** 2)) * np.sqrt(2))
+    return float(a[0]), {j: float(a[k + 1]) for k, j in enumerate(ids)}, rms

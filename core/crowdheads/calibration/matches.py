@@ -31,10 +31,12 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Iterable
+from collections.abc import Callable, Iterable
 
 import cv2
 import numpy as np
+
+from ..camera import to_homogeneous
 
 __all__ = ["Tracks", "to_gray", "detect_features", "match_descriptors", "accumulate_matches",
            "merge_duplicates", "ground_rectifier", "match_ground_views", "concat_tracks"]
@@ -168,7 +170,8 @@ def merge_duplicates(x: dict, frame: np.ndarray, ids: tuple, dedupe_px: float = 
         q = np.where(np.isfinite(x[c]), np.round(np.nan_to_num(x[c], nan=0.0) / dedupe_px), -(2 ** 40))
         keys.append(q.astype(np.int64))
     keys = np.hstack(keys)
-    _, first, inv, counts = np.unique(keys, axis=0, return_index=True, return_inverse=True, return_counts=True)
+    _, first, inv, counts = np.unique(keys, axis=0, return_index=True, return_inverse=True,
+                                      return_counts=True)
     inv = inv.ravel()
     out = {}
     for c in ids:
@@ -263,7 +266,7 @@ def match_ground_views(images: dict, K: dict, up: dict, reference: str, max_feat
             feats[c] = (np.zeros((0, 2)), np.zeros((0, 128), np.float32))
             continue
         p = np.array([k.pt for k in kps], dtype=np.float64)
-        ph = np.column_stack([p, np.ones(len(p))]) @ np.linalg.inv(H).T
+        ph = to_homogeneous(p) @ np.linalg.inv(H).T
         feats[c] = (ph[:, :2] / ph[:, 2:3], desc.astype(np.float32))
     pr, dr = feats[reference]
     blk = {c: np.full((len(pr), 2), np.nan) for c in ids}

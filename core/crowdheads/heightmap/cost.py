@@ -130,8 +130,8 @@ def _dist8(typingctx, rbuf, nb, base, row_off, s0, sq):
     number); here 7 shuffle-add steps give all eight (no ``reassoc``: the order is fixed, so
     the result is the same compiled fresh or loaded from numba's cache).  On the dense scene
     at 960x540 the cost volume equals the one of the scalar tree bit for bit and takes
-    0.69 s instead of 0.89 s (session 17, ``benchmarks/bench_cost_kernel.py``, best of the
-    repeats, SLP on; 0.78 s instead of 1.03-1.15 s in ``benchmarks/bench_heightmap.py``).
+    0.69 s instead of 0.89 s on a 2-core machine (``benchmarks/bench_cost_kernel.py``, best
+    of the repeats, SLP on; 0.78 s instead of 1.03-1.15 s in ``benchmarks/bench_heightmap.py``).
     It lives in this module on purpose: numba's cache of a kernel is invalidated by edits
     to the kernel's own source file only.
 
@@ -564,8 +564,10 @@ def cost_volume(ref: DaisyMaps, neighbours: list, homographies: np.ndarray, ref_
         if fine is None:
             raise ValueError("fine_weight > 0 needs the fine descriptors (fine=(ref, [neighbours]))")
         fref, fnbs = fine
-        if len(fnbs) != J or fref.shape != ref.shape or any(a.shape != b.shape for a, b in zip(fnbs, neighbours)):
-            raise ValueError("fine descriptors must cover the reference and every neighbour, same image sizes")
+        if (len(fnbs) != J or fref.shape != ref.shape
+                or any(a.shape != b.shape for a, b in zip(fnbs, neighbours))):
+            raise ValueError("fine descriptors must cover the reference and every neighbour, "
+                             "same image sizes")
         f_rows, f_off, fneigh, frow_off_nb, fneigh_wp, fneigh_pad = _descriptor_set(fref, fnbs)
         fpad = int(fref.pad)
     else:   # typed placeholders (never read)
