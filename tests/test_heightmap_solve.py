@@ -96,7 +96,7 @@ class TestHeightMapper:
         np.testing.assert_array_equal(off.labels, off2.labels)
         assert not np.array_equal(on.labels, off.labels)
         # the default (off) turned on for one solve
-        assert HeightMapper(rig).solve(2, imgs, contrast_sigma=6.0).params["contrast_sigma"] == 6.0
+        assert HeightMapper(rig).solve(2, imgs, contrast_sigma=6.0, iterations=1).params["contrast_sigma"] == 6.0
 
     def test_lru_cache_size(self, small_scene):
         rig, imgs, _ = small_scene
@@ -238,7 +238,7 @@ def test_two_scale_data_term(small_scene, sampling, radius):
     np.testing.assert_array_equal(mixed[..., :-1][~seen], D[..., :-1][~seen])
     np.testing.assert_array_equal(mixed[..., -1], D[..., -1])
     assert not np.allclose(mixed[..., :-1][seen], D[..., :-1][seen])
-    assert hm.solve(0).params["fine_weight"] == 0.25
+    assert hm.solve(0, iterations=1).params["fine_weight"] == 0.25      # (one BP iteration: the report)
     with pytest.raises(ValueError, match="fine_weight"):
         HeightmapParams(fine_weight=-0.1)
 
@@ -261,9 +261,10 @@ def test_support_weights_reach_the_cost_volume(small_scene):
     np.testing.assert_array_equal(got, exp)
     off = HeightMapper(rig, HeightmapParams(support_gamma=0)).cost_volume(0, imgs)
     assert not np.allclose(off, got)
-    assert hm.solve(0).params["support_gamma"] == 4.0
+    assert hm.solve(0, iterations=1).params["support_gamma"] == 4.0
     assert HeightMapper(rig, HeightmapParams()).support_gamma == 3.0     # the default
-    assert HeightMapper(rig, HeightmapParams(support_gamma=None)).solve(0, imgs).params["support_gamma"] is None
+    assert HeightMapper(rig, HeightmapParams(support_gamma=None)).solve(0, imgs, iterations=1).params[
+        "support_gamma"] is None
 
 
 def test_occlusion_margin_reaches_the_cost_volume(small_scene):
@@ -275,8 +276,8 @@ def test_occlusion_margin_reaches_the_cost_volume(small_scene):
     hm = HeightMapper(rig, HeightmapParams(occlusion_margin=0.05))
     occ = hm.cost_volume(0, imgs)
     assert np.all(occ <= mean + 1e-6) and np.mean(occ[..., :-1] < mean[..., :-1] - 1e-4) > 0.01
-    assert hm.solve(0).params["occlusion_margin"] == 0.05
-    off = HeightMapper(rig, HeightmapParams(occlusion_margin=-1)).solve(0, imgs)
+    assert hm.solve(0, iterations=1).params["occlusion_margin"] == 0.05
+    off = HeightMapper(rig, HeightmapParams(occlusion_margin=-1)).solve(0, imgs, iterations=1)
     assert off.params["occlusion_margin"] is None
     assert HeightMapper(rig, HeightmapParams()).occlusion_margin == 0.1     # the default
 
