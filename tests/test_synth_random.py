@@ -67,6 +67,7 @@ class TestDraw:
                 fp = footprint(c, dist[cid])
                 assert in_region(inner, fp[::-1] if _cw(fp) else fp, -1e-3).all()
 
+    @pytest.mark.slow
     def test_seeds_differ_every_scene_validates(self, tmp_path):
         heights, pitches, n_cams, facades, grounds = set(), set(), set(), set(), set()
         for s in SEEDS:
@@ -109,6 +110,7 @@ def _cw(poly):
     return np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) < 0
 
 
+@pytest.mark.slow
 class TestRendered:
     def test_scene_file_validates_with_distortion(self, scene):
         out, summary, _seed = scene
@@ -183,6 +185,7 @@ class TestRendered:
             assert (again / f).read_bytes() == (out / f).read_bytes(), f
 
 
+@pytest.mark.slow
 def test_synth_command_random(tmp_path, capsys):
     rc = cli_main(["synth", "--preset", "random", "--seed", "1001", "--frames", "1", "--size", "160x90",
                    "--out", str(tmp_path / "r"), "--no-progress"])
