@@ -53,10 +53,11 @@ from .alpha import alpha_votes, lmeds_alpha, refine_alphas
 from .bundle import bundle_adjust, propagate_scale
 from .fundamental import estimate_fundamental, sampson_distance
 from .ground import below_horizon, camera_height_labels, fit_ground_homography, identify_ground
-from .matches import accumulate_matches, concat_tracks, match_ground_views, to_gray
+from .matches import concat_tracks, frame_features, match_frames, match_ground_views, to_gray
+from .plane import ground_plane, plane_homography
 from .pose import relative_pose, triangulate_pair
 from .vanishing import (VanishingGeometry, detect_segments, from_up, fuse_vertical, manual_vanishing,
-                        static_background, vanishing_geometry)
+                        refine_vertical, static_background, vanishing_geometry)
 from .world import world_cameras, world_frame
 
 __all__ = ["CalibrationOptions", "calibrate_from_images", "calibrate_from_video", "select_frames"]
@@ -107,6 +108,34 @@ class CalibrationOptions:
         Non-ground matches solving Eq. (1), per pair.
     min_vote_height : float
         Matches lower than this (m) above the ground do not vote for alpha.
+    root_sift : bool
+        Match RootSIFT descriptors (:func:`.matches.root_sift`) instead of SIFT.
+    prosac : bool
+        Draw the samples of ``F`` from the most distinctive matches first (PROSAC).
+    guided : bool
+        Second pass: match every frame again along the epipolar lines of the first pass's
+        poses, and the bird's-eye ground views around its ground-plane homography.
+    guided_epipolar_px, guided_ground_px : float
+        Search distance of the guided matching (pixels) to the epipolar line, to the
+        transferred ground point.
+    guided_ratio : float
+        Ratio test of the guided matching (among the candidates only).
+    bootstrap_min_inliers : int
+        Fewest inliers of ``F`` in the first (unguided) pass, per pair.
+    min_inliers : int
+        Fewest inliers of ``F`` in the final pass, per pair.
+    min_vertical_segments : int
+        Fewest segments on a view's vertical direction for its own Manhattan frame, and in all
+        views together for a vertical from segments alone.
+    plane_threshold_px : float
+        Transfer error threshold of the ground plane (:func:`.plane.ground_plane`), pixels.
+    plane_min_inliers : int
+        Fewest ground-plane inliers over all pairs.
+    vertical_agree_deg : float
+        The ground plane's and the segments' verticals are averaged when they differ by less
+        than this or three combined standard deviations; otherwise the ground plane's is kept.
+    vertical_sigma_floor_deg : float
+        Smallest standard deviation given to a vertical source in that average.
     seed : int
         Seed of every random choice (reproducible results).
     """
@@ -129,6 +158,19 @@ class CalibrationOptions:
     em_components: int = 3
     max_votes: int = 1500
     min_vote_height: float = 0.3
+    root_sift: bool = True
+    prosac: bool = True
+    guided: bool = True
+    guided_epipolar_px: float = 3.0
+    guided_ratio: float = 0.8
+    guided_ground_px: float = 4.0
+    bootstrap_min_inliers: int = 25
+    min_inliers: int = 50
+    min_vertical_segments: int = 8
+    plane_threshold_px: float = 1.5
+    plane_min_inliers: int = 20
+    vertical_agree_deg: float = 0.5
+    vertical_sigma_floor_deg: float = 0.05
     seed: int = 0
 
 
@@ -164,6 +206,131 @@ def _angle(a, b) -> float:
     return float(np.degrees(np.arccos(np.clip(a @ b, -1.0, 1.0))))
 
 
+def _relative_geometry(tracks, K: dict, reference: str, nbs: list, baselines: dict, opt, min_inliers: int,
+                       T: dict) -> dict:
+    """Steps 2-4 on ``tracks``: ``F`` (PROSAC + MAGSAC++), poses, common scale, bundle adjustment."""
+    t0 = time.perf_counter()
+    Fest, inl = {}, {}
+    for j in nbs:
+        xi, xj, rows = tracks.pair(j)
+        q = tracks.pair_ratio(j) if opt.prosac else None
+        est = estimate_fundamental(xi, xj, opt.f_threshold, pair=f"{reference}-{j}", min_inliers=min_inliers,
+                                   quality=q)
+        Fest[j] = est
+        m = np.zeros(len(tracks), bool)
+        m[rows[est.inliers]] = True
+        inl[j] = m
+    T["fundamental"] = T.get("fundamental", 0.0) + time.perf_counter() - t0
+    t0 = time.perf_counter()
+    poses = {}
+    for j in nbs:
+        r = np.flatnonzero(inl[j])
+        poses[j] = relative_pose(Fest[j].F, K[reference], K[j], tracks.x[reference][r], tracks.x[j][r],
+                                 pair=f"{reference}-{j}")
+    T["pose"] = T.get("pose", 0.0) + time.perf_counter() - t0
+    t0 = time.perf_counter()
+    metric, srep = propagate_scale(tracks, inl, K, poses, baselines)
+    ba = bundle_adjust(tracks, inl, K, metric, baselines, loss=opt.ba_loss, f_scale=opt.ba_f_scale,
+                       sigma_baseline=opt.sigma_baseline, max_points=opt.ba_max_points, seed=opt.seed)
+    T["bundle"] = T.get("bundle", 0.0) + time.perf_counter() - t0
+    # F from the refined poses; S_ij keeps the matches consistent with it
+    Fba, sampson = {}, {}
+    inl0 = {j: inl[j].copy() for j in nbs}
+    for j in nbs:
+        R, t = ba.poses[j]
+        F = np.linalg.inv(K[j]).T @ cm._skew(np.asarray(t, float)) @ R @ np.linalg.inv(K[reference])
+        Fba[j] = F / np.linalg.norm(F)
+        ok = tracks.has(j)
+        d = np.full(len(tracks), np.inf)
+        d[ok] = sampson_distance(Fba[j], tracks.x[reference][ok], tracks.x[j][ok])
+        inl[j] = inl[j] & (d < 2 * opt.f_threshold)
+        sampson[j] = d
+    return {"tracks": tracks, "F": Fest, "inliers_F": inl0, "inliers": inl, "poses": poses, "metric": metric,
+            "scale": srep, "ba": ba, "Fba": Fba, "sampson": sampson}
+
+
+def _plane_of(geo: dict, K: dict, reference: str, nbs: list, opt):
+    """:func:`.plane.ground_plane` of the inliers of a relative geometry (or None)."""
+    tr, inl, ba = geo["tracks"], geo["inliers"], geo["ba"]
+    xr = {j: tr.x[reference][inl[j]] for j in nbs}
+    xn = {j: tr.x[j][inl[j]] for j in nbs}
+    return ground_plane(xr, xn, K, ba.poses, reference, threshold_px=opt.plane_threshold_px,
+                        min_inliers=opt.plane_min_inliers, seed=opt.seed)
+
+
+def _sigma_deg(cov) -> float:
+    cov = np.asarray(cov, float)
+    if not np.all(np.isfinite(cov)):
+        return float("nan")
+    return float(np.degrees(np.sqrt(max(np.trace(cov), 0.0) / 2)))
+
+
+def _vertical_sources(plane, segs: dict, single: dict, K: dict, Rrel: dict, reference: str, opt) -> dict:
+    """Estimates of the up direction (reference frame) with their spread, by source.
+
+    ``"ground"``: the ground plane's normal.  ``"lines"``: the segments of all views, a
+    Manhattan frame fused over the views (:func:`.vanishing.fuse_vertical`) from a view's own
+    frame, or, when no view has one, the vertical segments alone around the ground's vertical
+    (:func:`.vanishing.refine_vertical`).
+    """
+    out = {}
+    if plane is not None:
+        out["ground"] = {"up": plane.normal, "sigma_deg": plane.sigma_deg, "n_inliers": plane.n_inliers,
+                         "rms_px": plane.rms_px, "spread_m": plane.spread_m, "camera_height_m": plane.height}
+    auto = [c for c in segs if len(segs[c])]
+    have = [c for c in auto if single.get(c) is not None]
+    views = [(segs[c], K[c], Rrel[c]) for c in auto]
+    if have and opt.fuse_vertical:
+        c0 = reference if reference in have else have[0]
+        D0 = single[c0].directions @ Rrel[c0]              # rows back to the reference frame
+        D, info = fuse_vertical(views, D0, opt.vp_threshold_px)
+        nseg = sum(info["views"][k]["n_segments"][0] for k in range(len(auto)))
+        out["lines"] = {"up": D[0], "sigma_deg": _sigma_deg(info["up_cov"]), "method": "manhattan",
+                        "from_view": c0, "vertical_segments": int(nseg), "D": D, "views": auto,
+                        "per_view": info["views"]}
+    elif have:
+        c0 = reference if reference in have else have[0]
+        out["lines"] = {"up": Rrel[c0].T @ single[c0].up, "sigma_deg": float("nan"), "method": "single view",
+                        "from_view": c0, "vertical_segments": int(single[c0].n_segments[0])}
+    elif plane is not None and views:
+        up, info = refine_vertical(views, plane.normal, opt.vp_threshold_px)
+        nseg = int(sum(info["n_segments"]))
+        if nseg >= opt.min_vertical_segments:
+            out["lines"] = {"up": up, "sigma_deg": _sigma_deg(info["up_cov"]), "method": "vertical segments",
+                            "vertical_segments": nseg, "views": auto,
+                            "per_view": {k: {"n_segments": [info["n_segments"][k]],
+                                             "residual_px": [info["residual_px"][k]]} for k in range(len(auto))}}
+    return out
+
+
+def _choose_vertical(src: dict, opt) -> tuple:
+    """Fused up (reference frame) and a report: inverse-variance mean of the agreeing sources."""
+    rep = {"sources": {k: {kk: vv for kk, vv in v.items() if kk not in ("D", "per_view", "views")}
+                       for k, v in src.items()}}
+    if not src:
+        return None, rep
+    if "ground" in src and "lines" in src:
+        g, ln = src["ground"], src["lines"]
+        ang = _angle(g["up"], ln["up"])
+        rep["disagreement_deg"] = ang
+        sg = g["sigma_deg"] if np.isfinite(g["sigma_deg"]) else 1.0
+        sl = ln["sigma_deg"] if np.isfinite(ln["sigma_deg"]) else 1.0
+        sg, sl = max(sg, opt.vertical_sigma_floor_deg), max(sl, opt.vertical_sigma_floor_deg)
+        if ang <= max(3.0 * np.hypot(sg, sl), opt.vertical_agree_deg):
+            u = g["up"] / sg ** 2 + ln["up"] / sl ** 2
+            rep["chosen"] = "ground+lines"
+            rep["sigma_deg"] = float(1.0 / np.sqrt(1.0 / sg ** 2 + 1.0 / sl ** 2))
+            return u / np.linalg.norm(u), rep
+        rep["chosen"] = "ground"
+        rep["rejected"] = "lines"
+        rep["sigma_deg"] = g["sigma_deg"]
+        return np.asarray(g["up"], float), rep
+    k = "ground" if "ground" in src else "lines"
+    rep["chosen"] = k
+    rep["sigma_deg"] = src[k]["sigma_deg"]
+    return np.asarray(src[k]["up"], float), rep
+
+
 def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: dict,
                           ids: list | None = None, sizes: dict | None = None,
                           manual: dict | None = None, options: CalibrationOptions | None = None,
@@ -187,7 +354,7 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
         Image sizes (default: from the first frame).
     manual : dict of str -> dict, optional
         Per camera ``{"vertical_vp": [x, y] or [x, y, w], "horizon": [a, b, c]}`` given by
-        hand (either or both); those cameras skip the segment-based estimate.
+        hand (either or both); those cameras keep them.
     options : CalibrationOptions
     progress : callable, optional
         ``progress(step: str, fraction: float)``.
@@ -199,12 +366,13 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
     Returns
     -------
     Rig
-        ``source="video"``; cameras in ``ids`` order.
+        ``source="video"``; cameras in ``ids`` order; ``diagnostics["quality"]`` holds the
+        figures of :func:`.quality.assess` (checked by ``crowdheads calibrate``).
 
     Raises
     ------
     UserError
-        Too few matches, no vanishing point, missing baseline, degenerate geometry.
+        Too few matches, no vertical direction, missing baseline, degenerate geometry.
     """
     opt = options or CalibrationOptions()
     ids = list(ids) if ids is not None else list(K)
@@ -224,7 +392,8 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
     diag = {"method": "video", "reference": reference}
     warnings: list[str] = []
 
-    # -- step 1: matches over the frames (keep a few gray frames for the background)
+    # -- step 1: features of every frame (kept for the guided matching), a few gray frames for
+    #    the static background, unguided matches
     t0 = time.perf_counter()
     keep_every = max(1, int(np.ceil((n_frames or opt.max_frames) / max(opt.background_frames, 1))))
     bg_frames = {c: [] for c in ids}
@@ -243,73 +412,105 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
                     bg_frames[c].append(to_gray(views[c]))
             yield fi, views
 
-    tracks = accumulate_matches(wrapped(), reference, ids, opt.max_features, opt.ratio,
-                                progress=lambda f: prog("matches", f), n_total=n_frames)
+    feats = frame_features(wrapped(), ids, opt.max_features, progress=lambda f: prog("matches", f),
+                           n_total=n_frames)
     sizes = dict(sizes or seen_sizes)
-    T["matches"] = time.perf_counter() - t0
-    if tracks.n_frames == 0:
+    if not feats:
         raise UserError("calibration: no frames to match (check the [frames] range of the scene file)")
+    tracks = match_frames(feats, reference, ids, opt.ratio, True, opt.root_sift)
+    T["matches"] = time.perf_counter() - t0
     diag["frames_used"] = used
     diag["frame_matches"] = {j: tracks.n_pair(j) for j in nbs}
 
-    # -- step 5 (done first: the bird's-eye ground views need it): vanishing points and lines
+    # -- step 5 (first part): line segments and each view's own Manhattan frame (optional)
     t0 = time.perf_counter()
-    vg: dict[str, VanishingGeometry] = {}
+    single: dict = {}
     segs: dict[str, np.ndarray] = {}
+    line_errors = {}
     backgrounds = {c: static_background(bg_frames[c]) for c in ids}
+    man_vg = {}
     for c in ids:
         m = manual.get(c) or {}
         if m.get("vertical_vp") is not None or m.get("horizon") is not None:
-            vg[c] = manual_vanishing(K[c], m.get("vertical_vp"), m.get("horizon"))
+            man_vg[c] = manual_vanishing(K[c], m.get("vertical_vp"), m.get("horizon"))
             continue
         segs[c] = detect_segments(backgrounds[c], opt.segment_min_length)
-        vg[c] = vanishing_geometry(segs[c], K[c], opt.vp_threshold_px, camera=c, seed=opt.seed)
+        try:
+            single[c] = vanishing_geometry(segs[c], K[c], opt.vp_threshold_px, camera=c, seed=opt.seed,
+                                           min_vertical=opt.min_vertical_segments)
+        except UserError as e:
+            single[c] = None
+            line_errors[c] = str(e).replace("calibration: ", "")
     T["vanishing"] = time.perf_counter() - t0
-    # -- step 1b: the static ground matched in bird's-eye views of the backgrounds
+    up_pass1 = {c: (man_vg[c].up if c in man_vg else single[c].up if single.get(c) is not None else None)
+                for c in ids}
+
+    # -- step 1b: the static ground in bird's-eye views, when every view has a vertical already
     t0 = time.perf_counter()
-    if opt.ground_view_features > 0:
-        gt = match_ground_views(backgrounds, K, {c: vg[c].up for c in ids}, reference,
-                                opt.ground_view_features, opt.ratio, max_side=opt.ground_view_size)
+    all_tracks = tracks
+    if opt.ground_view_features > 0 and all(u is not None for u in up_pass1.values()):
+        gt = match_ground_views(backgrounds, K, up_pass1, reference, opt.ground_view_features, opt.ratio,
+                                max_side=opt.ground_view_size, root=opt.root_sift)
         diag["ground_view_matches"] = {j: gt.n_pair(j) for j in nbs}
-        tracks = concat_tracks(tracks, gt)
+        all_tracks = concat_tracks(tracks, gt)
     T["ground_views"] = time.perf_counter() - t0
-    diag["matches"] = {j: tracks.n_pair(j) for j in nbs}
     prog("ground_views", 1.0)
 
-    # -- step 2: F and its inliers
-    t0 = time.perf_counter()
-    Fest, inl = {}, {}
-    for j in nbs:
-        xi, xj, rows = tracks.pair(j)
-        est = estimate_fundamental(xi, xj, opt.f_threshold, pair=f"{reference}-{j}")
-        Fest[j] = est
-        m = np.zeros(len(tracks), bool)
-        m[rows[est.inliers]] = True
-        inl[j] = m
-    T["fundamental"] = time.perf_counter() - t0
+    # -- steps 2-4, first pass (unguided matches)
+    geo = _relative_geometry(all_tracks, K, reference, nbs, baselines, opt,
+                             opt.min_inliers if not opt.guided else opt.bootstrap_min_inliers, T)
+    prog("pose", 1.0)
+    passes = [{"matches": {j: all_tracks.n_pair(j) for j in nbs},
+               "inliers": {j: geo["F"][j].n_inliers for j in nbs}}]
+
+    def vertical_now(geo):
+        t0 = time.perf_counter()
+        plane = _plane_of(geo, K, reference, nbs, opt)
+        Rrel = {c: (np.eye(3) if c == reference else geo["ba"].poses[c][0]) for c in ids}
+        src = _vertical_sources(plane, segs, single, K, Rrel, reference, opt)
+        up, rep = _choose_vertical(src, opt)
+        T["vertical"] = T.get("vertical", 0.0) + time.perf_counter() - t0
+        return plane, src, up, rep, Rrel
+
+    plane, src, up_ref, vrep, Rrel = vertical_now(geo)
+
+    # -- pass 2: guided matching with the first geometry (frames along the epipolar lines, the
+    #    ground views around the ground-plane homography), then steps 2-4 again
+    if opt.guided:
+        t0 = time.perf_counter()
+        tracks = match_frames(feats, reference, ids, opt.ratio, True, opt.root_sift, guide=geo["Fba"],
+                              guide_px=opt.guided_epipolar_px, guide_ratio=opt.guided_ratio)
+        all_tracks = tracks
+        diag["frame_matches_guided"] = {j: tracks.n_pair(j) for j in nbs}
+        T["guided"] = time.perf_counter() - t0
+        prog("guided", 1.0)
+        t0 = time.perf_counter()
+        ups = {c: (man_vg[c].up if c in man_vg else Rrel[c] @ up_ref if up_ref is not None else None) for c in ids}
+        if opt.ground_view_features > 0 and all(u is not None for u in ups.values()):
+            guide = None
+            if plane is not None:
+                guide = {j: plane_homography(K[reference], K[j], *geo["ba"].poses[j], plane.normal, plane.height)
+                         for j in nbs}
+            gt = match_ground_views(backgrounds, K, ups, reference, opt.ground_view_features, opt.ratio,
+                                    max_side=opt.ground_view_size, root=opt.root_sift, guide=guide,
+                                    guide_px=opt.guided_ground_px)
+            diag["ground_view_matches"] = {j: gt.n_pair(j) for j in nbs}
+            all_tracks = concat_tracks(tracks, gt)
+        T["ground_views"] += time.perf_counter() - t0
+        geo = _relative_geometry(all_tracks, K, reference, nbs, baselines, opt, opt.min_inliers, T)
+        passes.append({"matches": {j: all_tracks.n_pair(j) for j in nbs},
+                       "inliers": {j: geo["F"][j].n_inliers for j in nbs}})
+        plane, src, up_ref, vrep, Rrel = vertical_now(geo)
+    prog("bundle", 1.0)
+    tracks, inl, ba, Fba, Fest, srep = (geo["tracks"], geo["inliers"], geo["ba"], geo["Fba"], geo["F"],
+                                        geo["scale"])
+    diag["passes"] = passes
+    diag["matches"] = {j: tracks.n_pair(j) for j in nbs}
     diag["inliers"] = {j: Fest[j].n_inliers for j in nbs}
     diag["fundamental"] = {j: {"sampson_rms_px": Fest[j].sampson_rms,
                                "homography_fraction": Fest[j].homography_fraction} for j in nbs}
-    prog("fundamental", 1.0)
-
-    # -- step 3: relative poses
-    t0 = time.perf_counter()
-    poses = {}
-    for j in nbs:
-        r = np.flatnonzero(inl[j])
-        poses[j] = relative_pose(Fest[j].F, K[reference], K[j], tracks.x[reference][r], tracks.x[j][r],
-                                 pair=f"{reference}-{j}")
-    T["pose"] = time.perf_counter() - t0
-    diag["pose"] = {j: {"parallax_deg": poses[j].parallax_deg, "in_front": poses[j].n_front,
-                        "used": poses[j].n_used} for j in nbs}
-    prog("pose", 1.0)
-
-    # -- step 4: common scale + bundle adjustment
-    t0 = time.perf_counter()
-    metric, srep = propagate_scale(tracks, inl, K, poses, baselines)
-    ba = bundle_adjust(tracks, inl, K, metric, baselines, loss=opt.ba_loss, f_scale=opt.ba_f_scale,
-                       sigma_baseline=opt.sigma_baseline, max_points=opt.ba_max_points, seed=opt.seed)
-    T["bundle"] = time.perf_counter() - t0
+    diag["pose"] = {j: {"parallax_deg": geo["poses"][j].parallax_deg, "in_front": geo["poses"][j].n_front,
+                        "used": geo["poses"][j].n_used} for j in nbs}
     n_tri = int(np.sum(sum(inl[j].astype(int) for j in nbs) >= 2))
     diag["triple_matches"] = n_tri
     diag["scale"] = {j: {"source": srep.source[j], "n_triples": srep.n_triples[j],
@@ -324,54 +525,40 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
             warnings.append(f"camera {j!r}: the scale propagated by triple matches gives a baseline "
                             f"{100 * (r - 1):+.1f}% from the laser distance {baselines[j]:g} m; check "
                             f"that measurement")
-    prog("bundle", 1.0)
 
-    # F from the refined poses; S_ij keeps the matches consistent with it
-    Fba = {}
-    for j in nbs:
-        R, t = ba.poses[j]
-        tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
-        F = np.linalg.inv(K[j]).T @ tx @ R @ np.linalg.inv(K[reference])
-        Fba[j] = F / np.linalg.norm(F)
-        xi, xj = tracks.x[reference], tracks.x[j]
-        ok = tracks.has(j)
-        d = np.full(len(tracks), np.inf)
-        d[ok] = sampson_distance(Fba[j], xi[ok], xj[ok])
-        inl[j] = inl[j] & (d < 2 * opt.f_threshold)
-
-    # fusion of the views' verticals with the relative rotations
-    t0 = time.perf_counter()
-    vg_single = dict(vg)
-    auto = [c for c in ids if c in segs]
-    fused = None
-    up_cov = np.full((3, 3), np.nan)
-    Rrel = {c: (np.eye(3) if c == reference else ba.poses[c][0]) for c in ids}
-    if opt.fuse_vertical and reference in segs and len(auto) >= 2:
-        D0 = vg[reference].directions
-        D, finfo = fuse_vertical([(segs[c], K[c], Rrel[c]) for c in auto], D0, opt.vp_threshold_px)
-        up_cov = finfo["up_cov"]
-        fused = {"views": auto, "change_deg": _angle(D[0], D0[0]),
-                 "vertical_sigma_deg": (float(np.degrees(np.sqrt(max(np.trace(up_cov), 0.0) / 2)))
-                                        if np.all(np.isfinite(up_cov)) else None)}
-        for k, c in enumerate(auto):
-            vg[c] = from_up(K[c], Rrel[c] @ D[0], "segments, fused over views", D @ Rrel[c].T,
-                            finfo["views"][k]["n_segments"], finfo["views"][k]["residual_px"])
-    T["vanishing"] += time.perf_counter() - t0
-    up_ref = vg[reference].up
-    diag["vanishing"] = {"fused": fused}
+    # -- step 5 (second part): the vertical of every view
+    if up_ref is None and reference not in man_vg:
+        why = "; ".join(f"camera {c!r}: {m}" for c, m in line_errors.items())
+        raise UserError(f"calibration: no vertical direction: no ground plane was found in the matches "
+                        f"and the line segments give none ({why}); give `vertical_vp = [x, y]` (pixels, "
+                        f"the image of the vertical direction) in the reference [[camera]] of the scene file")
+    if reference in man_vg:
+        up_ref = man_vg[reference].up
+        vrep["chosen"] = "manual"
+    vg: dict[str, VanishingGeometry] = {}
     for c in ids:
-        g = vg[c]
-        e = {"source": g.source}
-        if g.n_segments is not None:
-            e["segments"] = {"vertical": int(g.n_segments[0]), "horizontal_1": int(g.n_segments[1]),
-                             "horizontal_2": int(g.n_segments[2])}
-            e["residual_px"] = {"vertical": g.residual_px[0], "horizontal_1": g.residual_px[1],
-                                "horizontal_2": g.residual_px[2]}
-        if c in vg_single and vg_single[c] is not g:
-            e["single_view_vs_fused_deg"] = _angle(vg_single[c].up, g.up)
-        if c != reference:
-            # this view's single-view up brought to the reference frame by the BA rotation
-            e["up_vs_reference_deg"] = _angle(ba.poses[c][0].T @ vg_single[c].up, vg_single[reference].up)
+        if c in man_vg:
+            vg[c] = man_vg[c]
+            continue
+        d = src.get("lines", {}).get("D")
+        vg[c] = from_up(K[c], Rrel[c] @ up_ref, "video: " + vrep.get("chosen", ""),
+                        None if d is None else d @ Rrel[c].T)
+    vrep["line_errors"] = line_errors
+    diag["vertical"] = vrep
+    diag["vanishing"] = {"fused": src.get("lines", {}).get("method")}
+    for c in ids:
+        e = {"source": vg[c].source}
+        s1 = single.get(c)
+        if s1 is not None:
+            e["segments"] = {"vertical": int(s1.n_segments[0]), "horizontal_1": int(s1.n_segments[1]),
+                             "horizontal_2": int(s1.n_segments[2])}
+            e["residual_px"] = {"vertical": s1.residual_px[0], "horizontal_1": s1.residual_px[1],
+                                "horizontal_2": s1.residual_px[2]}
+            e["single_view_vs_final_deg"] = _angle(s1.up, vg[c].up)
+        elif c in line_errors:
+            e["single_view"] = line_errors[c]
+        if plane is not None:
+            e["ground_plane_vs_final_deg"] = _angle(Rrel[c] @ plane.normal, vg[c].up)
         diag["vanishing"][c] = e
 
     # -- step 6: ground identification and H0
@@ -428,7 +615,7 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
     wf = world_frame(up_ref, np.vstack(gpts))
     cams = world_cameras(wf, K, ba.poses, reference, sizes)
     T["world"] = time.perf_counter() - t0
-    geo = {c: CameraGeometry(cams[c], vg[c].v, vg[c].l, alphas[c]) for c in ids}
+    geo_c = {c: CameraGeometry(cams[c], vg[c].v, vg[c].l, alphas[c]) for c in ids}
     Fout = {j: cm.fundamental_matrix(cams[reference], cams[j]) for j in nbs}
 
     diag["alpha"] = {j: {"votes": lm[j].n_votes, "lmeds_residual_px": lm[j].median_residual_px,
@@ -455,7 +642,7 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
     diag["warnings"] = warnings
     if diagnostics:
         diag.update(diagnostics)
-    return Rig(reference, geo, Fout, H0, "video", _clean(diag))
+    return Rig(reference, geo_c, Fout, H0, "video", _clean(diag))
 
 
 def _manual_from_spec(spec) -> dict:

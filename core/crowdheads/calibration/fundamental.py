@@ -3,7 +3,11 @@
 ``F_ij`` maps a reference pixel ``x_i`` to its epipolar line in the neighbour,
 ``x_j^T F_ij x_i = 0``.  It is estimated from the accumulated matches with OpenCV's USAC
 MAGSAC++ (``cv2.USAC_MAGSAC``); the inliers are the matches within ``threshold`` pixels of
-their epipolar lines (symmetric, Sampson-approximated).
+their epipolar lines (symmetric, Sampson-approximated).  When the matches come with a
+quality (Lowe's ratio, lower is better), the minimal samples are drawn by PROSAC (Chum &
+Matas 2005) from the best matches first, with the same MAGSAC++ score: on wide baselines,
+where most matches are wrong but the most distinctive ones mostly right, it finds ``F``
+where uniform sampling needs too many iterations.
 
 Examples
 --------
@@ -64,7 +68,8 @@ def symmetric_epipolar_distance(F: np.ndarray, xi: np.ndarray, xj: np.ndarray) -
 
 def estimate_fundamental(xi: np.ndarray, xj: np.ndarray, threshold: float = 1.0,
                          confidence: float = 0.99999, max_iters: int = 20000,
-                         min_inliers: int = 50, pair: str = "") -> FundamentalEstimate:
+                         min_inliers: int = 50, pair: str = "",
+                         quality: np.ndarray | None = None) -> FundamentalEstimate:
     """Robust ``F_ij`` from matches with MAGSAC++ (paper section 2, relative pose estimation).
 
     Parameters
@@ -77,6 +82,8 @@ def estimate_fundamental(xi: np.ndarray, xj: np.ndarray, threshold: float = 1.0,
         Fewer inliers raise :class:`UserError`.
     pair : str
         Name of the pair for messages (e.g. ``"center-left"``).
+    quality : (N,) array, optional
+        Lower is better (e.g. Lowe's ratio): PROSAC sampling in that order.
 
     Raises
     ------
@@ -92,13 +99,28 @@ def estimate_fundamental(xi: np.ndarray, xj: np.ndarray, threshold: float = 1.0,
     if n < max(min_inliers, 15):
         raise UserError(f"calibration: only {n} matches between cameras {pair}; need at least "
                         f"{max(min_inliers, 15)}: {tip}")
-    F, mask = cv2.findFundamentalMat(xi, xj, cv2.USAC_MAGSAC, threshold, confidence, max_iters)
+    if quality is not None:
+        order = np.argsort(np.asarray(quality, float), kind="stable")
+        p = cv2.UsacParams()
+        p.confidence, p.maxIterations, p.threshold = confidence, max_iters, threshold
+        p.sampler, p.score = cv2.SAMPLING_PROSAC, cv2.SCORE_METHOD_MAGSAC
+        p.loMethod, p.loIterations, p.loSampleSize = cv2.LOCAL_OPTIM_SIGMA, 10, 50
+        p.isParallel = False
+        F, m = cv2.findFundamentalMat(xi[order], xj[order], p)
+        mask = None
+        if m is not None:
+            mask = np.zeros(n, np.uint8)
+            mask[order] = m.ravel()
+    else:
+        F, mask = cv2.findFundamentalMat(xi, xj, cv2.USAC_MAGSAC, threshold, confidence, max_iters)
+    if F is not None and F.shape[0] > 3:
+        F = F[:3]
     if F is None or F.shape != (3, 3):
         raise UserError(f"calibration: no fundamental matrix fits the {n} matches between cameras "
                         f"{pair}: {tip}")
     F = F / np.linalg.norm(F)
     d = sampson_distance(F, xi, xj)
-    inl = (mask.ravel() > 0) & (d < threshold)
+    inl = ((mask.ravel() > 0) if mask is not None else np.ones(n, bool)) & (d < threshold)
     ni = int(inl.sum())
     if ni < min_inliers:
         raise UserError(f"calibration: only {ni} of {n} matches between cameras {pair} agree with one "

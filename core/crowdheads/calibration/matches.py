@@ -58,6 +58,10 @@ class Tracks:
         Number of frames in which this track was found (after merging repeats).
     n_frames : int
         Number of frames that were matched.
+    ratio : dict of str -> (T,) float64, optional
+        Per neighbour, Lowe's ratio of the match (best / second-best descriptor distance,
+        lower is more distinctive; NaN where the neighbour has no match); orders the matches
+        for the PROSAC sampler of :func:`crowdheads.calibration.fundamental.estimate_fundamental`.
     """
 
     reference: str
@@ -66,6 +70,7 @@ class Tracks:
     frame: np.ndarray
     support: np.ndarray
     n_frames: int
+    ratio: dict | None = None
 
     @property
     def neighbours(self) -> list[str]:
@@ -82,6 +87,14 @@ class Tracks:
         """Matches reference -> ``j``: ``(x_i (N, 2), x_j (N, 2), rows (N,))``."""
         rows = np.flatnonzero(self.has(j))
         return self.x[self.reference][rows], self.x[j][rows], rows
+
+    def pair_ratio(self, j: str) -> np.ndarray:
+        """(N,) ratio of the matches of :meth:`pair` (0.5 for every match when unknown)."""
+        rows = np.flatnonzero(self.has(j))
+        if self.ratio is None or j not in self.ratio:
+            return np.full(rows.size, 0.5)
+        r = self.ratio[j][rows]
+        return np.where(np.isfinite(r), r, 0.5)
 
     def n_pair(self, j: str) -> int:
         return int(self.has(j).sum())
@@ -125,44 +138,135 @@ def detect_features(gray: np.ndarray, max_features: int = 2000, sift=None) -> tu
     return pts, desc.astype(np.float32, copy=False)
 
 
+def root_sift(desc: np.ndarray) -> np.ndarray:
+    """RootSIFT (Arandjelovic & Zisserman 2012): L1-normalised, square-rooted descriptors (N, 128).
+
+    The Euclidean distance of RootSIFT descriptors is the Hellinger kernel of the SIFT
+    histograms, less dominated by a few large bins (specular highlights, strong edges).
+    """
+    d = np.asarray(desc, np.float32)
+    return np.sqrt(d / np.maximum(d.sum(axis=1, keepdims=True), 1e-9)).astype(np.float32)
+
+
 def match_descriptors(d1: np.ndarray, d2: np.ndarray, ratio: float = 0.8, mutual: bool = True,
-                      matcher=None) -> tuple[np.ndarray, np.ndarray]:
+                      matcher=None, return_ratio: bool = False):
     """Nearest-neighbour matching with Lowe's ratio test and a mutual check.
 
     Returns
     -------
     i1, i2 : (M,) int arrays
         Indices into ``d1`` and ``d2`` of the accepted matches.
+    r : (M,) float array
+        Only with ``return_ratio``: the ratio of each accepted match.
     """
     if len(d1) < 2 or len(d2) < 2:
-        return np.zeros(0, int), np.zeros(0, int)
+        e = (np.zeros(0, int), np.zeros(0, int))
+        return e + (np.zeros(0),) if return_ratio else e
+    d1 = np.asarray(d1, np.float32)
+    d2 = np.asarray(d2, np.float32)
     bf = matcher if matcher is not None else cv2.BFMatcher(cv2.NORM_L2)
     knn = bf.knnMatch(d1, d2, k=2)
-    i1, i2 = [], []
+    i1, i2, rr = [], [], []
     for m in knn:
         if len(m) == 2 and m[0].distance < ratio * m[1].distance:
             i1.append(m[0].queryIdx)
             i2.append(m[0].trainIdx)
+            rr.append(m[0].distance / max(m[1].distance, 1e-12))
     i1 = np.asarray(i1, int)
     i2 = np.asarray(i2, int)
+    rr = np.asarray(rr, float)
     if mutual and i1.size:
         back = bf.match(d2, d1)
         best = np.full(len(d2), -1, int)
         for m in back:
             best[m.queryIdx] = m.trainIdx
         keep = best[i2] == i1
-        i1, i2 = i1[keep], i2[keep]
-    return i1, i2
+        i1, i2, rr = i1[keep], i2[keep], rr[keep]
+    return (i1, i2, rr) if return_ratio else (i1, i2)
 
 
-def merge_duplicates(x: dict, frame: np.ndarray, ids: tuple, dedupe_px: float = 1.0):
+def match_guided(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray, F=None, H=None,
+                 tol_px: float = 3.0, ratio: float = 0.8, mutual: bool = True):
+    """Matching restricted to the current geometry: epipolar lines ``F`` or a homography ``H``.
+
+    A feature of image 2 is a candidate for feature ``k`` of image 1 when it lies within
+    ``tol_px`` of the epipolar line ``F p1_k`` (or of the transferred point ``H p1_k``); the
+    ratio test and the mutual check are made among the candidates only, so that a repeated
+    pattern elsewhere in the image, or the same wrong match of the static background in every
+    frame, no longer hides the right match.
+
+    Parameters
+    ----------
+    p1, p2 : (N1, 2), (N2, 2) arrays
+        Key points (pixels).
+    d1, d2 : (N1, D), (N2, D) arrays
+        Descriptors (already transformed, e.g. :func:`root_sift`).
+    F : (3, 3) array, optional
+        ``x_2^T F x_1 = 0``.
+    H : (3, 3) array, optional
+        ``x_2 ~ H x_1`` (used when ``F`` is None).
+
+    Returns
+    -------
+    i1, i2 : (M,) int arrays
+    r : (M,) float array
+        Ratio of each match (1/ratio-free matches, with a single candidate, get 0).
+    """
+    e = (np.zeros(0, int), np.zeros(0, int), np.zeros(0))
+    if len(p1) == 0 or len(p2) == 0:
+        return e
+    h1 = np.column_stack([p1, np.ones(len(p1))])
+    if F is not None:
+        L = h1 @ np.asarray(F, float).T
+        L /= np.maximum(np.hypot(L[:, 0], L[:, 1]), 1e-12)[:, None]
+        geo = np.abs(L[:, :2] @ p2.T + L[:, 2:3])
+    else:
+        q = h1 @ np.asarray(H, float).T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            q = q[:, :2] / q[:, 2:3]
+        geo = np.sqrt(((q[:, None, :] - p2[None, :, :]) ** 2).sum(axis=2))
+    cand = geo < tol_px
+    if not cand.any():
+        return e
+    a = np.asarray(d1, np.float32)
+    b = np.asarray(d2, np.float32)
+    D2 = (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2.0 * (a @ b.T)
+    D = np.sqrt(np.maximum(D2, 0.0))
+    D[~cand] = np.inf
+    n1 = len(p1)
+    order = np.argpartition(D, 1, axis=1)[:, :2] if D.shape[1] >= 2 else np.zeros((n1, 1), int)
+    r1 = np.arange(n1)
+    best = order[:, 0]
+    d_best = D[r1, best]
+    if order.shape[1] > 1:
+        sec = order[:, 1]
+        swap = D[r1, sec] < d_best
+        best = np.where(swap, sec, best)
+        sec = np.where(swap, order[:, 0], sec)
+        d_best, d_sec = D[r1, best], D[r1, sec]
+    else:
+        d_sec = np.full(n1, np.inf)
+    ok = np.isfinite(d_best)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rr = np.where(np.isfinite(d_sec), d_best / d_sec, 0.0)
+    ok &= rr < ratio
+    if mutual:
+        back = np.argmin(D, axis=0)
+        ok &= back[best] == r1
+    i1 = np.flatnonzero(ok)
+    return i1, best[i1], rr[i1]
+
+
+def merge_duplicates(x: dict, frame: np.ndarray, ids: tuple, dedupe_px: float = 1.0, ratio: dict | None = None):
     """Merge rows whose pixels agree to ``dedupe_px`` in every view (NaN patterns equal).
 
-    Returns ``(x, frame, support)`` with merged pixels the mean of the repeats.
+    Returns ``(x, frame, support)`` with merged pixels the mean of the repeats, and with
+    ``ratio`` (per neighbour (T,)) also the merged ratios (the smallest of the repeats).
     """
     n = frame.shape[0]
     if n == 0 or dedupe_px <= 0:
-        return x, frame, np.ones(n, np.int64)
+        out = (x, frame, np.ones(n, np.int64))
+        return out + (ratio,) if ratio is not None else out
     keys = []
     for c in ids:
         q = np.where(np.isfinite(x[c]), np.round(np.nan_to_num(x[c], nan=0.0) / dedupe_px), -(2 ** 40))
@@ -178,7 +282,16 @@ def merge_duplicates(x: dict, frame: np.ndarray, ids: tuple, dedupe_px: float = 
         m[~np.isfinite(x[c][first, 0])] = np.nan
         out[c] = m
     order = np.argsort(first)
-    return {c: out[c][order] for c in ids}, frame[first][order], counts[order].astype(np.int64)
+    res = ({c: out[c][order] for c in ids}, frame[first][order], counts[order].astype(np.int64))
+    if ratio is None:
+        return res
+    rat = {}
+    for c, r in ratio.items():
+        m = np.full(first.size, np.inf)
+        np.minimum.at(m, inv, np.where(np.isfinite(r), r, np.inf))
+        m[~np.isfinite(m)] = np.nan
+        rat[c] = m[order]
+    return res + (rat,)
 
 
 def ground_rectifier(K: np.ndarray, up: np.ndarray, size, max_distance_ratio: float = 4.0,
@@ -229,7 +342,8 @@ def ground_rectifier(K: np.ndarray, up: np.ndarray, size, max_distance_ratio: fl
 
 def match_ground_views(images: dict, K: dict, up: dict, reference: str, max_features: int = 8000,
                        ratio: float = 0.8, mutual: bool = True,
-                       max_distance_ratio: float = 4.0, max_side: int = 1600) -> Tracks:
+                       max_distance_ratio: float = 4.0, max_side: int = 1600, root: bool = False,
+                       guide: dict | None = None, guide_px: float = 4.0) -> Tracks:
     """Matches of the static ground in bird's-eye views (see :func:`ground_rectifier`).
 
     Parameters
@@ -239,7 +353,14 @@ def match_ground_views(images: dict, K: dict, up: dict, reference: str, max_feat
         .vanishing.static_background`, no crowd).
     K : dict of str -> (3, 3)
     up : dict of str -> (3,)
-        Up direction of each camera (camera frame), from its vertical vanishing point.
+        Up direction of each camera (camera frame), from its vertical vanishing point or the
+        ground plane.
+    root : bool
+        Match RootSIFT descriptors (:func:`root_sift`).
+    guide : dict of str -> (3, 3), optional
+        Per neighbour, the current ground homography (reference pixels -> neighbour pixels):
+        matching is then restricted to ``guide_px`` pixels of the transferred point
+        (:func:`match_guided`), which resolves periodic ground patterns (tiles).
 
     Returns
     -------
@@ -264,19 +385,27 @@ def match_ground_views(images: dict, K: dict, up: dict, reference: str, max_feat
             continue
         p = np.array([k.pt for k in kps], dtype=np.float64)
         ph = np.column_stack([p, np.ones(len(p))]) @ np.linalg.inv(H).T
-        feats[c] = (ph[:, :2] / ph[:, 2:3], desc.astype(np.float32))
+        desc = desc.astype(np.float32)
+        feats[c] = (ph[:, :2] / ph[:, 2:3], root_sift(desc) if root else desc)
     pr, dr = feats[reference]
     blk = {c: np.full((len(pr), 2), np.nan) for c in ids}
+    rat = {c: np.full(len(pr), np.nan) for c in ids if c != reference}
     blk[reference] = pr
     hit = np.zeros(len(pr), bool)
     bf = cv2.BFMatcher(cv2.NORM_L2)
     for c in ids[1:]:
-        i1, i2 = match_descriptors(dr, feats[c][1], ratio, mutual, bf)
+        if guide is not None and c in guide:
+            i1, i2, r = match_guided(pr, dr, feats[c][0], feats[c][1], H=guide[c], tol_px=guide_px,
+                                     ratio=ratio, mutual=mutual)
+        else:
+            i1, i2, r = match_descriptors(dr, feats[c][1], ratio, mutual, bf, return_ratio=True)
         blk[c][i1] = feats[c][0][i2]
+        rat[c][i1] = r
         hit[i1] = True
     x = {c: blk[c][hit] for c in ids}
     n = int(hit.sum())
-    return Tracks(reference, tuple(ids), x, np.full(n, -1, np.int64), np.ones(n, np.int64), 1)
+    return Tracks(reference, tuple(ids), x, np.full(n, -1, np.int64), np.ones(n, np.int64), 1,
+                  {c: r[hit] for c, r in rat.items()})
 
 
 def concat_tracks(a: Tracks, b: Tracks) -> Tracks:
@@ -284,15 +413,150 @@ def concat_tracks(a: Tracks, b: Tracks) -> Tracks:
     if a.reference != b.reference or set(a.ids) != set(b.ids):
         raise ValueError("tracks of different rigs")
     x = {c: np.vstack([a.x[c], b.x[c]]) for c in a.ids}
+    ratio = None
+    if a.ratio is not None or b.ratio is not None:
+        ratio = {c: np.concatenate([a.ratio[c] if a.ratio is not None else np.full(len(a), np.nan),
+                                    b.ratio[c] if b.ratio is not None else np.full(len(b), np.nan)])
+                 for c in a.neighbours}
     return Tracks(a.reference, a.ids, x, np.concatenate([a.frame, b.frame]),
-                  np.concatenate([a.support, b.support]), a.n_frames)
+                  np.concatenate([a.support, b.support]), a.n_frames, ratio)
+
+
+@dataclass(frozen=True, eq=False)
+class FrameFeatures:
+    """SIFT key points and descriptors of one synchronized frame, every view.
+
+    Attributes
+    ----------
+    frame : int
+        Frame index.
+    pts : dict of str -> (N_c, 2) float64
+        Key point pixels per camera.
+    desc : dict of str -> (N_c, 128) uint8
+        SIFT descriptors (OpenCV's are integers in 0..255: stored as uint8, a quarter of the
+        memory).
+    """
+
+    frame: int
+    pts: dict
+    desc: dict
+
+
+def frame_features(frames: Iterable, ids: Iterable[str] | None = None, max_features: int = 2000,
+                   undistort: Callable | None = None, progress: Callable | None = None,
+                   n_total: int | None = None) -> list:
+    """SIFT features of every view of every synchronized frame.
+
+    Parameters
+    ----------
+    frames : iterable of (int, dict of str -> image)
+    ids : iterable of str, optional
+        Camera ids (default: the keys of the first frame).
+    undistort : callable, optional
+        ``undistort(camera_id, pts (N, 2)) -> (N, 2)`` applied to key points.
+
+    Returns
+    -------
+    list of FrameFeatures
+    """
+    sift = cv2.SIFT_create(nfeatures=int(max_features))
+    order = list(ids) if ids is not None else None
+    out = []
+    for fi, views in frames:
+        if order is None:
+            order = list(views)
+        pts, desc = {}, {}
+        for c in order:
+            if c not in views:
+                raise KeyError(f"frame {fi}: no image for camera {c!r}")
+            p, d = detect_features(views[c], max_features, sift)
+            if undistort is not None and len(p):
+                p = undistort(c, p)
+            pts[c] = p
+            desc[c] = np.clip(np.rint(d), 0, 255).astype(np.uint8)
+        out.append(FrameFeatures(int(fi), pts, desc))
+        if progress is not None:
+            progress(len(out) / n_total if n_total else 0.0)
+    return out
+
+
+def match_frames(features: list, reference: str, ids: Iterable[str] | None = None, ratio: float = 0.8,
+                 mutual: bool = True, root: bool = True, dedupe_px: float = 1.0,
+                 guide: dict | None = None, guide_px: float = 3.0,
+                 guide_ratio: float | None = None) -> Tracks:
+    """Reference -> neighbour matches of every frame, accumulated into :class:`Tracks`.
+
+    Parameters
+    ----------
+    features : list of FrameFeatures
+    reference : str
+    ids : iterable of str, optional
+        Camera order (default: that of the first frame's features).
+    ratio : float
+        Lowe's ratio test (unguided matching).
+    root : bool
+        Match RootSIFT descriptors (:func:`root_sift`).
+    guide : dict of str -> (3, 3), optional
+        Per neighbour ``F_ij``: matching along the epipolar lines (:func:`match_guided`,
+        ``guide_px`` pixels, ratio ``guide_ratio``, default ``ratio``).
+
+    Returns
+    -------
+    Tracks
+        With the ratio of every match (:attr:`Tracks.ratio`).
+    """
+    order = list(ids) if ids is not None else (list(features[0].pts) if features else [reference])
+    ids_t = tuple([reference] + [c for c in order if c != reference])
+    nbs = ids_t[1:]
+    if not features:
+        x = {c: np.zeros((0, 2)) for c in ids_t}
+        return Tracks(reference, ids_t, x, np.zeros(0, np.int64), np.zeros(0, np.int64), 0,
+                      {c: np.zeros(0) for c in nbs})
+    bf = cv2.BFMatcher(cv2.NORM_L2)
+    gr = ratio if guide_ratio is None else guide_ratio
+    rows_x = {c: [] for c in ids_t}
+    rows_r = {c: [] for c in nbs}
+    rows_f = []
+    for ff in features:
+        if reference not in ff.pts:
+            raise KeyError(f"frame {ff.frame}: no image for the reference camera {reference!r}")
+        tr = (lambda d: root_sift(d)) if root else (lambda d: np.asarray(d, np.float32))
+        dr = tr(ff.desc[reference])
+        pr = ff.pts[reference]
+        blk = {c: np.full((len(pr), 2), np.nan) for c in ids_t}
+        rat = {c: np.full(len(pr), np.nan) for c in nbs}
+        blk[reference] = pr
+        hit = np.zeros(len(pr), bool)
+        for c in nbs:
+            dc = tr(ff.desc[c])
+            if guide is not None and c in guide:
+                i1, i2, r = match_guided(pr, dr, ff.pts[c], dc, F=guide[c], tol_px=guide_px, ratio=gr,
+                                         mutual=mutual)
+            else:
+                i1, i2, r = match_descriptors(dr, dc, ratio, mutual, bf, return_ratio=True)
+            blk[c][i1] = ff.pts[c][i2]
+            rat[c][i1] = r
+            hit[i1] = True
+        for c in ids_t:
+            rows_x[c].append(blk[c][hit])
+        for c in nbs:
+            rows_r[c].append(rat[c][hit])
+        rows_f.append(np.full(int(hit.sum()), ff.frame, np.int64))
+    x = {c: np.vstack(rows_x[c]) for c in ids_t}
+    rr = {c: np.concatenate(rows_r[c]) for c in nbs}
+    frame = np.concatenate(rows_f)
+    x, frame, support, rr = merge_duplicates(x, frame, ids_t, dedupe_px, rr)
+    return Tracks(reference, ids_t, x, frame, support, len(features), rr)
 
 
 def accumulate_matches(frames: Iterable, reference: str, ids: Iterable[str] | None = None,
                        max_features: int = 2000, ratio: float = 0.8, mutual: bool = True,
                        dedupe_px: float = 1.0, undistort: Callable | None = None,
-                       progress: Callable | None = None, n_total: int | None = None) -> Tracks:
+                       progress: Callable | None = None, n_total: int | None = None,
+                       root: bool = False) -> Tracks:
     """Accumulate reference -> neighbour matches over synchronized frames (paper section 2).
+
+    :func:`frame_features` then :func:`match_frames` (unguided).
 
     Parameters
     ----------
@@ -316,50 +580,18 @@ def accumulate_matches(frames: Iterable, reference: str, ids: Iterable[str] | No
         ``progress(fraction)`` after each frame.
     n_total : int, optional
         Number of frames expected (for ``progress``).
+    root : bool
+        Match RootSIFT descriptors.
 
     Returns
     -------
     Tracks
     """
-    sift = cv2.SIFT_create(nfeatures=int(max_features))
-    bf = cv2.BFMatcher(cv2.NORM_L2)
-    rows_x: dict = {}
-    rows_f = []
-    order = list(ids) if ids is not None else None
-    n_frames = 0
-    for fi, views in frames:
-        if order is None:
-            order = list(views)
-        if reference not in views:
-            raise KeyError(f"frame {fi}: no image for the reference camera {reference!r}")
-        feats = {}
-        for c in order:
-            p, d = detect_features(views[c], max_features, sift)
-            if undistort is not None and len(p):
-                p = undistort(c, p)
-            feats[c] = (p, d)
-        pr, dr = feats[reference]
-        blk = {c: np.full((len(pr), 2), np.nan) for c in order}
-        blk[reference] = pr
-        hit = np.zeros(len(pr), bool)
-        for c in order:
-            if c == reference:
-                continue
-            i1, i2 = match_descriptors(dr, feats[c][1], ratio, mutual, bf)
-            blk[c][i1] = feats[c][0][i2]
-            hit[i1] = True
-        for c in order:
-            rows_x.setdefault(c, []).append(blk[c][hit])
-        rows_f.append(np.full(int(hit.sum()), fi, np.int64))
-        n_frames += 1
-        if progress is not None:
-            progress(n_frames / n_total if n_total else 0.0)
-    order = order or [reference]
-    ids_t = tuple([reference] + [c for c in order if c != reference])
-    if n_frames == 0:
-        x = {c: np.zeros((0, 2)) for c in ids_t}
-        return Tracks(reference, ids_t, x, np.zeros(0, np.int64), np.zeros(0, np.int64), 0)
-    x = {c: np.vstack(rows_x[c]) for c in ids_t}
-    frame = np.concatenate(rows_f)
-    x, frame, support = merge_duplicates(x, frame, ids_t, dedupe_px)
-    return Tracks(reference, ids_t, x, frame, support, n_frames)
+    def checked():
+        for fi, views in frames:
+            if reference not in views:
+                raise KeyError(f"frame {fi}: no image for the reference camera {reference!r}")
+            yield fi, views
+
+    feats = frame_features(checked(), ids, max_features, undistort, progress, n_total)
+    return match_frames(feats, reference, ids, ratio, mutual, root, dedupe_px)

@@ -54,7 +54,8 @@ from ..errors import UserError
 from .matches import to_gray
 
 __all__ = ["VanishingGeometry", "static_background", "detect_segments", "segment_residuals",
-           "manhattan_frame", "vanishing_geometry", "fuse_vertical", "from_up", "manual_vanishing",
+           "manhattan_frame", "vanishing_geometry", "fuse_vertical", "refine_vertical", "from_up",
+           "manual_vanishing",
            "orient_v", "orient_l"]
 
 
@@ -414,3 +415,88 @@ def manual_vanishing(K: np.ndarray, vertical_vp=None, horizon=None,
     else:
         l = orient_l(Kinv.T @ Kinv @ v, K, up)
     return VanishingGeometry(v, l, up, None, None, None, "manual")
+
+
+def refine_vertical(views: list, up0: np.ndarray, threshold_px: float = 1.0, gate_px: float = 3.0,
+                    rounds: int = 3) -> tuple[np.ndarray, dict]:
+    """One vertical direction refined on the segments of all views that point at its vanishing point.
+
+    No Manhattan frame is needed: a segment takes part when its residual to the vanishing
+    point ``K_c R_c up`` of its view is below ``gate_px`` (first round) then ``3 x threshold_px``;
+    ``up`` minimises the residuals (Cauchy loss, scale ``threshold_px / 2``).  Used with the
+    vertical of the ground plane as ``up0`` when no view gives a Manhattan frame of its own
+    (poles, tree trunks, door frames, a single facade edge).
+
+    Parameters
+    ----------
+    views : list of (segments (N, 4), K (3, 3), R_c (3, 3))
+        ``R_c``: reference camera frame -> camera ``c``.
+    up0 : (3,) array
+        Initial up direction, reference frame.
+
+    Returns
+    -------
+    up : (3,) array
+        Unit, reference frame (sign of ``up0``).
+    info : dict
+        ``"up_cov"`` (3, 3) covariance (rank 2), ``"n_segments"`` (per view), ``"residual_px"``
+        (per view RMS).
+    """
+    up = np.asarray(up0, float) / np.linalg.norm(up0)
+    segs = [np.asarray(s, float).reshape(-1, 4) for s, _, _ in views]
+
+    def tangent(u):
+        a = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
+        a /= np.linalg.norm(a)
+        return a, np.cross(u, a)
+
+    def select(u, gate):
+        out = []
+        for s, (_, K, Rc) in zip(segs, views):
+            if len(s) == 0:
+                out.append(s)
+                continue
+            r = segment_residuals(s, (K @ Rc @ u)[None, :])[:, 0]
+            out.append(s[r < gate])
+        return out
+
+    def resid(u, sel):
+        out = [segment_residuals(s, (K @ Rc @ u)[None, :])[:, 0] for s, (_, K, Rc) in zip(sel, views) if len(s)]
+        return np.concatenate(out) if out else np.zeros(0)
+
+    for rnd in range(rounds):
+        sel = select(up, gate_px if rnd == 0 else 3.0 * threshold_px)
+        if sum(len(s) for s in sel) < 3:
+            break
+        a, b = tangent(up)
+
+        def fun(w, a=a, b=b, u0=up, sel=sel):
+            u = u0 + w[0] * a + w[1] * b
+            return resid(u / np.linalg.norm(u), sel)
+
+        sol = least_squares(fun, np.zeros(2), loss="cauchy", f_scale=0.5 * threshold_px, method="trf")
+        u = up + sol.x[0] * a + sol.x[1] * b
+        up = u / np.linalg.norm(u)
+    sel = select(up, threshold_px)
+    r0 = resid(up, sel)
+    cov = np.full((3, 3), np.nan)
+    if r0.size > 4:
+        a, b = tangent(up)
+        h = 1e-6
+
+        def g(w):
+            u = up + w[0] * a + w[1] * b
+            return resid(u / np.linalg.norm(u), sel)
+
+        J = np.column_stack([(g(h * e) - g(-h * e)) / (2 * h) for e in np.eye(2)])
+        s2 = (1.4826 * np.median(np.abs(r0))) ** 2
+        try:
+            cw = s2 * np.linalg.inv(J.T @ J)
+            T = np.column_stack([a, b])
+            cov = T @ cw @ T.T
+        except np.linalg.LinAlgError:
+            pass
+    info = {"up_cov": cov, "n_segments": [int(len(s)) for s in sel],
+            "residual_px": [float(np.sqrt(np.mean(segment_residuals(s, (K @ Rc @ up)[None, :])[:, 0] ** 2)))
+                            if len(s) else float("nan") for s, (_, K, Rc) in zip(sel, views)]}
+    return up, info
