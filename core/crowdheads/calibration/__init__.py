@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
+from itertools import combinations
 from typing import Callable, Iterable
 
 import numpy as np
@@ -50,12 +51,15 @@ from .. import camera as cm
 from ..errors import UserError
 from ..rig import CameraGeometry, Rig
 from .alpha import alpha_votes, lmeds_alpha, refine_alphas
-from .bundle import bundle_adjust, propagate_scale
-from .fundamental import estimate_fundamental, sampson_distance
+from .bundle import ScaleReport, bundle_adjust, propagate_scale
+from .bootstrap import pair_candidates, select_candidates
+from .fundamental import sampson_distance
 from .ground import below_horizon, camera_height_labels, fit_ground_homography, identify_ground
 from .matches import concat_tracks, frame_features, match_frames, match_ground_views, to_gray
 from .plane import ground_plane, plane_homography
-from .pose import relative_pose, triangulate_pair
+from .plane import transfer_errors as plane_transfer
+from .quality import assess
+from .pose import RelativePose, triangulate_pair
 from .vanishing import (VanishingGeometry, detect_segments, from_up, fuse_vertical, manual_vanishing,
                         refine_vertical, static_background, vanishing_geometry)
 from .world import world_cameras, world_frame
@@ -76,7 +80,9 @@ class CalibrationOptions:
     max_frames : int
         At most this many frames of the scene's range are matched (evenly spaced).
     max_features : int
-        SIFT features per image and frame.
+        SIFT features per image and frame (the strongest).
+    sift_contrast : float
+        SIFT's contrast threshold of the frames' features.
     ground_view_features : int
         SIFT features of each bird's-eye view of the static ground (0: no such matching).
     ground_view_size : int
@@ -110,8 +116,6 @@ class CalibrationOptions:
         Matches lower than this (m) above the ground do not vote for alpha.
     root_sift : bool
         Match RootSIFT descriptors (:func:`.matches.root_sift`) instead of SIFT.
-    prosac : bool
-        Draw the samples of ``F`` from the most distinctive matches first (PROSAC).
     guided : bool
         Second pass: match every frame again along the epipolar lines of the first pass's
         poses, and the bird's-eye ground views around its ground-plane homography.
@@ -122,6 +126,18 @@ class CalibrationOptions:
         Ratio test of the guided matching (among the candidates only).
     bootstrap_min_inliers : int
         Fewest inliers of ``F`` in the first (unguided) pass, per pair.
+    h_threshold_px : float
+        Inlier threshold of the dominant-plane homography of the first pass, pixels.
+    bootstrap_inlier_px : float
+        Sampson distance (pixels) of the first pass's matches to a candidate pose for the
+        first bundle adjustment.
+    bootstrap_agree_deg, bootstrap_agree_height : float
+        Two pairs' candidate grounds agree when their normals are this close (degrees) and
+        their reference camera heights within this fraction (:func:`.bootstrap.agree`).
+    pair_plane_agree_deg, pair_height_agree : float
+        After each pair's own bundle adjustment, pairs whose own ground planes differ by more
+        than this (degrees, fraction of the height) from the others' are adjusted alone and
+        reported (``diagnostics["pairs"]``).
     min_inliers : int
         Fewest inliers of ``F`` in the final pass, per pair.
     min_vertical_segments : int
@@ -141,7 +157,8 @@ class CalibrationOptions:
     """
 
     max_frames: int = 30
-    max_features: int = 2000
+    max_features: int = 4000
+    sift_contrast: float = 0.01
     ground_view_features: int = 8000
     ground_view_size: int = 1200
     ratio: float = 0.8
@@ -159,12 +176,17 @@ class CalibrationOptions:
     max_votes: int = 1500
     min_vote_height: float = 0.3
     root_sift: bool = True
-    prosac: bool = True
     guided: bool = True
     guided_epipolar_px: float = 3.0
     guided_ratio: float = 0.8
     guided_ground_px: float = 4.0
     bootstrap_min_inliers: int = 25
+    h_threshold_px: float = 2.0
+    bootstrap_inlier_px: float = 3.0
+    bootstrap_agree_deg: float = 3.0
+    bootstrap_agree_height: float = 0.1
+    pair_plane_agree_deg: float = 2.0
+    pair_height_agree: float = 0.05
     min_inliers: int = 50
     min_vertical_segments: int = 8
     plane_threshold_px: float = 1.5
@@ -206,36 +228,87 @@ def _angle(a, b) -> float:
     return float(np.degrees(np.arccos(np.clip(a @ b, -1.0, 1.0))))
 
 
-def _relative_geometry(tracks, K: dict, reference: str, nbs: list, baselines: dict, opt, min_inliers: int,
-                       T: dict) -> dict:
-    """Steps 2-4 on ``tracks``: ``F`` (PROSAC + MAGSAC++), poses, common scale, bundle adjustment."""
+def _pair_plane(tracks, inl: dict, K: dict, reference: str, j: str, pose, opt):
+    """Ground plane of one pair's inliers alone (None if not found)."""
+    m = inl[j]
+    if m.sum() < opt.plane_min_inliers:
+        return None
+    return ground_plane({j: tracks.x[reference][m]}, {j: tracks.x[j][m]}, K, {j: pose}, reference,
+                        threshold_px=opt.plane_threshold_px, min_inliers=opt.plane_min_inliers, seed=opt.seed)
+
+
+def _consistent_pairs(planes: dict, support: dict, opt, max_deg: float | None = None,
+                      max_height: float | None = None) -> tuple[set, dict]:
+    """The largest set of pairs whose own ground planes agree (normal and reference height).
+
+    Pairs without a plane of their own cannot be checked and are kept.  Returns the set of
+    pairs left out and, per pair, the angle (degrees) and relative height difference to the
+    mean plane of the kept pairs.
+    """
+    max_deg = opt.pair_plane_agree_deg if max_deg is None else max_deg
+    max_height = opt.pair_height_agree if max_height is None else max_height
+    have = [j for j in planes if planes[j] is not None]
+    best, best_key = set(have[:1]), None
+    for r in range(len(have), 0, -1):
+        for sub in combinations(have, r):
+            ok = all(_angle(planes[a].normal, planes[b].normal) <= max_deg and
+                     abs(planes[a].height - planes[b].height) <= max_height * max(planes[a].height, planes[b].height)
+                     for a, b in combinations(sub, 2))
+            if ok:
+                key = (len(sub), sum(support[j] for j in sub))
+                if best_key is None or key > best_key:
+                    best, best_key = set(sub), key
+        if best_key is not None:
+            break
+    out = set(have) - best
+    rep = {}
+    if best:
+        n = np.sum([planes[j].normal for j in best], axis=0)
+        n /= np.linalg.norm(n)
+        h = float(np.mean([planes[j].height for j in best]))
+        for j in planes:
+            if planes[j] is None:
+                rep[j] = {"status": "no ground plane of its own"}
+                continue
+            rep[j] = {"plane_vs_common_deg": _angle(planes[j].normal, n),
+                      "height_vs_common": float(planes[j].height / h - 1.0),
+                      "plane_inliers": planes[j].n_inliers,
+                      "status": "left out" if j in out else "consistent"}
+    return out, rep
+
+
+def _adjust(tracks, inl: dict, K: dict, reference: str, nbs: list, baselines: dict, opt, poses: dict,
+            report: dict, T: dict, isolate: set) -> dict:
+    """Common scale and bundle adjustment of the pairs not in ``isolate`` (jointly), of each pair of
+    ``isolate`` alone (so that a wrong pose does not pull the others), ``F`` of the adjusted poses
+    and its inliers (Sampson distance below ``2 f_threshold``)."""
     t0 = time.perf_counter()
-    Fest, inl = {}, {}
+    joint = [j for j in nbs if j not in isolate]
+    adj, srep_all, ba = {}, None, None
+    if joint:
+        metric, srep_all = propagate_scale(tracks, {j: inl[j] for j in joint}, K, {j: poses[j] for j in joint},
+                                           baselines)
+        ba = bundle_adjust(tracks, {j: inl[j] for j in joint}, K, metric, baselines, loss=opt.ba_loss,
+                           f_scale=opt.ba_f_scale, sigma_baseline=opt.sigma_baseline,
+                           max_points=opt.ba_max_points, seed=opt.seed)
+        adj.update(ba.poses)
+    src = dict(srep_all.source) if srep_all else {}
+    ntr = dict(srep_all.n_triples) if srep_all else {}
+    rat = dict(srep_all.laser_ratio) if srep_all else {}
     for j in nbs:
-        xi, xj, rows = tracks.pair(j)
-        q = tracks.pair_ratio(j) if opt.prosac else None
-        est = estimate_fundamental(xi, xj, opt.f_threshold, pair=f"{reference}-{j}", min_inliers=min_inliers,
-                                   quality=q)
-        Fest[j] = est
-        m = np.zeros(len(tracks), bool)
-        m[rows[est.inliers]] = True
-        inl[j] = m
-    T["fundamental"] = T.get("fundamental", 0.0) + time.perf_counter() - t0
-    t0 = time.perf_counter()
-    poses = {}
-    for j in nbs:
-        r = np.flatnonzero(inl[j])
-        poses[j] = relative_pose(Fest[j].F, K[reference], K[j], tracks.x[reference][r], tracks.x[j][r],
-                                 pair=f"{reference}-{j}")
-    T["pose"] = T.get("pose", 0.0) + time.perf_counter() - t0
-    t0 = time.perf_counter()
-    metric, srep = propagate_scale(tracks, inl, K, poses, baselines)
-    ba = bundle_adjust(tracks, inl, K, metric, baselines, loss=opt.ba_loss, f_scale=opt.ba_f_scale,
-                       sigma_baseline=opt.sigma_baseline, max_points=opt.ba_max_points, seed=opt.seed)
+        if j in joint:
+            continue
+        p = poses[j]
+        b1 = bundle_adjust(tracks, {j: inl[j]}, K, {j: (p.R, baselines[j] * p.t / np.linalg.norm(p.t))},
+                           baselines, loss=opt.ba_loss, f_scale=opt.ba_f_scale, sigma_baseline=opt.sigma_baseline,
+                           max_points=opt.ba_max_points, seed=opt.seed)
+        adj[j] = b1.poses[j]
+        src[j], ntr[j], rat[j] = "laser (adjusted alone)", 0, float("nan")
+        if ba is None:
+            ba = b1
+    ba = replace(ba, poses={j: adj[j] for j in nbs})
     T["bundle"] = T.get("bundle", 0.0) + time.perf_counter() - t0
-    # F from the refined poses; S_ij keeps the matches consistent with it
-    Fba, sampson = {}, {}
-    inl0 = {j: inl[j].copy() for j in nbs}
+    Fba, final = {}, {}
     for j in nbs:
         R, t = ba.poses[j]
         F = np.linalg.inv(K[j]).T @ cm._skew(np.asarray(t, float)) @ R @ np.linalg.inv(K[reference])
@@ -243,18 +316,88 @@ def _relative_geometry(tracks, K: dict, reference: str, nbs: list, baselines: di
         ok = tracks.has(j)
         d = np.full(len(tracks), np.inf)
         d[ok] = sampson_distance(Fba[j], tracks.x[reference][ok], tracks.x[j][ok])
-        inl[j] = inl[j] & (d < 2 * opt.f_threshold)
-        sampson[j] = d
-    return {"tracks": tracks, "F": Fest, "inliers_F": inl0, "inliers": inl, "poses": poses, "metric": metric,
-            "scale": srep, "ba": ba, "Fba": Fba, "sampson": sampson}
+        final[j] = ok & (d < 2 * opt.f_threshold)
+        e = d[final[j]]
+        report[j]["inliers"] = int(final[j].sum())
+        report[j]["sampson_rms_px"] = float(np.sqrt(np.mean(e ** 2))) if e.size else float("nan")
+    return {"tracks": tracks, "inliers": final, "poses": poses, "scale": ScaleReport(src, ntr, rat), "ba": ba,
+            "Fba": Fba, "report": report, "isolated": set(isolate)}
+
+
+def _check_pairs(geo: dict, K: dict, reference: str, nbs: list, opt) -> tuple[set, dict]:
+    """Per-pair ground planes of an adjusted geometry and the pairs that disagree with the others."""
+    planes = {j: _pair_plane(geo["tracks"], geo["inliers"], K, reference, j, geo["ba"].poses[j], opt) for j in nbs}
+    return _consistent_pairs(planes, {j: geo["report"][j]["inliers"] for j in nbs}, opt)
+
+
+def _bootstrap_geometry(tracks, K: dict, reference: str, nbs: list, baselines: dict, opt, T: dict) -> dict:
+    """First pass: candidate poses of every pair (:mod:`.bootstrap`), the ones whose grounds agree,
+    each pair adjusted alone, the pairs whose ground planes agree adjusted together."""
+    t0 = time.perf_counter()
+    cands, report = {}, {}
+    for j in nbs:
+        xi, xj, _ = tracks.pair(j)
+        pair = f"{reference}-{j}"
+        if len(xi) < 15:
+            raise UserError(f"calibration: only {len(xi)} matches between cameras {pair}; need at least 15: "
+                            f"more frames, or frames with more motion of the crowd, give more matches; check "
+                            f"that the cameras overlap and are synchronized")
+        cands[j], report[j] = pair_candidates(xi, xj, tracks.pair_ratio(j), K[reference], K[j], baselines[j],
+                                              opt.f_threshold, opt.h_threshold_px, opt.bootstrap_min_inliers,
+                                              opt.plane_threshold_px, pair=pair, seed=opt.seed)
+        if not cands[j]:
+            why = report[j].get("fundamental", {}).get("error", "")
+            raise UserError(f"calibration: cameras {pair}: no relative pose from the {len(xi)} matches ({why}; "
+                            f"the dominant plane of the matches, {report[j]['homography']['inliers']} of them, "
+                            f"is not a ground both cameras look down on); more frames, frames with people "
+                            f"walking in the common view, or a larger image size give more matches")
+    chosen, sel = select_candidates(cands, opt.bootstrap_agree_deg, opt.bootstrap_agree_height)
+    T["fundamental"] = T.get("fundamental", 0.0) + time.perf_counter() - t0
+    inl, poses = {}, {}
+    for j in nbs:
+        c = chosen[j]
+        report[j]["source"] = c.source
+        report[j]["candidates"] = len(cands[j])
+        ok = tracks.has(j)
+        d = np.full(len(tracks), np.inf)
+        d[ok] = sampson_distance(c.F(K[reference], K[j]), tracks.x[reference][ok], tracks.x[j][ok])
+        inl[j] = d < opt.bootstrap_inlier_px
+        poses[j] = RelativePose(c.R, c.t / np.linalg.norm(c.t), int(inl[j].sum()), int(ok.sum()))
+    planes = {j: _pair_plane(tracks, inl, K, reference, j, (chosen[j].R, chosen[j].t), opt) for j in nbs}
+    out, cons = _consistent_pairs(planes, {j: int(inl[j].sum()) for j in nbs}, opt,
+                                  opt.bootstrap_agree_deg, opt.bootstrap_agree_height)
+    geo = _adjust(tracks, inl, K, reference, nbs, baselines, opt, poses, report, T, out)
+    geo["selection"] = sel
+    geo["consistency"] = cons
+    return geo
+
+
+def _guided_geometry(tracks, K: dict, reference: str, nbs: list, baselines: dict, opt, prev: dict,
+                     T: dict) -> dict:
+    """Second pass: the bundle adjustment again, from the first pass's poses, on the guided matches."""
+    inl, poses, report = {}, {}, {}
+    for j in nbs:
+        ok = tracks.has(j)
+        d = np.full(len(tracks), np.inf)
+        d[ok] = sampson_distance(prev["Fba"][j], tracks.x[reference][ok], tracks.x[j][ok])
+        inl[j] = d < opt.guided_epipolar_px
+        R, t = prev["ba"].poses[j]
+        poses[j] = RelativePose(R, t / np.linalg.norm(t), int(inl[j].sum()), int(ok.sum()))
+        report[j] = {"source": "guided"}
+    geo = _adjust(tracks, inl, K, reference, nbs, baselines, opt, poses, report, T, prev["isolated"])
+    out, cons = _check_pairs(geo, K, reference, nbs, opt)
+    geo["consistency"] = cons
+    geo["left_out"] = sorted(out | prev["isolated"])
+    return geo
 
 
 def _plane_of(geo: dict, K: dict, reference: str, nbs: list, opt):
-    """:func:`.plane.ground_plane` of the inliers of a relative geometry (or None)."""
+    """:func:`.plane.ground_plane` of the inliers of the pairs adjusted together (or None)."""
     tr, inl, ba = geo["tracks"], geo["inliers"], geo["ba"]
-    xr = {j: tr.x[reference][inl[j]] for j in nbs}
-    xn = {j: tr.x[j][inl[j]] for j in nbs}
-    return ground_plane(xr, xn, K, ba.poses, reference, threshold_px=opt.plane_threshold_px,
+    use = [j for j in nbs if j not in geo["isolated"]] or list(nbs)
+    xr = {j: tr.x[reference][inl[j]] for j in use}
+    xn = {j: tr.x[j][inl[j]] for j in use}
+    return ground_plane(xr, xn, K, {j: ba.poses[j] for j in use}, reference, threshold_px=opt.plane_threshold_px,
                         min_inliers=opt.plane_min_inliers, seed=opt.seed)
 
 
@@ -413,7 +556,7 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
             yield fi, views
 
     feats = frame_features(wrapped(), ids, opt.max_features, progress=lambda f: prog("matches", f),
-                           n_total=n_frames)
+                           n_total=n_frames, contrast=opt.sift_contrast)
     sizes = dict(sizes or seen_sizes)
     if not feats:
         raise UserError("calibration: no frames to match (check the [frames] range of the scene file)")
@@ -456,12 +599,11 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
     T["ground_views"] = time.perf_counter() - t0
     prog("ground_views", 1.0)
 
-    # -- steps 2-4, first pass (unguided matches)
-    geo = _relative_geometry(all_tracks, K, reference, nbs, baselines, opt,
-                             opt.min_inliers if not opt.guided else opt.bootstrap_min_inliers, T)
+    # -- steps 2-4, first pass (unguided matches): candidate poses, bundle adjustment
+    geo = _bootstrap_geometry(all_tracks, K, reference, nbs, baselines, opt, T)
     prog("pose", 1.0)
-    passes = [{"matches": {j: all_tracks.n_pair(j) for j in nbs},
-               "inliers": {j: geo["F"][j].n_inliers for j in nbs}}]
+    passes = [{"matches": {j: all_tracks.n_pair(j) for j in nbs}, "selection": geo["selection"],
+               "pairs": geo["report"]}]
 
     def vertical_now(geo):
         t0 = time.perf_counter()
@@ -478,8 +620,10 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
     #    ground views around the ground-plane homography), then steps 2-4 again
     if opt.guided:
         t0 = time.perf_counter()
+        gpose = {j: (K[reference], K[j], *geo["ba"].poses[j]) for j in nbs}
         tracks = match_frames(feats, reference, ids, opt.ratio, True, opt.root_sift, guide=geo["Fba"],
-                              guide_px=opt.guided_epipolar_px, guide_ratio=opt.guided_ratio)
+                              guide_px=opt.guided_epipolar_px, guide_ratio=opt.guided_ratio, guide_pose=gpose,
+                              guide_plane=None if plane is None else (plane.normal, plane.height))
         all_tracks = tracks
         diag["frame_matches_guided"] = {j: tracks.n_pair(j) for j in nbs}
         T["guided"] = time.perf_counter() - t0
@@ -497,20 +641,17 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
             diag["ground_view_matches"] = {j: gt.n_pair(j) for j in nbs}
             all_tracks = concat_tracks(tracks, gt)
         T["ground_views"] += time.perf_counter() - t0
-        geo = _relative_geometry(all_tracks, K, reference, nbs, baselines, opt, opt.min_inliers, T)
-        passes.append({"matches": {j: all_tracks.n_pair(j) for j in nbs},
-                       "inliers": {j: geo["F"][j].n_inliers for j in nbs}})
+        geo = _guided_geometry(all_tracks, K, reference, nbs, baselines, opt, geo, T)
+        passes.append({"matches": {j: all_tracks.n_pair(j) for j in nbs}, "pairs": geo["report"]})
         plane, src, up_ref, vrep, Rrel = vertical_now(geo)
     prog("bundle", 1.0)
-    tracks, inl, ba, Fba, Fest, srep = (geo["tracks"], geo["inliers"], geo["ba"], geo["Fba"], geo["F"],
-                                        geo["scale"])
+    tracks, inl, ba, Fba, srep = geo["tracks"], geo["inliers"], geo["ba"], geo["Fba"], geo["scale"]
     diag["passes"] = passes
+    diag["pairs"] = geo["consistency"]
+    diag["pairs_left_out"] = geo.get("left_out", sorted(geo["isolated"]))
     diag["matches"] = {j: tracks.n_pair(j) for j in nbs}
-    diag["inliers"] = {j: Fest[j].n_inliers for j in nbs}
-    diag["fundamental"] = {j: {"sampson_rms_px": Fest[j].sampson_rms,
-                               "homography_fraction": Fest[j].homography_fraction} for j in nbs}
-    diag["pose"] = {j: {"parallax_deg": geo["poses"][j].parallax_deg, "in_front": geo["poses"][j].n_front,
-                        "used": geo["poses"][j].n_used} for j in nbs}
+    diag["inliers"] = {j: geo["report"][j]["inliers"] for j in nbs}
+    diag["fundamental"] = {j: {"sampson_rms_px": geo["report"][j]["sampson_rms_px"]} for j in nbs}
     n_tri = int(np.sum(sum(inl[j].astype(int) for j in nbs) >= 2))
     diag["triple_matches"] = n_tri
     diag["scale"] = {j: {"source": srep.source[j], "n_triples": srep.n_triples[j],
@@ -561,9 +702,10 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
             e["ground_plane_vs_final_deg"] = _angle(Rrel[c] @ plane.normal, vg[c].up)
         diag["vanishing"][c] = e
 
-    # -- step 6: ground identification and H0
+    # -- step 6: ground identification (camera-height labels, robust EM) and H0; a pair whose
+    #    ground cluster cannot be found takes H0 from the metric ground plane (after the world frame)
     t0 = time.perf_counter()
-    ground, H0, gpts = {}, {}, []
+    ground, H0, gpts, h0_source = {}, {}, [], {}
     for j in nbs:
         R, t = ba.poses[j]
         rows = np.flatnonzero(inl[j])
@@ -572,62 +714,98 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
         lab = np.full(rows.size, np.nan)
         lab[below] = camera_height_labels(xi[below], xj[below], Fba[j], vg[reference].v, vg[reference].l,
                                           vg[j].v, K[reference], K[j], R, t)
-        gc = identify_ground(lab, opt.em_components, pair=f"{reference}-{j}")
-        H, hin = fit_ground_homography(xi[gc.mask], xj[gc.mask], opt.h0_threshold, pair=f"{reference}-{j}")
+        try:
+            gc = identify_ground(lab, opt.em_components, pair=f"{reference}-{j}")
+            H, hin = fit_ground_homography(xi[gc.mask], xj[gc.mask], opt.h0_threshold, pair=f"{reference}-{j}")
+        except UserError as e:
+            if plane is None:
+                raise
+            h0_source[j] = "metric ground plane (" + str(e).replace("calibration: ", "") + ")"
+            ground[j] = (None, np.zeros(len(tracks), bool), None)
+            continue
         H0[j] = H
+        h0_source[j] = "ground cluster"
         gmask = np.zeros(len(tracks), bool)
         gmask[rows[gc.mask]] = True
         ground[j] = (gc, gmask, hin)
         gi = rows[gc.mask][hin]
         gpts.append(triangulate_pair(K[reference], K[j], R, t, tracks.x[reference][gi], tracks.x[j][gi]))
+    if plane is not None and (not gpts or sum(len(g) for g in gpts) < 3):
+        for j in nbs:                       # the ground plane's own inliers place the ground
+            R, t = ba.poses[j]
+            m = np.zeros(len(tracks), bool)
+            rows = np.flatnonzero(inl[j])
+            e = plane_transfer(tracks.x[reference][rows], tracks.x[j][rows], K[reference], K[j], R, t,
+                               plane.normal[None], np.array([plane.height]))[:, 0]
+            gi = rows[e < opt.plane_threshold_px]
+            gpts.append(triangulate_pair(K[reference], K[j], R, t, tracks.x[reference][gi], tracks.x[j][gi]))
     T["ground"] = time.perf_counter() - t0
     diag["ground"] = {}
     for j in nbs:
         gc, gmask, hin = ground[j]
+        if gc is None:
+            diag["ground"][j] = {"h0_source": h0_source[j]}
+            continue
         rows = np.flatnonzero(gmask)
         e = np.linalg.norm(cm.apply_homography(H0[j], tracks.x[reference][rows]) - tracks.x[j][rows], axis=1)
         diag["ground"][j] = {"cluster_size": gc.size, "labelled": int(np.isfinite(gc.labels).sum()),
                              "camera_height_m": gc.camera_height, "sigma_m": gc.sigma,
-                             "h0_inliers": int(hin.sum()), "h0_rms_px": float(np.sqrt(np.mean(e[hin] ** 2)))}
+                             "h0_inliers": int(hin.sum()), "h0_rms_px": float(np.sqrt(np.mean(e[hin] ** 2))),
+                             "h0_source": h0_source[j]}
     prog("ground", 1.0)
-
-    # -- step 7: alpha votes, LMedS, joint refinement
-    t0 = time.perf_counter()
-    lm, pairs = {}, []
-    gi_, li_ = vg[reference].v, vg[reference].l
-    for j in nbs:
-        R, t = ba.poses[j]
-        rows = np.flatnonzero(inl[j] & ~ground[j][1])
-        vt = alpha_votes(tracks.x[reference][rows], tracks.x[j][rows], H0[j], Fba[j], gi_, li_,
-                         vg[j].v, vg[j].l, K[reference], K[j], R, t, opt.min_vote_height,
-                         max_votes=opt.max_votes, seed=opt.seed)
-        est = lmeds_alpha(vt, H0[j], gi_, li_, vg[j].v, vg[j].l, seed=opt.seed, pair=f"{reference}-{j}")
-        lm[j] = est
-        pairs.append((j, vt, est.inliers, H0[j], vg[j].v, vg[j].l))
-    a_i0 = float(np.median([lm[j].alpha_i for j in nbs]))
-    a_i, a_j, rms_alpha = refine_alphas(pairs, gi_, li_, a_i0, {j: lm[j].alpha_j for j in nbs})
-    alphas = {reference: a_i, **a_j}
-    T["alpha"] = time.perf_counter() - t0
-    prog("alpha", 1.0)
 
     # -- world frame and cameras
     t0 = time.perf_counter()
     wf = world_frame(up_ref, np.vstack(gpts))
     cams = world_cameras(wf, K, ba.poses, reference, sizes)
+    for j in nbs:
+        if j not in H0:
+            H = cm.plane_homography(cams[reference], cams[j], 0.0)
+            H0[j] = H / H[2, 2]
     T["world"] = time.perf_counter() - t0
+
+    # -- step 7: alpha votes, LMedS, joint refinement; alpha of the metric cameras when too few
+    #    matches above the ground vote
+    t0 = time.perf_counter()
+    lm, pairs, alpha_note = {}, [], None
+    gi_, li_ = vg[reference].v, vg[reference].l
+    try:
+        for j in nbs:
+            R, t = ba.poses[j]
+            rows = np.flatnonzero(inl[j] & ~ground[j][1])
+            vt = alpha_votes(tracks.x[reference][rows], tracks.x[j][rows], H0[j], Fba[j], gi_, li_,
+                             vg[j].v, vg[j].l, K[reference], K[j], R, t, opt.min_vote_height,
+                             max_votes=opt.max_votes, seed=opt.seed)
+            est = lmeds_alpha(vt, H0[j], gi_, li_, vg[j].v, vg[j].l, seed=opt.seed, pair=f"{reference}-{j}")
+            lm[j] = est
+            pairs.append((j, vt, est.inliers, H0[j], vg[j].v, vg[j].l))
+        a_i0 = float(np.median([lm[j].alpha_i for j in nbs]))
+        a_i, a_j, rms_alpha = refine_alphas(pairs, gi_, li_, a_i0, {j: lm[j].alpha_j for j in nbs})
+        alphas = {reference: a_i, **a_j}
+    except UserError as e:
+        alpha_note = str(e).replace("calibration: ", "")
+        alphas = {c: cm.homology_alpha(cams[c], vg[c].v, vg[c].l) for c in ids}
+        rms_alpha = float("nan")
+    T["alpha"] = time.perf_counter() - t0
+    prog("alpha", 1.0)
     geo_c = {c: CameraGeometry(cams[c], vg[c].v, vg[c].l, alphas[c]) for c in ids}
     Fout = {j: cm.fundamental_matrix(cams[reference], cams[j]) for j in nbs}
 
     diag["alpha"] = {j: {"votes": lm[j].n_votes, "lmeds_residual_px": lm[j].median_residual_px,
                          "lmeds_sigma_px": lm[j].sigma_px, "inliers": int(lm[j].inliers.sum()),
                          "lmeds_alpha_reference": lm[j].alpha_i, "lmeds_alpha": lm[j].alpha_j}
-                     for j in nbs}
+                     for j in lm}
+    diag["alpha"]["source"] = "votes (LMedS)" if alpha_note is None else "metric cameras"
+    if alpha_note is not None:
+        diag["alpha"]["votes_failed"] = alpha_note
     diag["alpha"]["refined_rms_px"] = rms_alpha
     diag["alpha"]["from_metric_cameras"] = {c: cm.homology_alpha(cams[c], vg[c].v, vg[c].l) for c in ids}
     diag["h0_vs_metric_ground_px"] = {}
     for j in nbs:
         Hm = cm.plane_homography(cams[reference], cams[j], 0.0)
         rows = np.flatnonzero(ground[j][1])
+        if rows.size == 0:
+            continue
         xr = tracks.x[reference][rows]
         diag["h0_vs_metric_ground_px"][j] = float(np.median(np.linalg.norm(
             cm.apply_homography(H0[j], xr) - cm.apply_homography(Hm, xr), axis=1)))
@@ -640,8 +818,22 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
     diag["time_s"] = T
     diag["time_s"]["total"] = float(sum(T.values()))
     diag["warnings"] = warnings
+    # -- quality figures (diagnostics.quality; see crowdheads.calibration.quality)
+    qf = {"pairs": {}, "ground_inliers": int(plane.n_inliers) if plane is not None else 0,
+          "vertical_disagreement_deg": vrep.get("disagreement_deg")}
+    for j in nbs:
+        c = geo["consistency"].get(j, {})
+        qf["pairs"][j] = {"inliers": geo["report"][j]["inliers"],
+                          "sampson_rms_px": geo["report"][j]["sampson_rms_px"],
+                          "ground_vs_others_deg": c.get("plane_vs_common_deg"),
+                          "height_vs_others": c.get("height_vs_common"),
+                          "scale_vs_laser": (srep.laser_ratio[j] - 1.0) if np.isfinite(srep.laser_ratio[j]) else None,
+                          "n_triples": srep.n_triples[j],
+                          "baseline_vs_laser": float(np.linalg.norm(cams[j].center - ref_c) / baselines[j] - 1.0)}
+    diag["quality_figures"] = qf
     if diagnostics:
         diag.update(diagnostics)
+    diag["quality"] = assess(_clean(diag))
     return Rig(reference, geo_c, Fout, H0, "video", _clean(diag))
 
 

@@ -35,9 +35,11 @@ from typing import Callable, Iterable
 
 import cv2
 import numpy as np
+from numba import njit
 
-__all__ = ["Tracks", "to_gray", "detect_features", "match_descriptors", "accumulate_matches",
-           "merge_duplicates", "ground_rectifier", "match_ground_views", "concat_tracks"]
+__all__ = ["Tracks", "to_gray", "detect_features", "root_sift", "match_descriptors", "match_guided",
+           "accumulate_matches", "FrameFeatures", "frame_features", "match_frames", "merge_duplicates",
+           "ground_rectifier", "match_ground_views", "concat_tracks"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,15 +187,75 @@ def match_descriptors(d1: np.ndarray, d2: np.ndarray, ratio: float = 0.8, mutual
     return (i1, i2, rr) if return_ratio else (i1, i2)
 
 
+@njit(cache=True)
+def _guided_kernel(G, mode, p2, d1, d2, tol, r1, r2, C2, use_pose, nrm, hgt, use_plane, below):
+    """Best and second-best candidate of every row of ``d1`` (see :func:`match_guided`).
+
+    ``mode`` 0: ``G`` (N1, 3) unit epipolar lines; 1: ``G`` (N1, 2) transferred points.
+    Returns ``(best (N1,), d_best (N1,), d_second (N1,), col_best (N2,))``, ``-1`` / ``inf``
+    where no candidate.
+    """
+    n1, n2, nd = d1.shape[0], p2.shape[0], d1.shape[1]
+    best = np.full(n1, -1, np.int64)
+    db = np.full(n1, np.inf)
+    ds = np.full(n1, np.inf)
+    cbest = np.full(n2, -1, np.int64)
+    cd = np.full(n2, np.inf)
+    for i in range(n1):
+        for j in range(n2):
+            if mode == 0:
+                g = abs(G[i, 0] * p2[j, 0] + G[i, 1] * p2[j, 1] + G[i, 2])
+            else:
+                g = np.sqrt((G[i, 0] - p2[j, 0]) ** 2 + (G[i, 1] - p2[j, 1]) ** 2)
+            if not g < tol:
+                continue
+            if use_pose:
+                a11 = r1[i, 0] * r1[i, 0] + r1[i, 1] * r1[i, 1] + r1[i, 2] * r1[i, 2]
+                a12 = -(r1[i, 0] * r2[j, 0] + r1[i, 1] * r2[j, 1] + r1[i, 2] * r2[j, 2])
+                a22 = r2[j, 0] * r2[j, 0] + r2[j, 1] * r2[j, 1] + r2[j, 2] * r2[j, 2]
+                b1 = r1[i, 0] * C2[0] + r1[i, 1] * C2[1] + r1[i, 2] * C2[2]
+                b2 = -(r2[j, 0] * C2[0] + r2[j, 1] * C2[1] + r2[j, 2] * C2[2])
+                det = a11 * a22 - a12 * a12
+                if det <= 0.0:
+                    continue
+                l1 = (a22 * b1 - a12 * b2) / det
+                l2 = (a11 * b2 - a12 * b1) / det
+                if l1 <= 0.0 or l2 <= 0.0:
+                    continue
+                if use_plane:
+                    z = 0.0
+                    for k in range(3):
+                        z += 0.5 * (l1 * r1[i, k] + C2[k] + l2 * r2[j, k]) * nrm[k]
+                    if z + hgt < -below:
+                        continue
+            s = 0.0
+            for k in range(nd):
+                e = d1[i, k] - d2[j, k]
+                s += e * e
+            s = np.sqrt(s)
+            if s < db[i]:
+                ds[i] = db[i]
+                db[i] = s
+                best[i] = j
+            elif s < ds[i]:
+                ds[i] = s
+            if s < cd[j]:
+                cd[j] = s
+                cbest[j] = i
+    return best, db, ds, cbest
+
+
 def match_guided(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray, F=None, H=None,
-                 tol_px: float = 3.0, ratio: float = 0.8, mutual: bool = True):
+                 tol_px: float = 3.0, ratio: float = 0.8, mutual: bool = True, pose=None, plane=None,
+                 below_ground_m: float = 0.3):
     """Matching restricted to the current geometry: epipolar lines ``F`` or a homography ``H``.
 
     A feature of image 2 is a candidate for feature ``k`` of image 1 when it lies within
     ``tol_px`` of the epipolar line ``F p1_k`` (or of the transferred point ``H p1_k``); the
     ratio test and the mutual check are made among the candidates only, so that a repeated
     pattern elsewhere in the image, or the same wrong match of the static background in every
-    frame, no longer hides the right match.
+    frame, no longer hides the right match.  The candidates are searched by a numba loop
+    (no dense distance matrix).
 
     Parameters
     ----------
@@ -205,54 +267,55 @@ def match_guided(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray,
         ``x_2^T F x_1 = 0``.
     H : (3, 3) array, optional
         ``x_2 ~ H x_1`` (used when ``F`` is None).
+    pose : (K_1, K_2, R, t), optional
+        Metric pose ``X_2 = R X_1 + t``: candidates whose triangulated point is behind either
+        camera are left out (an epipolar line also passes through points behind the cameras).
+    plane : (n (3,), h), optional
+        Ground plane ``n . X + h = 0`` in camera 1's frame (``n`` up): candidates more than
+        ``below_ground_m`` below it are left out (needs ``pose``).
 
     Returns
     -------
     i1, i2 : (M,) int arrays
     r : (M,) float array
-        Ratio of each match (1/ratio-free matches, with a single candidate, get 0).
+        Ratio of each match (0 for a match with a single candidate).
     """
     e = (np.zeros(0, int), np.zeros(0, int), np.zeros(0))
     if len(p1) == 0 or len(p2) == 0:
         return e
+    p1 = np.ascontiguousarray(p1, np.float64)
+    p2 = np.ascontiguousarray(p2, np.float64)
     h1 = np.column_stack([p1, np.ones(len(p1))])
     if F is not None:
-        L = h1 @ np.asarray(F, float).T
-        L /= np.maximum(np.hypot(L[:, 0], L[:, 1]), 1e-12)[:, None]
-        geo = np.abs(L[:, :2] @ p2.T + L[:, 2:3])
+        G = h1 @ np.asarray(F, float).T
+        G /= np.maximum(np.hypot(G[:, 0], G[:, 1]), 1e-12)[:, None]
+        mode = 0
     else:
         q = h1 @ np.asarray(H, float).T
         with np.errstate(divide="ignore", invalid="ignore"):
-            q = q[:, :2] / q[:, 2:3]
-        geo = np.sqrt(((q[:, None, :] - p2[None, :, :]) ** 2).sum(axis=2))
-    cand = geo < tol_px
-    if not cand.any():
-        return e
-    a = np.asarray(d1, np.float32)
-    b = np.asarray(d2, np.float32)
-    D2 = (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2.0 * (a @ b.T)
-    D = np.sqrt(np.maximum(D2, 0.0))
-    D[~cand] = np.inf
-    n1 = len(p1)
-    order = np.argpartition(D, 1, axis=1)[:, :2] if D.shape[1] >= 2 else np.zeros((n1, 1), int)
-    r1 = np.arange(n1)
-    best = order[:, 0]
-    d_best = D[r1, best]
-    if order.shape[1] > 1:
-        sec = order[:, 1]
-        swap = D[r1, sec] < d_best
-        best = np.where(swap, sec, best)
-        sec = np.where(swap, order[:, 0], sec)
-        d_best, d_sec = D[r1, best], D[r1, sec]
-    else:
-        d_sec = np.full(n1, np.inf)
-    ok = np.isfinite(d_best)
+            G = q[:, :2] / q[:, 2:3]
+        G[~np.isfinite(G)] = 1e12
+        mode = 1
+    z3 = np.zeros((1, 3))
+    r1, r2, C2, nrm, hgt = z3, z3, np.zeros(3), np.zeros(3), 0.0
+    if pose is not None:
+        K1, K2, R, t = (np.asarray(q, float) for q in pose)
+        r1 = h1 @ np.linalg.inv(K1).T
+        r2 = np.column_stack([p2, np.ones(len(p2))]) @ np.linalg.inv(K2).T @ R      # camera-1 frame
+        C2 = -R.T @ t
+        if plane is not None:
+            nrm, hgt = np.asarray(plane[0], float), float(plane[1])
+    best, db, ds, cbest = _guided_kernel(np.ascontiguousarray(G), mode, p2,
+                                         np.ascontiguousarray(d1, np.float32), np.ascontiguousarray(d2, np.float32),
+                                         float(tol_px), np.ascontiguousarray(r1), np.ascontiguousarray(r2),
+                                         np.ascontiguousarray(C2), pose is not None, nrm, hgt,
+                                         pose is not None and plane is not None, float(below_ground_m))
+    ok = best >= 0
     with np.errstate(divide="ignore", invalid="ignore"):
-        rr = np.where(np.isfinite(d_sec), d_best / d_sec, 0.0)
+        rr = np.where(np.isfinite(ds), db / ds, 0.0)
     ok &= rr < ratio
     if mutual:
-        back = np.argmin(D, axis=0)
-        ok &= back[best] == r1
+        ok &= cbest[np.maximum(best, 0)] == np.arange(len(p1))
     i1 = np.flatnonzero(ok)
     return i1, best[i1], rr[i1]
 
@@ -444,7 +507,7 @@ class FrameFeatures:
 
 def frame_features(frames: Iterable, ids: Iterable[str] | None = None, max_features: int = 2000,
                    undistort: Callable | None = None, progress: Callable | None = None,
-                   n_total: int | None = None) -> list:
+                   n_total: int | None = None, contrast: float = 0.04) -> list:
     """SIFT features of every view of every synchronized frame.
 
     Parameters
@@ -454,12 +517,15 @@ def frame_features(frames: Iterable, ids: Iterable[str] | None = None, max_featu
         Camera ids (default: the keys of the first frame).
     undistort : callable, optional
         ``undistort(camera_id, pts (N, 2)) -> (N, 2)`` applied to key points.
+    contrast : float
+        SIFT's contrast threshold (OpenCV's default 0.04 keeps few features in dim, blurred or
+        low-contrast views; ``max_features`` still keeps the strongest).
 
     Returns
     -------
     list of FrameFeatures
     """
-    sift = cv2.SIFT_create(nfeatures=int(max_features))
+    sift = cv2.SIFT_create(nfeatures=int(max_features), contrastThreshold=float(contrast))
     order = list(ids) if ids is not None else None
     out = []
     for fi, views in frames:
@@ -483,7 +549,8 @@ def frame_features(frames: Iterable, ids: Iterable[str] | None = None, max_featu
 def match_frames(features: list, reference: str, ids: Iterable[str] | None = None, ratio: float = 0.8,
                  mutual: bool = True, root: bool = True, dedupe_px: float = 1.0,
                  guide: dict | None = None, guide_px: float = 3.0,
-                 guide_ratio: float | None = None) -> Tracks:
+                 guide_ratio: float | None = None, guide_pose: dict | None = None,
+                 guide_plane=None) -> Tracks:
     """Reference -> neighbour matches of every frame, accumulated into :class:`Tracks`.
 
     Parameters
@@ -499,6 +566,10 @@ def match_frames(features: list, reference: str, ids: Iterable[str] | None = Non
     guide : dict of str -> (3, 3), optional
         Per neighbour ``F_ij``: matching along the epipolar lines (:func:`match_guided`,
         ``guide_px`` pixels, ratio ``guide_ratio``, default ``ratio``).
+    guide_pose : dict of str -> (K_i, K_j, R, t), optional
+        Per neighbour, the metric pose: guided candidates behind a camera are left out.
+    guide_plane : (n (3,), h), optional
+        The ground plane (reference frame): guided candidates below it are left out.
 
     Returns
     -------
@@ -531,7 +602,8 @@ def match_frames(features: list, reference: str, ids: Iterable[str] | None = Non
             dc = tr(ff.desc[c])
             if guide is not None and c in guide:
                 i1, i2, r = match_guided(pr, dr, ff.pts[c], dc, F=guide[c], tol_px=guide_px, ratio=gr,
-                                         mutual=mutual)
+                                         mutual=mutual, pose=None if guide_pose is None else guide_pose.get(c),
+                                         plane=guide_plane)
             else:
                 i1, i2, r = match_descriptors(dr, dc, ratio, mutual, bf, return_ratio=True)
             blk[c][i1] = ff.pts[c][i2]
