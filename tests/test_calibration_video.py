@@ -157,8 +157,10 @@ class TestErrors:
         with pytest.raises(UserError, match="right.*baseline"):
             calibrate_from_images(_blank_frames(2), "center", self.K, {"left": 9.4})
 
-    def test_no_vanishing_point(self):
-        with pytest.raises(UserError, match="vertical_vp"):
+    def test_blank_frames_have_no_matches(self):
+        # no line is needed any more (the ground plane gives the vertical): a scene without
+        # texture fails on its matches
+        with pytest.raises(UserError, match=r"only \d+ matches between cameras"):
             calibrate_from_images(_blank_frames(2), "center", self.K, self.B)
 
     def test_too_few_matches(self):

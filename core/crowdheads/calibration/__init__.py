@@ -351,8 +351,9 @@ def _bootstrap_geometry(tracks, K: dict, reference: str, nbs: list, baselines: d
                             f"the dominant plane of the matches, {report[j]['homography']['inliers']} of them, "
                             f"is not a ground both cameras look down on); more frames, frames with people "
                             f"walking in the common view, or a larger image size give more matches")
-    chosen, sel = select_candidates(cands, opt.bootstrap_agree_deg, opt.bootstrap_agree_height)
     T["fundamental"] = T.get("fundamental", 0.0) + time.perf_counter() - t0
+    t0 = time.perf_counter()
+    chosen, sel = select_candidates(cands, opt.bootstrap_agree_deg, opt.bootstrap_agree_height)
     inl, poses = {}, {}
     for j in nbs:
         c = chosen[j]
@@ -366,6 +367,7 @@ def _bootstrap_geometry(tracks, K: dict, reference: str, nbs: list, baselines: d
     planes = {j: _pair_plane(tracks, inl, K, reference, j, (chosen[j].R, chosen[j].t), opt) for j in nbs}
     out, cons = _consistent_pairs(planes, {j: int(inl[j].sum()) for j in nbs}, opt,
                                   opt.bootstrap_agree_deg, opt.bootstrap_agree_height)
+    T["pose"] = T.get("pose", 0.0) + time.perf_counter() - t0
     geo = _adjust(tracks, inl, K, reference, nbs, baselines, opt, poses, report, T, out)
     geo["selection"] = sel
     geo["consistency"] = cons

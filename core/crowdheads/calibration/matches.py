@@ -189,7 +189,7 @@ def match_descriptors(d1: np.ndarray, d2: np.ndarray, ratio: float = 0.8, mutual
 
 @njit(cache=True)
 def _guided_kernel(G, mode, p2, d1, d2, tol, r1, r2, C2, use_pose, nrm, hgt, use_plane, below):
-    """Best and second-best candidate of every row of ``d1`` (see :func:`match_guided`).
+    """Best candidate (within ``tol``) and best rival (within ``3 tol``) of every row of ``d1``.
 
     ``mode`` 0: ``G`` (N1, 3) unit epipolar lines; 1: ``G`` (N1, 2) transferred points.
     Returns ``(best (N1,), d_best (N1,), d_second (N1,), col_best (N2,))``, ``-1`` / ``inf``
@@ -207,8 +207,9 @@ def _guided_kernel(G, mode, p2, d1, d2, tol, r1, r2, C2, use_pose, nrm, hgt, use
                 g = abs(G[i, 0] * p2[j, 0] + G[i, 1] * p2[j, 1] + G[i, 2])
             else:
                 g = np.sqrt((G[i, 0] - p2[j, 0]) ** 2 + (G[i, 1] - p2[j, 1]) ** 2)
-            if not g < tol:
+            if not g < 3.0 * tol:
                 continue
+            inband = g < tol
             if use_pose:
                 a11 = r1[i, 0] * r1[i, 0] + r1[i, 1] * r1[i, 1] + r1[i, 2] * r1[i, 2]
                 a12 = -(r1[i, 0] * r2[j, 0] + r1[i, 1] * r2[j, 1] + r1[i, 2] * r2[j, 2])
@@ -233,8 +234,12 @@ def _guided_kernel(G, mode, p2, d1, d2, tol, r1, r2, C2, use_pose, nrm, hgt, use
                 e = d1[i, k] - d2[j, k]
                 s += e * e
             s = np.sqrt(s)
+            if not inband:                        # only a rival for the ratio test
+                if s < ds[i]:
+                    ds[i] = s
+                continue
             if s < db[i]:
-                ds[i] = db[i]
+                ds[i] = min(ds[i], db[i])
                 db[i] = s
                 best[i] = j
             elif s < ds[i]:
@@ -254,8 +259,9 @@ def match_guided(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray,
     ``tol_px`` of the epipolar line ``F p1_k`` (or of the transferred point ``H p1_k``); the
     ratio test and the mutual check are made among the candidates only, so that a repeated
     pattern elsewhere in the image, or the same wrong match of the static background in every
-    frame, no longer hides the right match.  The candidates are searched by a numba loop
-    (no dense distance matrix).
+    frame, no longer hides the right match.  The rivals of the ratio test are the candidates
+    within ``3 tol_px``, so that a lone candidate is never accepted for want of a rival.  The
+    candidates are searched by a numba loop (no dense distance matrix).
 
     Parameters
     ----------
@@ -278,7 +284,7 @@ def match_guided(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray,
     -------
     i1, i2 : (M,) int arrays
     r : (M,) float array
-        Ratio of each match (0 for a match with a single candidate).
+        Ratio of each match.
     """
     e = (np.zeros(0, int), np.zeros(0, int), np.zeros(0))
     if len(p1) == 0 or len(p2) == 0:
@@ -312,7 +318,7 @@ def match_guided(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray,
                                          pose is not None and plane is not None, float(below_ground_m))
     ok = best >= 0
     with np.errstate(divide="ignore", invalid="ignore"):
-        rr = np.where(np.isfinite(ds), db / ds, 0.0)
+        rr = np.where(np.isfinite(ds), db / ds, 1.0)
     ok &= rr < ratio
     if mutual:
         ok &= cbest[np.maximum(best, 0)] == np.arange(len(p1))

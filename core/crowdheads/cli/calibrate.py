@@ -10,6 +10,11 @@ Writes ``calibration.json`` (:mod:`crowdheads.rig`).  Two methods:
 
 The output defaults to the scene's ``calibration`` field, else ``calibration.json`` next
 to the scene file.
+
+A calibration from video carries its quality figures (``diagnostics.quality``,
+:mod:`crowdheads.calibration.quality`); when one is beyond its documented limit the command
+exits 2 with one message naming the weakest link and what to try, and writes nothing unless
+``--force`` is given.
 """
 
 from __future__ import annotations
@@ -41,6 +46,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="replace the output file even if it is not a crowdheads calibration "
                         "(without it, only a calibration.json is replaced)")
+    p.add_argument("--force", action="store_true",
+                   help="write a calibration from video even when its quality figures are beyond "
+                        "their limits (diagnostics.quality; without it the command exits 2 and "
+                        "writes nothing)")
     p.set_defaults(func=run)
 
 
@@ -149,8 +158,8 @@ def _from_video_with_progress(scene, enabled: bool = True) -> tuple:
     with tqdm(total=100, desc="calibrate", unit="%", file=sys.stderr, disable=not enabled,
               bar_format="{desc} {percentage:3.0f}%|{bar}| {elapsed}<{remaining}") as bar:
         # share of the total time per step (measured: matching is ~80 % of a 60-frame run)
-        weights = {"matches": 80, "vanishing": 3, "ground_views": 8, "fundamental": 1, "pose": 1,
-                   "bundle": 4, "ground": 1, "alpha": 1, "world": 1}
+        weights = {"matches": 55, "vanishing": 2, "ground_views": 4, "pose": 3, "guided": 25,
+                   "bundle": 6, "ground": 2, "alpha": 2, "world": 1}
         order = list(weights)
 
         def progress(step: str, fraction: float) -> None:
@@ -223,6 +232,15 @@ def run(args) -> int:
         rig, warnings = _from_video_with_progress(scene, enabled=not getattr(args, "no_progress", False))
     for w in warnings:
         print(f"warning: {w}", file=sys.stderr)
+    if not args.known:
+        from ..calibration.quality import check
+
+        q = rig.diagnostics.get("quality", {})
+        if not getattr(args, "force", False):
+            check(rig)
+        elif not q.get("ok", True):
+            print(f"warning: quality figures beyond their limits, written because of --force: "
+                  f"{q['weakest']['message']}", file=sys.stderr)
     save_rig(rig, out)
     print(_summary(rig, scene, out))
     return 0
