@@ -80,7 +80,7 @@ def test_cheirality_and_the_ground_leave_candidates_out():
     up = cams[ref].R[:, 2]
     h = cams[ref].center[2]
     i1, i2, _ = match_guided(pts.x[ref], d1, p2, d2, F=F, tol_px=1.0, pose=pose, plane=(up, h - 1.0))
-    assert len(i1) < 10 and not np.any(i2 == perm[i1])                # 1 m below that "ground"
+    assert len(i1) < 30 and not np.any(i2 == perm[i1])                # 1 m below that "ground"
     i1, _, _ = match_guided(pts.x[ref], d1, p2, d2, F=F, tol_px=1.0, pose=pose, plane=(up, h + 1.0))
     assert len(i1) > 250
 

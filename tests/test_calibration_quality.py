@@ -14,7 +14,7 @@ from crowdheads.rig import rig_from_cameras
 
 
 def _diag(**pairs):
-    good = {"inliers": 2000, "sampson_rms_px": 0.7, "ground_vs_others_deg": 0.1, "height_vs_others": 0.002,
+    good = {"inliers": 2000, "sampson_rms_px": 0.7, "ground_matches": 900, "ground_fraction": 0.45,
             "scale_vs_laser": 0.003, "n_triples": 400}
     return {"reference": "c", "quality_figures": {
         "pairs": {j: dict(good, **p) for j, p in pairs.items()}, "ground_inliers": 3000,
@@ -29,18 +29,18 @@ class TestAssess:
     @pytest.mark.parametrize("figure,value,needle", [
         ("inliers", 40, "only 40 matches"),
         ("sampson_rms_px", 3.0, "px RMS"),
-        ("ground_vs_others_deg", 6.0, "its pose is wrong"),
-        ("height_vs_others", -0.2, "-20.0% higher"),
+        ("ground_matches", 4, "only 4 of its 2000 matches"),
         ("scale_vs_laser", 0.3, "baseline +30.0%"),
     ])
     def test_each_limit_names_the_camera(self, figure, value, needle):
         q = assess(_diag(l={}, r={figure: value}))
         assert not q["ok"]
         assert q["weakest"]["figure"] == figure and q["weakest"]["camera"] == "r"
-        assert needle in q["weakest"]["message"] and "'r'" in q["weakest"]["message"] or "c-r" in q["weakest"]["message"]
+        assert needle in q["weakest"]["message"]
+        assert "'r'" in q["weakest"]["message"] or "c-r" in q["weakest"]["message"]
 
     def test_weakest_is_the_furthest_beyond_its_limit(self):
-        q = assess(_diag(l={"inliers": 140}, r={"ground_vs_others_deg": 30.0}))
+        q = assess(_diag(l={"inliers": 140}, r={"ground_matches": 2, "ground_fraction": 0.001}))
         assert len(q["failures"]) == 2 and q["weakest"]["camera"] == "r"
 
     def test_few_triples_do_not_judge_the_scale(self):
@@ -85,7 +85,7 @@ def tiny_scene(tmp_path):
 
 
 def _fake(cams, ok):
-    d = _diag(left={}, right={} if ok else {"ground_vs_others_deg": 8.0})
+    d = _diag(left={}, right={} if ok else {"ground_matches": 3, "ground_fraction": 0.002})
     d["quality"] = assess(d)
     d["warnings"] = []
     d["baselines"] = {j: {"cameras_m": 9.0, "laser_m": 9.0} for j in ("left", "right")}

@@ -108,6 +108,9 @@ class CalibrationOptions:
         (:func:`.vanishing.fuse_vertical`); False keeps each view's own estimate.
     h0_threshold : float
         RANSAC threshold of the ground homography, pixels.
+    h0_max_deviation_px : float
+        A ground-cluster homography further than this (median over its matches, pixels) from
+        the homography of the metric ground plane is replaced by the latter.
     em_components : int
         Gaussian components of the ground clustering.
     max_votes : int
@@ -119,9 +122,15 @@ class CalibrationOptions:
     guided : bool
         Second pass: match every frame again along the epipolar lines of the first pass's
         poses, and the bird's-eye ground views around its ground-plane homography.
-    guided_epipolar_px, guided_ground_px : float
-        Search distance of the guided matching (pixels) to the epipolar line, to the
-        transferred ground point.
+    guided_bands_px : tuple of float
+        One guided pass per entry: the search distance (pixels) of the matching to the epipolar
+        lines of the previous pass, each pass followed by a bundle adjustment (a wide band
+        first, so that a first pose a little off does not lock its own error in).
+    guided_ground_px : float
+        Search distance of the guided ground-view matching to the transferred ground point.
+    rejoin_ground_matches : int
+        A pair adjusted alone in the first pass joins the others when at least this many of its
+        matches (and a tenth of them) lie on the common ground plane.
     guided_ratio : float
         Ratio test of the guided matching (among the candidates only).
     bootstrap_min_inliers : int
@@ -172,12 +181,14 @@ class CalibrationOptions:
     vp_threshold_px: float = 1.0
     fuse_vertical: bool = True
     h0_threshold: float = 1.5
+    h0_max_deviation_px: float = 1.0
     em_components: int = 3
     max_votes: int = 1500
     min_vote_height: float = 0.3
     root_sift: bool = True
     guided: bool = True
-    guided_epipolar_px: float = 3.0
+    guided_bands_px: tuple = (3.0,)
+    rejoin_ground_matches: int = 30
     guided_ratio: float = 0.8
     guided_ground_px: float = 4.0
     bootstrap_min_inliers: int = 25
@@ -324,12 +335,6 @@ def _adjust(tracks, inl: dict, K: dict, reference: str, nbs: list, baselines: di
             "Fba": Fba, "report": report, "isolated": set(isolate)}
 
 
-def _check_pairs(geo: dict, K: dict, reference: str, nbs: list, opt) -> tuple[set, dict]:
-    """Per-pair ground planes of an adjusted geometry and the pairs that disagree with the others."""
-    planes = {j: _pair_plane(geo["tracks"], geo["inliers"], K, reference, j, geo["ba"].poses[j], opt) for j in nbs}
-    return _consistent_pairs(planes, {j: geo["report"][j]["inliers"] for j in nbs}, opt)
-
-
 def _bootstrap_geometry(tracks, K: dict, reference: str, nbs: list, baselines: dict, opt, T: dict) -> dict:
     """First pass: candidate poses of every pair (:mod:`.bootstrap`), the ones whose grounds agree,
     each pair adjusted alone, the pairs whose ground planes agree adjusted together."""
@@ -375,32 +380,42 @@ def _bootstrap_geometry(tracks, K: dict, reference: str, nbs: list, baselines: d
 
 
 def _guided_geometry(tracks, K: dict, reference: str, nbs: list, baselines: dict, opt, prev: dict,
-                     T: dict) -> dict:
+                     T: dict, band: float) -> dict:
     """Second pass: the bundle adjustment again, from the first pass's poses, on the guided matches."""
     inl, poses, report = {}, {}, {}
     for j in nbs:
         ok = tracks.has(j)
         d = np.full(len(tracks), np.inf)
         d[ok] = sampson_distance(prev["Fba"][j], tracks.x[reference][ok], tracks.x[j][ok])
-        inl[j] = d < opt.guided_epipolar_px
+        inl[j] = d < band
         R, t = prev["ba"].poses[j]
         poses[j] = RelativePose(R, t / np.linalg.norm(t), int(inl[j].sum()), int(ok.sum()))
         report[j] = {"source": "guided"}
     geo = _adjust(tracks, inl, K, reference, nbs, baselines, opt, poses, report, T, prev["isolated"])
-    out, cons = _check_pairs(geo, K, reference, nbs, opt)
-    geo["consistency"] = cons
-    geo["left_out"] = sorted(out | prev["isolated"])
+    geo["consistency"] = prev["consistency"]
     return geo
 
 
 def _plane_of(geo: dict, K: dict, reference: str, nbs: list, opt):
-    """:func:`.plane.ground_plane` of the inliers of the pairs adjusted together (or None)."""
+    """:func:`.plane.ground_plane` of the inliers of the pairs adjusted together (or None), and per
+    pair (all of them) the rows of ``geo["tracks"]`` on that plane."""
     tr, inl, ba = geo["tracks"], geo["inliers"], geo["ba"]
     use = [j for j in nbs if j not in geo["isolated"]] or list(nbs)
     xr = {j: tr.x[reference][inl[j]] for j in use}
     xn = {j: tr.x[j][inl[j]] for j in use}
-    return ground_plane(xr, xn, K, {j: ba.poses[j] for j in use}, reference, threshold_px=opt.plane_threshold_px,
-                        min_inliers=opt.plane_min_inliers, seed=opt.seed)
+    gp = ground_plane(xr, xn, K, {j: ba.poses[j] for j in use}, reference, threshold_px=opt.plane_threshold_px,
+                      min_inliers=opt.plane_min_inliers, seed=opt.seed)
+    on = {}
+    for j in nbs:
+        m = np.zeros(len(tr), bool)
+        if gp is not None:
+            rows = np.flatnonzero(inl[j])
+            R, t = ba.poses[j]
+            e = plane_transfer(tr.x[reference][rows], tr.x[j][rows], K[reference], K[j], R, t, gp.normal[None],
+                               np.array([gp.height]))[:, 0]
+            m[rows[e < opt.plane_threshold_px]] = True
+        on[j] = m
+    return gp, on
 
 
 def _sigma_deg(cov) -> float:
@@ -609,7 +624,8 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
 
     def vertical_now(geo):
         t0 = time.perf_counter()
-        plane = _plane_of(geo, K, reference, nbs, opt)
+        plane, on_plane = _plane_of(geo, K, reference, nbs, opt)
+        geo["on_plane"] = on_plane
         Rrel = {c: (np.eye(3) if c == reference else geo["ba"].poses[c][0]) for c in ids}
         src = _vertical_sources(plane, segs, single, K, Rrel, reference, opt)
         up, rep = _choose_vertical(src, opt)
@@ -620,19 +636,20 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
 
     # -- pass 2: guided matching with the first geometry (frames along the epipolar lines, the
     #    ground views around the ground-plane homography), then steps 2-4 again
-    if opt.guided:
+    gt = None
+    for k, band in enumerate(opt.guided_bands_px if opt.guided else ()):
         t0 = time.perf_counter()
         gpose = {j: (K[reference], K[j], *geo["ba"].poses[j]) for j in nbs}
         tracks = match_frames(feats, reference, ids, opt.ratio, True, opt.root_sift, guide=geo["Fba"],
-                              guide_px=opt.guided_epipolar_px, guide_ratio=opt.guided_ratio, guide_pose=gpose,
+                              guide_px=band, guide_ratio=opt.guided_ratio, guide_pose=gpose,
                               guide_plane=None if plane is None else (plane.normal, plane.height))
         all_tracks = tracks
         diag["frame_matches_guided"] = {j: tracks.n_pair(j) for j in nbs}
-        T["guided"] = time.perf_counter() - t0
-        prog("guided", 1.0)
+        T["guided"] = T.get("guided", 0.0) + time.perf_counter() - t0
+        prog("guided", (k + 1) / len(opt.guided_bands_px))
         t0 = time.perf_counter()
         ups = {c: (man_vg[c].up if c in man_vg else Rrel[c] @ up_ref if up_ref is not None else None) for c in ids}
-        if opt.ground_view_features > 0 and all(u is not None for u in ups.values()):
+        if gt is None and opt.ground_view_features > 0 and all(u is not None for u in ups.values()):
             guide = None
             if plane is not None:
                 guide = {j: plane_homography(K[reference], K[j], *geo["ba"].poses[j], plane.normal, plane.height)
@@ -641,11 +658,26 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
                                     max_side=opt.ground_view_size, root=opt.root_sift, guide=guide,
                                     guide_px=opt.guided_ground_px)
             diag["ground_view_matches"] = {j: gt.n_pair(j) for j in nbs}
+        if gt is not None:
             all_tracks = concat_tracks(tracks, gt)
         T["ground_views"] += time.perf_counter() - t0
-        geo = _guided_geometry(all_tracks, K, reference, nbs, baselines, opt, geo, T)
-        passes.append({"matches": {j: all_tracks.n_pair(j) for j in nbs}, "pairs": geo["report"]})
+        geo = _guided_geometry(all_tracks, K, reference, nbs, baselines, opt, geo, T, band)
+        passes.append({"matches": {j: all_tracks.n_pair(j) for j in nbs}, "band_px": band,
+                       "pairs": geo["report"]})
         plane, src, up_ref, vrep, Rrel = vertical_now(geo)
+    # a pair adjusted alone whose matches lie on the common ground after all joins the others
+    if geo["isolated"] and plane is not None:
+        back = {j for j in geo["isolated"] if geo["on_plane"][j].sum() >= opt.rejoin_ground_matches
+                and geo["on_plane"][j].sum() >= 0.1 * geo["report"][j]["inliers"]}
+        if back:
+            poses = {j: RelativePose(R, t / np.linalg.norm(t)) for j, (R, t) in geo["ba"].poses.items()}
+            cons, inl_prev = geo["consistency"], geo["inliers"]
+            geo = _adjust(geo["tracks"], inl_prev, K, reference, nbs, baselines, opt, poses,
+                          {j: dict(geo["report"][j]) for j in nbs}, T, geo["isolated"] - back)
+            geo["consistency"] = cons
+            for j in back:
+                geo["consistency"].setdefault(j, {})["status"] = "joined (its matches lie on the common ground)"
+            plane, src, up_ref, vrep, Rrel = vertical_now(geo)
     prog("bundle", 1.0)
     tracks, inl, ba, Fba, srep = geo["tracks"], geo["inliers"], geo["ba"], geo["Fba"], geo["scale"]
     diag["passes"] = passes
@@ -732,14 +764,13 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
         ground[j] = (gc, gmask, hin)
         gi = rows[gc.mask][hin]
         gpts.append(triangulate_pair(K[reference], K[j], R, t, tracks.x[reference][gi], tracks.x[j][gi]))
-    if plane is not None and (not gpts or sum(len(g) for g in gpts) < 3):
-        for j in nbs:                       # the ground plane's own inliers place the ground
+    if plane is not None:                   # the common ground plane's matches place the ground
+        gpts = []
+        for j in nbs:
+            if j in geo["isolated"]:
+                continue
             R, t = ba.poses[j]
-            m = np.zeros(len(tracks), bool)
-            rows = np.flatnonzero(inl[j])
-            e = plane_transfer(tracks.x[reference][rows], tracks.x[j][rows], K[reference], K[j], R, t,
-                               plane.normal[None], np.array([plane.height]))[:, 0]
-            gi = rows[e < opt.plane_threshold_px]
+            gi = np.flatnonzero(geo["on_plane"][j])
             gpts.append(triangulate_pair(K[reference], K[j], R, t, tracks.x[reference][gi], tracks.x[j][gi]))
     T["ground"] = time.perf_counter() - t0
     diag["ground"] = {}
@@ -761,9 +792,19 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
     wf = world_frame(up_ref, np.vstack(gpts))
     cams = world_cameras(wf, K, ba.poses, reference, sizes)
     for j in nbs:
+        Hm = cm.plane_homography(cams[reference], cams[j], 0.0)
+        Hm = Hm / Hm[2, 2]
         if j not in H0:
-            H = cm.plane_homography(cams[reference], cams[j], 0.0)
-            H0[j] = H / H[2, 2]
+            H0[j] = Hm
+            continue
+        rows = np.flatnonzero(ground[j][1] | geo["on_plane"].get(j, ground[j][1]))
+        xr = tracks.x[reference][rows]
+        dev = float(np.median(np.linalg.norm(cm.apply_homography(H0[j], xr) - cm.apply_homography(Hm, xr), axis=1)))
+        if plane is not None and dev > opt.h0_max_deviation_px:
+            H0[j] = Hm
+            h0_source[j] = (f"metric ground plane (the ground cluster's homography is {dev:.1f} px from it: "
+                            f"a periodic ground or another plane)")
+            diag["ground"][j]["h0_source"] = h0_source[j]
     T["world"] = time.perf_counter() - t0
 
     # -- step 7: alpha votes, LMedS, joint refinement; alpha of the metric cameras when too few
@@ -825,7 +866,10 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
           "vertical_disagreement_deg": vrep.get("disagreement_deg")}
     for j in nbs:
         c = geo["consistency"].get(j, {})
-        qf["pairs"][j] = {"inliers": geo["report"][j]["inliers"],
+        gm = int(geo["on_plane"][j].sum()) if "on_plane" in geo else 0
+        qf["pairs"][j] = {"inliers": geo["report"][j]["inliers"], "ground_matches": gm,
+                          "ground_fraction": gm / max(geo["report"][j]["inliers"], 1),
+                          "adjusted_alone": j in geo["isolated"],
                           "sampson_rms_px": geo["report"][j]["sampson_rms_px"],
                           "ground_vs_others_deg": c.get("plane_vs_common_deg"),
                           "height_vs_others": c.get("height_vs_common"),

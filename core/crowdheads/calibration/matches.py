@@ -188,8 +188,8 @@ def match_descriptors(d1: np.ndarray, d2: np.ndarray, ratio: float = 0.8, mutual
 
 
 @njit(cache=True)
-def _guided_kernel(G, mode, p2, d1, d2, tol, r1, r2, C2, use_pose, nrm, hgt, use_plane, below):
-    """Best candidate (within ``tol``) and best rival (within ``3 tol``) of every row of ``d1``.
+def _guided_kernel(G, mode, p2, d1, d2, tol, r1, r2, C2, use_pose, nrm, hgt, use_plane, below, rival):
+    """Best candidate (within ``tol``) and best rival (within ``rival x tol``) of every row of ``d1``.
 
     ``mode`` 0: ``G`` (N1, 3) unit epipolar lines; 1: ``G`` (N1, 2) transferred points.
     Returns ``(best (N1,), d_best (N1,), d_second (N1,), col_best (N2,))``, ``-1`` / ``inf``
@@ -207,7 +207,7 @@ def _guided_kernel(G, mode, p2, d1, d2, tol, r1, r2, C2, use_pose, nrm, hgt, use
                 g = abs(G[i, 0] * p2[j, 0] + G[i, 1] * p2[j, 1] + G[i, 2])
             else:
                 g = np.sqrt((G[i, 0] - p2[j, 0]) ** 2 + (G[i, 1] - p2[j, 1]) ** 2)
-            if not g < 3.0 * tol:
+            if not g < rival * tol:
                 continue
             inband = g < tol
             if use_pose:
@@ -252,7 +252,7 @@ def _guided_kernel(G, mode, p2, d1, d2, tol, r1, r2, C2, use_pose, nrm, hgt, use
 
 def match_guided(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray, F=None, H=None,
                  tol_px: float = 3.0, ratio: float = 0.8, mutual: bool = True, pose=None, plane=None,
-                 below_ground_m: float = 0.3):
+                 below_ground_m: float = 0.3, rival_factor: float = 1.0):
     """Matching restricted to the current geometry: epipolar lines ``F`` or a homography ``H``.
 
     A feature of image 2 is a candidate for feature ``k`` of image 1 when it lies within
@@ -260,7 +260,7 @@ def match_guided(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray,
     ratio test and the mutual check are made among the candidates only, so that a repeated
     pattern elsewhere in the image, or the same wrong match of the static background in every
     frame, no longer hides the right match.  The rivals of the ratio test are the candidates
-    within ``3 tol_px``, so that a lone candidate is never accepted for want of a rival.  The
+    within ``rival_factor x tol_px``; a lone candidate (no rival) is not accepted.  The
     candidates are searched by a numba loop (no dense distance matrix).
 
     Parameters
@@ -315,7 +315,8 @@ def match_guided(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray,
                                          np.ascontiguousarray(d1, np.float32), np.ascontiguousarray(d2, np.float32),
                                          float(tol_px), np.ascontiguousarray(r1), np.ascontiguousarray(r2),
                                          np.ascontiguousarray(C2), pose is not None, nrm, hgt,
-                                         pose is not None and plane is not None, float(below_ground_m))
+                                         pose is not None and plane is not None, float(below_ground_m),
+                                         float(max(rival_factor, 1.0)))
     ok = best >= 0
     with np.errstate(divide="ignore", invalid="ignore"):
         rr = np.where(np.isfinite(ds), db / ds, 1.0)

@@ -7,9 +7,10 @@ written in ``calibration.json`` under ``diagnostics.quality``:
 ``inliers``                 per pair, matches that agree with the adjusted poses (Sampson
                             distance below 2 px)
 ``sampson_rms_px``          per pair, RMS Sampson distance of those matches
-``ground_vs_others_deg``    per pair, angle between the ground plane of that pair's matches alone
-                            and the common ground of the pairs that agree
-``height_vs_others``        per pair, the same for the reference camera height (fraction)
+``ground_matches``          per pair, its matches on the common ground plane (the plane of the
+                            pairs adjusted together, transferred with this pair's pose): a wrong
+                            pose puts none of its matches on the ground the others see
+``ground_fraction``         the same over the pair's inliers
 ``scale_vs_laser``          per pair, the baseline propagated through triple matches over the
                             laser distance, minus 1 (when enough triple matches)
 ``vertical_disagreement``   degrees between the ground plane's and the line segments' verticals
@@ -43,8 +44,8 @@ __all__ = ["LIMITS", "assess", "check", "CalibrationQualityError"]
 LIMITS = {
     "min_inliers": 150,               # matches per pair agreeing with the adjusted poses
     "max_sampson_rms_px": 1.5,        # their RMS Sampson distance, pixels
-    "max_ground_vs_others_deg": 1.0,  # a pair's own ground plane vs the common one, degrees
-    "max_height_vs_others": 0.03,     # same for the reference camera height, fraction
+    "min_ground_matches": 30,         # a pair's matches on the common ground plane
+    "min_ground_fraction": 0.03,      # the same over its inliers
     "max_scale_vs_laser": 0.05,       # |propagated baseline / laser - 1|
     "min_triples_for_scale": 50,      # triple matches for the scale figure to count
     "min_ground_inliers": 100,        # matches on the common ground plane
@@ -92,18 +93,14 @@ def assess(diagnostics: dict, limits: dict | None = None) -> dict:
                 f"cameras {ref}-{j}: the matches are {s:.2f} px RMS from the epipolar geometry (limit "
                 f"{L['max_sampson_rms_px']} px); check that the cameras are synchronized and that the "
                 f"intrinsics and distortion of camera {j!r} are right")
-        g = p.get("ground_vs_others_deg")
-        if _finite(g) and g > L["max_ground_vs_others_deg"]:
-            add("ground_vs_others_deg", j, g, L["max_ground_vs_others_deg"], g / L["max_ground_vs_others_deg"],
-                f"camera {j!r}: its matches with {ref!r} put the ground {g:.1f} degrees away from where the "
-                f"other cameras put it (limit {L['max_ground_vs_others_deg']}): its pose is wrong; try {more}, "
-                f"or check camera {j!r}'s intrinsics, distortion and laser baseline")
-        h = p.get("height_vs_others")
-        if _finite(h) and abs(h) > L["max_height_vs_others"]:
-            add("height_vs_others", j, h, L["max_height_vs_others"], abs(h) / L["max_height_vs_others"],
-                f"camera {j!r}: its matches with {ref!r} put the reference camera {100 * h:+.1f}% higher "
-                f"than the other cameras do (limit {100 * L['max_height_vs_others']:.0f}%): check camera "
-                f"{j!r}'s laser baseline and intrinsics, or try {more}")
+        g, gf = p.get("ground_matches"), p.get("ground_fraction")
+        if _finite(g) and _finite(gf) and (g < L["min_ground_matches"] or gf < L["min_ground_fraction"]):
+            ex = max(L["min_ground_matches"] / max(g, 1), L["min_ground_fraction"] / max(gf, 1e-6))
+            add("ground_matches", j, g, L["min_ground_matches"], ex,
+                f"camera {j!r}: only {g} of its {n} matches with {ref!r} lie on the ground the other "
+                f"cameras see (limits {L['min_ground_matches']} and {100 * L['min_ground_fraction']:.0f}%): "
+                f"its pose is wrong or its view of the ground poor; try {more}, or check camera {j!r}'s "
+                f"intrinsics, distortion and laser baseline")
         r = p.get("scale_vs_laser")
         nt = p.get("n_triples", 0) or 0
         if _finite(r) and nt >= L["min_triples_for_scale"] and abs(r) > L["max_scale_vs_laser"]:
