@@ -75,13 +75,13 @@ def test_cheirality_and_the_ground_leave_candidates_out():
     p2 = np.empty((300, 2))
     p2[perm] = pts.x[j]
     pose = (cams[ref].K, cams[j].K, R, t)
-    i1, i2, _ = match_guided(pts.x[ref], d1, p2, d2, F=F, tol_px=1.0, pose=pose)
+    i1, i2, _ = match_guided(pts.x[ref], d1, p2, d2, F=F, tol_px=1.0, rival_factor=30.0, pose=pose)
     assert len(i1) > 250 and np.all(i2 == perm[i1])
     up = cams[ref].R[:, 2]
     h = cams[ref].center[2]
-    i1, i2, _ = match_guided(pts.x[ref], d1, p2, d2, F=F, tol_px=1.0, pose=pose, plane=(up, h - 1.0))
+    i1, i2, _ = match_guided(pts.x[ref], d1, p2, d2, F=F, tol_px=1.0, rival_factor=30.0, pose=pose, plane=(up, h - 1.0))
     assert len(i1) < 30 and not np.any(i2 == perm[i1])                # 1 m below that "ground"
-    i1, _, _ = match_guided(pts.x[ref], d1, p2, d2, F=F, tol_px=1.0, pose=pose, plane=(up, h + 1.0))
+    i1, _, _ = match_guided(pts.x[ref], d1, p2, d2, F=F, tol_px=1.0, rival_factor=30.0, pose=pose, plane=(up, h + 1.0))
     assert len(i1) > 250
 
 
