@@ -3,16 +3,24 @@
 One module per step, each a function from plain data to plain data:
 
 =====================  ==========================================================
-:mod:`.matches`        SIFT matches accumulated over synchronized frames, triples;
+:mod:`.matches`        SIFT features of every frame; unguided matches (RootSIFT,
+                       ratio test, mutual check) and matches guided by the current
+                       geometry (epipolar band, cheirality, above the ground);
                        the static ground matched in bird's-eye views
-:mod:`.fundamental`    ``F_ij`` by MAGSAC++ and its inlier set ``S_ij``
+:mod:`.fundamental`    ``F_ij`` by PROSAC + MAGSAC++ and its inlier set ``S_ij``
 :mod:`.pose`           ``E = K_j^T F K_i``, SVD, cheirality, refinement, laser scale
+:mod:`.bootstrap`      first poses: ``F`` or the calibrated decomposition of the
+                       dominant-plane homography, the candidates whose grounds agree
 :mod:`.bundle`         common scale from triple matches, bundle adjustment
+:mod:`.plane`          the ground plane of the metric reconstruction: the vertical,
+                       the horizon and the camera height without any line
 :mod:`.vanishing`      ``v`` and ``l`` per view from LSD segments (Manhattan),
-                       then one vertical fused over the views
+                       one vertical fused over the views, or refined on the vertical
+                       segments alone
 :mod:`.ground`         camera-height labels, robust EM, ``H_ij^0``
 :mod:`.alpha`          Eq. (1) votes and LMedS for ``alpha``
 :mod:`.world`          world frame (z up, ground z = 0) from poses and ground
+:mod:`.quality`        quality figures, their limits, the weakest link
 :mod:`.accuracy`       errors against known cameras (tests, benchmarks only)
 =====================  ==========================================================
 
@@ -20,22 +28,41 @@ One module per step, each a function from plain data to plain data:
 :class:`crowdheads.rig.Rig` (``source="video"``) with a diagnostics block;
 :func:`calibrate_from_images` is the same on frames already in memory.
 
-Order of the steps: (1) per-frame matches of the frames (a few frames are also kept for the
-static background); (5) vanishing points of each view's background; (1b) the ground of the
-backgrounds matched in bird's-eye views (which need each view's vertical); (2) ``F``;
-(3) pose; (4) scale and bundle adjustment; (5b) the vertical refined on the segments of all
-views with the adjusted rotations; (6) ground and ``H0``; (7) ``alpha``; world frame.
+Order of the steps:
 
-The rig's ``v, l`` come from the vanishing points, ``H0`` from the ground cluster, ``alpha``
-from the votes (the paper's path; ``v`` of the neighbours uses the relative rotations only to
-average the vertical over the views); ``K, R, t`` are the bundle-adjusted poses in the world
-frame of :mod:`.world`; ``F`` is computed from those poses (``F = K_j^-T [t]_x R K_i^-1``,
-the refined version of the MAGSAC estimate).  The diagnostics compare both paths (``alpha``
-from the metric cameras, ``H0`` from the metric ground plane).
+1. SIFT features of every selected frame (kept), unguided matches accumulated over the
+   frames; a few frames kept for the static background.
+2. Line segments of each view's background and its own Manhattan frame, where there are
+   enough lines (optional: a scene without facades has none).
+3. When every view has a vertical already (lines or ``vertical_vp``), the static ground of
+   the backgrounds matched in bird's-eye views.
+4. First poses (:mod:`.bootstrap`): per pair the pose of ``F`` and those of the
+   dominant-plane homography, the candidates whose ground planes agree over the pairs; a
+   pair whose ground disagrees with the others' is adjusted alone; scale and bundle
+   adjustment.
+5. The ground plane of the reconstruction (:mod:`.plane`) and the vertical: the ground
+   plane's normal and the line segments' vertical, averaged when they agree, the ground's
+   kept when they do not (``diagnostics.vertical`` gives each source and their
+   disagreement).
+6. Guided matching of every frame along the epipolar lines of the first poses, and of the
+   bird's-eye ground views around the ground-plane homography; bundle adjustment again; the
+   ground plane and the vertical again.
+7. Ground identification (camera-height labels, robust EM) and ``H0``; the world frame
+   (ground from the common ground plane); ``alpha`` from the votes (LMedS).
+8. Quality figures and their limits (:mod:`.quality`, ``diagnostics.quality``).
+
+The rig's ``v, l`` come from that vertical (``v ~ K_c R_c up``, ``l ~ K_c^-T R_c up``),
+``H0`` from the ground cluster, ``alpha`` from the votes (the paper's path); ``K, R, t`` are
+the bundle-adjusted poses in the world frame of :mod:`.world`; ``F`` is computed from those
+poses (``F = K_j^-T [t]_x R K_i^-1``).  Where the paper's path has too little to work on,
+the metric reconstruction takes over, and the diagnostics say so: ``H0`` of a pair whose
+ground cluster is not found, or is more than ``h0_max_deviation_px`` from the metric ground
+plane's homography (a periodic pavement), is that homography; ``alpha`` is that of the
+metric cameras when too few matches vote.
 
 Manual vanishing geometry: ``manual={camera_id: {"vertical_vp": [x, y], "horizon": [a, b,
 c]}}`` (or the scene's per-camera fields ``vertical_vp`` / ``horizon`` when the scene file
-has them) replaces the segment-based estimate of that camera.
+has them) is kept for that camera; the reference camera's gives the world's vertical.
 """
 
 from __future__ import annotations

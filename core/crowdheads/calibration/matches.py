@@ -11,13 +11,23 @@ views), used later to propagate the metric scale over the triplet.
 Repeated matches of the static scene (same pixels, to ``dedupe_px``, in every view of the
 track) are merged into one track whose pixels are the mean of the repeats.
 
+The features of every frame are kept (:func:`frame_features`, descriptors as uint8) so that
+the frames can be matched again once a first geometry is known (:func:`match_frames` with a
+``guide``, :func:`match_guided`): only the features near the epipolar line, in front of both
+cameras and not below the ground are candidates, and the ratio test is made among them.  On
+wide baselines the unguided ratio test keeps a small fraction of the right matches (the
+nearest descriptor over the whole image is often a wrong one, and the same wrong match of the
+static background comes back every frame); the guided one keeps most of them.  Descriptors
+are compared as RootSIFT (:func:`root_sift`).
+
 The ground is seen at a grazing angle from cameras about 30 degrees apart: its texture
 differs between the views by a strong affine distortion that SIFT does not absorb.  So the
 static ground is matched once more in bird's-eye views (:func:`match_ground_views`): each
 view's static background (the temporal median of a few frames) is warped by the homography
 of a virtual camera looking straight down (:func:`ground_rectifier`, from ``K`` and the
-view's own vertical vanishing point, no matching needed), where the ground differs between
-views by a similarity only; the key points are mapped back to the original pixels.
+view's vertical, no matching needed), where the ground differs between views by a
+similarity only; the key points are mapped back to the original pixels.  With the current
+ground homography as a guide, a periodic pavement is matched too.
 
 Examples
 --------
