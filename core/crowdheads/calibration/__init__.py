@@ -192,7 +192,7 @@ class CalibrationOptions:
         Seed of every random choice (reproducible results).
     """
 
-    max_frames: int = 30
+    max_frames: int = 60
     max_features: int = 4000
     sift_contrast: float = 0.01
     ground_view_features: int = 8000
@@ -333,6 +333,7 @@ def _adjust(tracks, inl: dict, K: dict, reference: str, nbs: list, baselines: di
     src = dict(srep_all.source) if srep_all else {}
     ntr = dict(srep_all.n_triples) if srep_all else {}
     rat = dict(srep_all.laser_ratio) if srep_all else {}
+    spr = dict(srep_all.spread or {}) if srep_all else {}
     for j in nbs:
         if j in joint:
             continue
@@ -341,7 +342,7 @@ def _adjust(tracks, inl: dict, K: dict, reference: str, nbs: list, baselines: di
                            baselines, loss=opt.ba_loss, f_scale=opt.ba_f_scale, sigma_baseline=opt.sigma_baseline,
                            max_points=opt.ba_max_points, seed=opt.seed)
         adj[j] = b1.poses[j]
-        src[j], ntr[j], rat[j] = "laser (adjusted alone)", 0, float("nan")
+        src[j], ntr[j], rat[j], spr[j] = "laser (adjusted alone)", 0, float("nan"), float("nan")
         if ba is None:
             ba = b1
     ba = replace(ba, poses={j: adj[j] for j in nbs})
@@ -358,8 +359,26 @@ def _adjust(tracks, inl: dict, K: dict, reference: str, nbs: list, baselines: di
         e = d[final[j]]
         report[j]["inliers"] = int(final[j].sum())
         report[j]["sampson_rms_px"] = float(np.sqrt(np.mean(e ** 2))) if e.size else float("nan")
-    return {"tracks": tracks, "inliers": final, "poses": poses, "scale": ScaleReport(src, ntr, rat), "ba": ba,
+    return {"tracks": tracks, "inliers": final, "poses": poses, "scale": ScaleReport(src, ntr, rat, spr), "ba": ba,
             "Fba": Fba, "report": report, "isolated": set(isolate)}
+
+
+def _on_ground(geo: dict, j: str, opt) -> bool:
+    """Whether enough of pair ``j``'s inliers lie on the common ground plane (its pose agrees)."""
+    n = int(geo.get("on_plane", {}).get(j, np.zeros(0, bool)).sum())
+    return n >= opt.rejoin_ground_matches and n >= 0.1 * max(geo["report"][j].get("inliers", 0), 1)
+
+
+def _with_candidate(boot: dict, j: str, c, K: dict, reference: str, opt) -> dict:
+    """A copy of the first-pass geometry with pair ``j``'s pose replaced by candidate ``c``."""
+    tr = boot["tracks"]
+    F = c.F(K[reference], K[j])
+    ok = tr.has(j)
+    d = np.full(len(tr), np.inf)
+    d[ok] = sampson_distance(F, tr.x[reference][ok], tr.x[j][ok])
+    ba = replace(boot["ba"], poses={**boot["ba"].poses, j: (c.R, c.t)})
+    return {**boot, "ba": ba, "Fba": {**boot["Fba"], j: F}, "inliers": {**boot["inliers"], j: d < opt.bootstrap_inlier_px},
+            "isolated": set(boot["isolated"]) | {j}}
 
 
 def _bootstrap_geometry(tracks, K: dict, reference: str, nbs: list, baselines: dict, opt, T: dict) -> dict:
@@ -403,6 +422,8 @@ def _bootstrap_geometry(tracks, K: dict, reference: str, nbs: list, baselines: d
     geo = _adjust(tracks, inl, K, reference, nbs, baselines, opt, poses, report, T, out)
     geo["selection"] = sel
     geo["consistency"] = cons
+    geo["candidates"] = cands
+    geo["chosen"] = chosen
     return geo
 
 
@@ -663,48 +684,80 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
 
     # -- pass 2: guided matching with the first geometry (frames along the epipolar lines, the
     #    ground views around the ground-plane homography), then steps 2-4 again
-    gt = None
-    for k, band in enumerate(opt.guided_bands_px if opt.guided else ()):
-        t0 = time.perf_counter()
-        gpose = {j: (K[reference], K[j], *geo["ba"].poses[j]) for j in nbs}
-        tracks = match_frames(feats, reference, ids, opt.ratio, True, opt.root_sift, guide=geo["Fba"],
+    gt_cache = {}
+
+    def guided_passes(geo, plane, up_ref, Rrel, record=True):
+        state = (geo, plane, None, up_ref, None, Rrel)
+        for k, band in enumerate(opt.guided_bands_px if opt.guided else ()):
+            geo, plane, _, up_ref, _, Rrel = state
+            t0 = time.perf_counter()
+            gpose = {j: (K[reference], K[j], *geo["ba"].poses[j]) for j in nbs}
+            tr = match_frames(feats, reference, ids, opt.ratio, True, opt.root_sift, guide=geo["Fba"],
                               guide_px=band, guide_ratio=opt.guided_ratio, guide_pose=gpose,
                               guide_plane=None if plane is None else (plane.normal, plane.height))
-        all_tracks = tracks
-        diag["frame_matches_guided"] = {j: tracks.n_pair(j) for j in nbs}
-        T["guided"] = T.get("guided", 0.0) + time.perf_counter() - t0
-        prog("guided", (k + 1) / len(opt.guided_bands_px))
-        t0 = time.perf_counter()
-        ups = {c: (man_vg[c].up if c in man_vg else Rrel[c] @ up_ref if up_ref is not None else None) for c in ids}
-        if gt is None and opt.ground_view_features > 0 and all(u is not None for u in ups.values()):
-            guide = None
-            if plane is not None:
-                guide = {j: plane_homography(K[reference], K[j], *geo["ba"].poses[j], plane.normal, plane.height)
-                         for j in nbs}
-            gt = match_ground_views(backgrounds, K, ups, reference, opt.ground_view_features, opt.ratio,
-                                    max_side=opt.ground_view_size, root=opt.root_sift, guide=guide,
-                                    guide_px=opt.guided_ground_px)
-            diag["ground_view_matches"] = {j: gt.n_pair(j) for j in nbs}
-        if gt is not None:
-            all_tracks = concat_tracks(tracks, gt)
-        T["ground_views"] += time.perf_counter() - t0
-        geo = _guided_geometry(all_tracks, K, reference, nbs, baselines, opt, geo, T, band)
-        passes.append({"matches": {j: all_tracks.n_pair(j) for j in nbs}, "band_px": band,
-                       "pairs": geo["report"]})
-        plane, src, up_ref, vrep, Rrel = vertical_now(geo)
-    # a pair adjusted alone whose matches lie on the common ground after all joins the others
-    if geo["isolated"] and plane is not None:
-        back = {j for j in geo["isolated"] if geo["on_plane"][j].sum() >= opt.rejoin_ground_matches
-                and geo["on_plane"][j].sum() >= 0.1 * geo["report"][j]["inliers"]}
-        if back:
-            poses = {j: RelativePose(R, t / np.linalg.norm(t)) for j, (R, t) in geo["ba"].poses.items()}
-            cons, inl_prev = geo["consistency"], geo["inliers"]
-            geo = _adjust(geo["tracks"], inl_prev, K, reference, nbs, baselines, opt, poses,
-                          {j: dict(geo["report"][j]) for j in nbs}, T, geo["isolated"] - back)
-            geo["consistency"] = cons
-            for j in back:
-                geo["consistency"].setdefault(j, {})["status"] = "joined (its matches lie on the common ground)"
-            plane, src, up_ref, vrep, Rrel = vertical_now(geo)
+            all_tr = tr
+            if record:
+                diag["frame_matches_guided"] = {j: tr.n_pair(j) for j in nbs}
+            T["guided"] = T.get("guided", 0.0) + time.perf_counter() - t0
+            prog("guided", (k + 1) / len(opt.guided_bands_px))
+            t0 = time.perf_counter()
+            ups = {c: (man_vg[c].up if c in man_vg else Rrel[c] @ up_ref if up_ref is not None else None)
+                   for c in ids}
+            if "gt" not in gt_cache and opt.ground_view_features > 0 and all(u is not None for u in ups.values()):
+                guide = None
+                if plane is not None:
+                    guide = {j: plane_homography(K[reference], K[j], *geo["ba"].poses[j], plane.normal,
+                                                 plane.height) for j in nbs}
+                gt_cache["gt"] = match_ground_views(backgrounds, K, ups, reference, opt.ground_view_features,
+                                                    opt.ratio, max_side=opt.ground_view_size, root=opt.root_sift,
+                                                    guide=guide, guide_px=opt.guided_ground_px)
+                diag["ground_view_matches"] = {j: gt_cache["gt"].n_pair(j) for j in nbs}
+            if "gt" in gt_cache:
+                all_tr = concat_tracks(tr, gt_cache["gt"])
+            T["ground_views"] += time.perf_counter() - t0
+            geo = _guided_geometry(all_tr, K, reference, nbs, baselines, opt, geo, T, band)
+            if record:
+                passes.append({"matches": {j: all_tr.n_pair(j) for j in nbs}, "band_px": band,
+                               "pairs": geo["report"]})
+            state = (geo, *vertical_now(geo))
+        geo, plane, src, up_ref, vrep, Rrel = state if state[2] is not None else (geo, *vertical_now(geo))
+        # a pair adjusted alone whose matches lie on the common ground after all joins the others
+        if geo["isolated"] and plane is not None:
+            back = {j for j in geo["isolated"] if _on_ground(geo, j, opt)}
+            if back:
+                poses = {j: RelativePose(R, t / np.linalg.norm(t)) for j, (R, t) in geo["ba"].poses.items()}
+                cons = geo["consistency"]
+                geo = _adjust(geo["tracks"], geo["inliers"], K, reference, nbs, baselines, opt, poses,
+                              {j: dict(geo["report"][j]) for j in nbs}, T, geo["isolated"] - back)
+                geo["consistency"] = cons
+                for j in back:
+                    geo["consistency"].setdefault(j, {})["status"] = "joined (its matches lie on the common ground)"
+                plane, src, up_ref, vrep, Rrel = vertical_now(geo)
+        return geo, plane, src, up_ref, vrep, Rrel
+
+    boot = geo
+    geo, plane, src, up_ref, vrep, Rrel = guided_passes(geo, plane, up_ref, Rrel)
+    # a pair whose matches miss the common ground has a wrong first pose: its other candidates
+    # are tried (guided passes again from each), the one with most matches on the ground kept
+    retried = {}
+    if opt.guided and plane is not None and len(nbs) > 1:
+        for j in nbs:
+            if _on_ground(geo, j, opt) or len(boot["candidates"][j]) < 2:
+                continue
+            best_n = int(geo["on_plane"][j].sum())
+            retried[j] = {"ground_matches_before": best_n, "tried": []}
+            for c in boot["candidates"][j]:
+                if c is boot["chosen"][j]:
+                    continue
+                trial = _with_candidate(boot, j, c, K, reference, opt)
+                res = guided_passes(trial, plane, up_ref, Rrel, record=False)
+                n = int(res[0]["on_plane"][j].sum()) if res[1] is not None else 0
+                retried[j]["tried"].append({"source": c.source, "ground_matches": n})
+                if _on_ground(res[0], j, opt) and n > best_n:
+                    best_n = n
+                    geo, plane, src, up_ref, vrep, Rrel = res
+                    retried[j]["kept"] = c.source
+    diag["first_pose_retried"] = retried
     prog("bundle", 1.0)
     tracks, inl, ba, Fba, srep = geo["tracks"], geo["inliers"], geo["ba"], geo["Fba"], geo["scale"]
     diag["passes"] = passes
@@ -723,7 +776,8 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
                       "evaluations": ba.nfev, "loss": opt.ba_loss, "gross_outliers_left_out": ba.n_gross}
     for j in nbs:
         r = srep.laser_ratio[j]
-        if np.isfinite(r) and abs(r - 1) > 0.02:
+        sp = (srep.spread or {}).get(j, float("nan"))
+        if np.isfinite(r) and abs(r - 1) > 0.02 and srep.n_triples[j] >= 50 and not sp > 0.05:
             warnings.append(f"camera {j!r}: the scale propagated by triple matches gives a baseline "
                             f"{100 * (r - 1):+.1f}% from the laser distance {baselines[j]:g} m; check "
                             f"that measurement")
@@ -902,6 +956,7 @@ def calibrate_from_images(frames: Iterable, reference: str, K: dict, baselines: 
                           "height_vs_others": c.get("height_vs_common"),
                           "scale_vs_laser": (srep.laser_ratio[j] - 1.0) if np.isfinite(srep.laser_ratio[j]) else None,
                           "n_triples": srep.n_triples[j],
+                          "scale_spread": (srep.spread or {}).get(j, float("nan")),
                           "baseline_vs_laser": float(np.linalg.norm(cams[j].center - ref_c) / baselines[j] - 1.0)}
     diag["quality_figures"] = qf
     if diagnostics:

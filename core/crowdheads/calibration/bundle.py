@@ -48,6 +48,7 @@ class ScaleReport:
     source: dict          # neighbour -> "laser" or "triple:<j>"
     n_triples: dict       # neighbour -> triple matches used (0 for "laser")
     laser_ratio: dict     # neighbour -> propagated baseline / laser distance (nan for "laser")
+    spread: dict | None = None   # neighbour -> robust relative spread of the per-match depth ratios
 
 
 def propagate_scale(tracks: Tracks, inliers: dict, K: dict, poses: dict, baselines: dict,
@@ -78,7 +79,7 @@ def propagate_scale(tracks: Tracks, inliers: dict, K: dict, poses: dict, baselin
                         "distance to the reference camera) for every non-reference [[camera]]")
     out = {first: RelativePose(poses[first].R, baselines[first] * poses[first].t / np.linalg.norm(poses[first].t),
                                poses[first].n_front, poses[first].n_used, poses[first].parallax_deg)}
-    src, ntr, ratio = {first: "laser"}, {first: 0}, {first: float("nan")}
+    src, ntr, ratio, spr = {first: "laser"}, {first: 0}, {first: float("nan")}, {first: float("nan")}
     todo = [j for j in order if j != first]
     while todo:
         best = None
@@ -97,7 +98,9 @@ def propagate_scale(tracks: Tracks, inliers: dict, K: dict, poses: dict, baselin
         ok = (Xj[:, 2] > 0) & (Xk[:, 2] > 0)
         if ok.sum() < min_triples:
             break
-        s = float(np.median(Xj[ok, 2] / Xk[ok, 2]))
+        q = Xj[ok, 2] / Xk[ok, 2]
+        s = float(np.median(q))
+        spr[k] = float(1.4826 * np.median(np.abs(q - s)) / abs(s)) if s else float("inf")
         out[k] = RelativePose(poses[k].R, s * tk, poses[k].n_front, poses[k].n_used, poses[k].parallax_deg)
         src[k], ntr[k] = f"triple:{j}", int(ok.sum())
         ratio[k] = s / baselines[k] if baselines.get(k) else float("nan")
@@ -109,8 +112,8 @@ def propagate_scale(tracks: Tracks, inliers: dict, K: dict, poses: dict, baselin
                             f"distance to the reference camera in the scene file")
         out[k] = RelativePose(poses[k].R, baselines[k] * poses[k].t / np.linalg.norm(poses[k].t),
                               poses[k].n_front, poses[k].n_used, poses[k].parallax_deg)
-        src[k], ntr[k], ratio[k] = "laser", 0, float("nan")
-    return out, ScaleReport(src, ntr, ratio)
+        src[k], ntr[k], ratio[k], spr[k] = "laser", 0, float("nan"), float("nan")
+    return out, ScaleReport(src, ntr, ratio, spr)
 
 
 def _proj_mats(K: dict, poses: dict, ids) -> list:

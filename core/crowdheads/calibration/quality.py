@@ -12,7 +12,8 @@ written in ``calibration.json`` under ``diagnostics.quality``:
                             pose puts none of its matches on the ground the others see
 ``ground_fraction``         the same over the pair's inliers
 ``scale_vs_laser``          per pair, the baseline propagated through triple matches over the
-                            laser distance, minus 1 (when enough triple matches)
+                            laser distance, minus 1 (judged with enough triple matches whose
+                            depth ratios agree: ``scale_spread``, their robust relative spread)
 ``vertical_disagreement``   degrees between the ground plane's and the line segments' verticals
                             (both known, reported; only a weak ground makes it a limit)
 ``ground_inliers``          matches on the common ground plane (all pairs)
@@ -48,6 +49,7 @@ LIMITS = {
     "min_ground_fraction": 0.03,      # the same over its inliers
     "max_scale_vs_laser": 0.05,       # |propagated baseline / laser - 1|
     "min_triples_for_scale": 50,      # triple matches for the scale figure to count
+    "max_scale_spread": 0.05,         # and the robust spread of their depth ratios
     "min_ground_inliers": 100,        # matches on the common ground plane
     "max_vertical_disagreement_deg": 2.0,   # when the ground plane is weak (below min_ground_inliers)
 }
@@ -103,7 +105,9 @@ def assess(diagnostics: dict, limits: dict | None = None) -> dict:
                 f"intrinsics, distortion and laser baseline")
         r = p.get("scale_vs_laser")
         nt = p.get("n_triples", 0) or 0
-        if _finite(r) and nt >= L["min_triples_for_scale"] and abs(r) > L["max_scale_vs_laser"]:
+        sp = p.get("scale_spread")
+        judged = nt >= L["min_triples_for_scale"] and (not _finite(sp) or sp <= L["max_scale_spread"])
+        if _finite(r) and judged and abs(r) > L["max_scale_vs_laser"]:
             add("scale_vs_laser", j, r, L["max_scale_vs_laser"], abs(r) / L["max_scale_vs_laser"],
                 f"camera {j!r}: the triple matches give a baseline {100 * r:+.1f}% from its laser distance "
                 f"(limit {100 * L['max_scale_vs_laser']:.0f}%): check the `baseline` of camera {j!r} in "
