@@ -186,8 +186,10 @@ class CalibrationOptions:
     vertical_agree_deg : float
         The ground plane's and the segments' verticals are averaged when they differ by less
         than this or three combined standard deviations; otherwise the ground plane's is kept.
-    vertical_sigma_floor_deg : float
-        Smallest standard deviation given to a vertical source in that average.
+    vertical_ground_sigma_floor_deg, vertical_lines_sigma_floor_deg : float
+        Smallest standard deviation given to the ground plane's and to the segments' vertical in
+        that average (the ground plane's own spread leaves out the error of the poses it is
+        measured with, a few hundredths to tenths of a degree).
     seed : int
         Seed of every random choice (reproducible results).
     """
@@ -230,7 +232,8 @@ class CalibrationOptions:
     plane_threshold_px: float = 1.5
     plane_min_inliers: int = 20
     vertical_agree_deg: float = 0.5
-    vertical_sigma_floor_deg: float = 0.05
+    vertical_ground_sigma_floor_deg: float = 0.1
+    vertical_lines_sigma_floor_deg: float = 0.02
     seed: int = 0
 
 
@@ -523,7 +526,7 @@ def _choose_vertical(src: dict, opt) -> tuple:
         rep["disagreement_deg"] = ang
         sg = g["sigma_deg"] if np.isfinite(g["sigma_deg"]) else 1.0
         sl = ln["sigma_deg"] if np.isfinite(ln["sigma_deg"]) else 1.0
-        sg, sl = max(sg, opt.vertical_sigma_floor_deg), max(sl, opt.vertical_sigma_floor_deg)
+        sg, sl = max(sg, opt.vertical_ground_sigma_floor_deg), max(sl, opt.vertical_lines_sigma_floor_deg)
         if ang <= max(3.0 * np.hypot(sg, sl), opt.vertical_agree_deg):
             u = g["up"] / sg ** 2 + ln["up"] / sl ** 2
             rep["chosen"] = "ground+lines"
