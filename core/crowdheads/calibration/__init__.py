@@ -210,7 +210,7 @@ class CalibrationOptions:
     vp_threshold_px: float = 1.0
     fuse_vertical: bool = True
     h0_threshold: float = 1.5
-    h0_max_deviation_px: float = 1.0
+    h0_max_deviation_px: float = 0.5
     em_components: int = 3
     max_votes: int = 1500
     min_vote_height: float = 0.3
