@@ -35,7 +35,7 @@ from .world import (P_A, P_B, P_COS, P_NOISE, P_PART, P_PERSON, P_R, P_ROW0, P_R
                     P_SIN, P_SKIN, P_TEXEL, P_TYPE, PeopleState, World, body_primitives)
 
 __all__ = ["FrameGeometry", "frame_geometry", "render_view", "camera_response", "trace_points",
-           "distort_normalized", "undistort_pixels",
+           "undistort_pixels",
            "TILE", "SHADOW_TEXEL"]
 
 TILE = 16
@@ -762,16 +762,6 @@ def _ids_and_slots(world: World, state: PeopleState) -> tuple[np.ndarray, np.nda
         pslot = np.concatenate([pslot, world.static_slot0 + np.arange(m, dtype=np.int64)])
         pgid = np.concatenate([pgid, np.full(m, -1, np.int64)])
     return np.ascontiguousarray(pslot), np.ascontiguousarray(pgid)
-
-
-def distort_normalized(xy: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    """OpenCV's lens model ``k1 k2 p1 p2 k3`` on normalized coordinates ``(n, 2)``."""
-    k1, k2, p1, p2, k3 = (list(np.ravel(dist)) + [0.0] * 5)[:5]
-    x, y = xy[:, 0], xy[:, 1]
-    r2 = x * x + y * y
-    radial = 1 + k1 * r2 + k2 * r2 * r2 + k3 * r2 ** 3
-    return np.column_stack([x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
-                            y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y])
 
 
 def undistort_pixels(uv: np.ndarray, K: np.ndarray, dist: np.ndarray, iterations: int = 30) -> np.ndarray:
